@@ -1,0 +1,86 @@
+cmake_minimum_required(VERSION 3.16)
+# C is enabled because Debian 12's VTK (pulled in by PCLConfig) exports targets linking MPI::MPI_C.
+project(kdereg VERSION 0.1.0 LANGUAGES C CXX
+        DESCRIPTION "Robust rigid transform estimation by kernel-density weighting, with a PCL plugin")
+
+option(KDEREG_BUILD_PCL "Build the PCL plugin (kdereg::pcl)" ON)
+option(KDEREG_BUILD_APPS "Build the command-line tools" ON)
+option(KDEREG_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(KDEREG_BUILD_BENCH "Build the benchmarks" OFF)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+include(KderegWarnings)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+
+# ---------------------------------------------------------------- core (Eigen only)
+add_library(kdereg_core
+  src/rigid_fit.cpp
+  src/density.cpp
+  src/estimator.cpp)
+add_library(kdereg::core ALIAS kdereg_core)
+set_target_properties(kdereg_core PROPERTIES OUTPUT_NAME kdereg_core EXPORT_NAME core
+                      POSITION_INDEPENDENT_CODE ON)
+target_compile_features(kdereg_core PUBLIC cxx_std_17)
+target_include_directories(kdereg_core PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(kdereg_core PUBLIC Eigen3::Eigen)
+kdereg_set_warnings(kdereg_core)
+
+# ---------------------------------------------------------------- PCL plugin
+if(KDEREG_BUILD_PCL)
+  include(KderegFindPCL)
+  add_library(kdereg_pcl pcl_plugin/src/transformation_estimation_kde.cpp)
+  add_library(kdereg::pcl ALIAS kdereg_pcl)
+  set_target_properties(kdereg_pcl PROPERTIES OUTPUT_NAME kdereg_pcl EXPORT_NAME pcl
+                        POSITION_INDEPENDENT_CODE ON)
+  target_include_directories(kdereg_pcl PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/pcl_plugin/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/kdereg/pcl>)
+  # PCL's imported targets carry its compile definitions and options, so a program linking
+  # kdereg::pcl agrees with PCL and the plugin on Eigen's alignment flags.
+  target_link_libraries(kdereg_pcl PUBLIC kdereg::core ${PCL_LIBRARIES})
+  kdereg_set_warnings(kdereg_pcl)
+endif()
+
+# ---------------------------------------------------------------- apps, tests, benchmarks
+if(KDEREG_BUILD_APPS)
+  add_subdirectory(apps)
+endif()
+if(KDEREG_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(KDEREG_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+# ---------------------------------------------------------------- install + package
+install(DIRECTORY include/kdereg DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+set(_kdereg_targets kdereg_core)
+if(KDEREG_BUILD_PCL)
+  install(DIRECTORY pcl_plugin/include/pcl DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/kdereg/pcl)
+  list(APPEND _kdereg_targets kdereg_pcl)
+endif()
+install(TARGETS ${_kdereg_targets} EXPORT kderegTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+set(KDEREG_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/kdereg)
+install(EXPORT kderegTargets NAMESPACE kdereg:: DESTINATION ${KDEREG_CMAKE_DIR})
+set(KDEREG_WITH_PCL ${KDEREG_BUILD_PCL})
+configure_package_config_file(cmake/kdereg-config.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/kdereg-config.cmake INSTALL_DESTINATION ${KDEREG_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/kdereg-config-version.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/kdereg-config.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/kdereg-config-version.cmake
+              cmake/KderegFindPCL.cmake
+        DESTINATION ${KDEREG_CMAKE_DIR})

@@ -1,0 +1,94 @@
+#pragma once
+/// \file estimator.h
+/// \brief The iterated density-weighted rigid estimator (paper Fig. 2).
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstddef>
+#include <vector>
+
+#include "kdereg/density.h"
+#include "kdereg/rigid_fit.h"
+
+namespace kdereg {
+
+/// \brief Options of estimate(); every field has a default that works for hand-eye pairs.
+struct Params {
+  /// Reweighting rounds after the initial least-squares fit; 3 as in the paper, 0 = plain
+  /// least squares.
+  int max_iterations = 3;
+  /// Stop before max_iterations once a round changes the transform by less than `tolerance`.
+  bool early_stop = true;
+  /// Convergence test of one round: rotation change < tolerance (rad) and translation change
+  /// < tolerance × the RMS spread of the target points about their centroid.
+  double tolerance = 1e-9;
+  /// Kernel density options (bandwidth rule, leave-one-out).
+  DensityParams density;
+  /// With fewer usable pairs than this the density is meaningless and the estimate is plain least
+  /// squares (sample-consensus pipelines call estimators on 3 samples). Must be ≥ 3.
+  int min_pairs_for_density = 6;
+  /// Collinearity threshold passed to fitRigid().
+  double degeneracy_ratio = kDefaultDegeneracyRatio;
+
+  /// \brief The seed paper's exact variant: self-inclusive density (eq. 20), one isotropic
+  /// bandwidth, exactly 3 rounds with no early stop.
+  static Params paper();
+  /// \brief Plain least squares (max_iterations = 0).
+  static Params leastSquares();
+};
+
+/// \brief Why the iteration ended.
+enum class Termination {
+  LeastSquares,          ///< max_iterations == 0: the least-squares fit was returned
+  TooFewPairs,           ///< fewer usable pairs than min_pairs_for_density: least squares
+  Converged,             ///< a round changed the transform by less than the tolerance
+  MaxIterations,         ///< max_iterations rounds were done
+  DegenerateWeights,     ///< the weights of a round left a degenerate set; the previous
+                         ///< round's transform was kept
+};
+
+/// \brief Human-readable name of a Termination value.
+const char* toString(Termination t);
+
+/// \brief Everything estimate() found. Per-pair vectors are in input order, skipped pairs included.
+struct Result {
+  /// Maps source points into the target frame: d ≈ T_target_source · s.
+  Eigen::Isometry3d T_target_source = Eigen::Isometry3d::Identity();
+  /// Weight of each pair in the final fit, normalised so the largest is 1 (the density up to a
+  /// constant); 1 for all pairs after plain least squares; 0 for skipped non-finite pairs.
+  Eigen::VectorXd weights;
+  /// ‖T_target_source · s_i − d_i‖ with the final transform; NaN for skipped pairs.
+  Eigen::VectorXd residuals;
+  /// Bandwidth (h_x, h_y, h_z) used in each round, in order.
+  std::vector<Eigen::Vector3d> bandwidths;
+  /// Reweighting rounds done (0 for least squares).
+  int iterations = 0;
+  /// True when the result is a fixed point: least squares, or a round below the tolerance.
+  bool converged = false;
+  Termination termination = Termination::LeastSquares;
+  /// sqrt(mean r_i²) over the used pairs.
+  double rms = 0.0;
+  /// sqrt(Σ w_i r_i² / Σ w_i) over the used pairs.
+  double weighted_rms = 0.0;
+  /// Pairs dropped because a coordinate was NaN or infinite.
+  std::size_t skipped_nonfinite = 0;
+  /// Pairs that took part (input pairs minus skipped).
+  std::size_t used_pairs = 0;
+};
+
+/// \brief Robust rigid transform from point pairs (source_i ↔ target_i) by iterated kernel-density
+/// weighting (Zhang, Qu, Xu, Zou 2017, Fig. 2):
+///   T⁰ = least squares; for k = 1..max_iterations: e_i = Tᵏ⁻¹ s_i − d_i, h = bandwidth(e),
+///   w_i = f_h(e_i) · prior_i, Tᵏ = weighted least squares with w.
+/// Pairs with a non-finite coordinate are skipped and counted in Result::skipped_nonfinite.
+///
+/// \param[in] source 3×N source points
+/// \param[in] target 3×N target points
+/// \param[in] params options
+/// \param[in] prior  optional N non-negative weights multiplied into every round (empty: none)
+/// \throws InvalidInput    mismatched sizes, fewer than 3 finite pairs, invalid params or priors
+/// \throws DegenerateInput coincident/collinear points, all weights zero
+Result estimate(const Points& source, const Points& target, const Params& params = Params{},
+                const Eigen::VectorXd& prior = Eigen::VectorXd());
+
+}  // namespace kdereg

@@ -1,0 +1,146 @@
+#pragma once
+/// \file transformation_estimation_kde.h
+/// \brief pcl::registration::TransformationEstimationKDE: an outlier-resistant drop-in for
+/// TransformationEstimationSVD, weighting each pair by the kernel density of its residual.
+
+#include <pcl/correspondence.h>
+#include <pcl/memory.h>
+#include <pcl/pcl_macros.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/registration/transformation_estimation.h>
+
+#include <Eigen/Core>
+#include <mutex>
+#include <string>
+
+#include "kdereg/estimator.h"
+
+namespace pcl {
+namespace registration {
+
+/// \brief Rigid transform estimation by iterated kernel-density weighting of the residuals
+/// (Zhang, Qu, Xu, Zou 2017): least squares, then `max_iterations` rounds of weighted least squares
+/// where each pair's weight is the density of the residual vectors at its own residual. Gross
+/// outliers lie far from the bulk of the residuals and get small weights.
+///
+/// All four overloads gather their pairs into double precision and call kdereg::estimate().
+/// The resulting matrix maps source points onto target points (T_target_source), as in PCL.
+///
+/// - Non-finite pairs are skipped (count in getLastResult().skipped_nonfinite).
+/// - On an input error (size mismatch, fewer than 3 usable pairs, degenerate geometry) the error is
+///   reported with PCL_ERROR, the output matrix is set to **identity**, lastEstimateSucceeded()
+///   returns false and getLastError() holds the message. The matrix is never left stale.
+/// - pcl::Correspondence keeps `distance` and `weight` in one union and ICP stores squared distances
+///   there, so correspondence weights are ignored unless setUseCorrespondenceWeights(true).
+/// - Thread safety: estimateRigidTransformation() is const, as PCL requires. The options must not
+///   be changed while an estimate runs; concurrent estimates on one shared object are safe (the
+///   last-result record is guarded by a mutex and holds whichever estimate finished last).
+template <typename PointSource, typename PointTarget, typename Scalar = float>
+class TransformationEstimationKDE
+    : public TransformationEstimation<PointSource, PointTarget, Scalar> {
+ public:
+  using Ptr = shared_ptr<TransformationEstimationKDE<PointSource, PointTarget, Scalar>>;
+  using ConstPtr =
+      shared_ptr<const TransformationEstimationKDE<PointSource, PointTarget, Scalar>>;
+  using Matrix4 = typename TransformationEstimation<PointSource, PointTarget, Scalar>::Matrix4;
+
+  TransformationEstimationKDE() = default;
+  explicit TransformationEstimationKDE(const kdereg::Params& params) : params_(params) {}
+  /// Copies the options, not the last-result record.
+  TransformationEstimationKDE(const TransformationEstimationKDE& other)
+      : params_(other.params_), use_correspondence_weights_(other.use_correspondence_weights_) {}
+  TransformationEstimationKDE& operator=(const TransformationEstimationKDE& other) {
+    params_ = other.params_;
+    use_correspondence_weights_ = other.use_correspondence_weights_;
+    return *this;
+  }
+  ~TransformationEstimationKDE() override = default;
+
+  void estimateRigidTransformation(const pcl::PointCloud<PointSource>& cloud_src,
+                                   const pcl::PointCloud<PointTarget>& cloud_tgt,
+                                   Matrix4& transformation_matrix) const override;
+
+  void estimateRigidTransformation(const pcl::PointCloud<PointSource>& cloud_src,
+                                   const pcl::Indices& indices_src,
+                                   const pcl::PointCloud<PointTarget>& cloud_tgt,
+                                   Matrix4& transformation_matrix) const override;
+
+  void estimateRigidTransformation(const pcl::PointCloud<PointSource>& cloud_src,
+                                   const pcl::Indices& indices_src,
+                                   const pcl::PointCloud<PointTarget>& cloud_tgt,
+                                   const pcl::Indices& indices_tgt,
+                                   Matrix4& transformation_matrix) const override;
+
+  void estimateRigidTransformation(const pcl::PointCloud<PointSource>& cloud_src,
+                                   const pcl::PointCloud<PointTarget>& cloud_tgt,
+                                   const pcl::Correspondences& correspondences,
+                                   Matrix4& transformation_matrix) const override;
+
+  /// Reweighting rounds (default 3; 0 = plain least squares, identical to TransformationEstimationSVD).
+  void setMaximumIterations(int n) { params_.max_iterations = n; }
+  int getMaximumIterations() const { return params_.max_iterations; }
+  /// Fixed isotropic kernel bandwidth in the cloud's units; 0 (default) = automatic (robust Scott rule).
+  void setBandwidth(double h) { params_.density.bandwidth = h; }
+  double getBandwidth() const { return params_.density.bandwidth; }
+  /// Rule used when the bandwidth is automatic (default RobustScottPerAxis).
+  void setBandwidthRule(kdereg::BandwidthRule rule) { params_.density.rule = rule; }
+  kdereg::BandwidthRule getBandwidthRule() const { return params_.density.rule; }
+  /// Exclude each pair's own kernel from its density (default true).
+  void setLeaveOneOut(bool on) { params_.density.leave_one_out = on; }
+  bool getLeaveOneOut() const { return params_.density.leave_one_out; }
+  /// Early-stop tolerance (rad; and relative to the target spread for translation), default 1e-9.
+  void setConvergenceTolerance(double tol) { params_.tolerance = tol; }
+  double getConvergenceTolerance() const { return params_.tolerance; }
+  /// Multiply pcl::Correspondence::weight into the density weights (default false, see above).
+  void setUseCorrespondenceWeights(bool on) { use_correspondence_weights_ = on; }
+  bool getUseCorrespondenceWeights() const { return use_correspondence_weights_; }
+  /// All options at once.
+  void setParams(const kdereg::Params& params) { params_ = params; }
+  const kdereg::Params& getParams() const { return params_; }
+
+  /// One weight per pair of the last estimate, in input order (max 1; 0 for skipped pairs).
+  Eigen::VectorXd getWeights() const;
+  /// ‖T p_src − p_tgt‖ per pair of the last estimate, in input order (NaN for skipped pairs).
+  Eigen::VectorXd getResiduals() const;
+  /// The full record of the last estimate (default-constructed before the first, or after an error).
+  kdereg::Result getLastResult() const;
+  /// False if the last estimate hit an input error (the output was set to identity).
+  bool lastEstimateSucceeded() const;
+  /// Message of the last error, empty after a successful estimate.
+  std::string getLastError() const;
+
+ private:
+  /// Common path of the four overloads: pairs (src(i), tgt(i), prior(i)) for i < n.
+  template <typename SourceAt, typename TargetAt, typename PriorAt>
+  void run(std::size_t n, SourceAt src, TargetAt tgt, PriorAt prior, bool use_prior,
+           Matrix4& transformation_matrix, const char* overload) const;
+  void fail(const std::string& message, Matrix4& transformation_matrix) const;
+
+  kdereg::Params params_;
+  bool use_correspondence_weights_ = false;
+
+  mutable std::mutex mutex_;
+  mutable kdereg::Result last_;
+  mutable bool last_ok_ = false;
+  mutable std::string last_error_;
+};
+
+}  // namespace registration
+}  // namespace pcl
+
+#ifdef PCL_NO_PRECOMPILE
+#include <pcl/registration/impl/transformation_estimation_kde.hpp>
+#else
+#define KDEREG_EXTERN_TEMPLATE(T)                                                          \
+  extern template class pcl::registration::TransformationEstimationKDE<T, T, float>;       \
+  extern template class pcl::registration::TransformationEstimationKDE<T, T, double>;
+KDEREG_EXTERN_TEMPLATE(pcl::PointXYZ)
+KDEREG_EXTERN_TEMPLATE(pcl::PointXYZI)
+KDEREG_EXTERN_TEMPLATE(pcl::PointXYZRGB)
+KDEREG_EXTERN_TEMPLATE(pcl::PointXYZRGBA)
+KDEREG_EXTERN_TEMPLATE(pcl::PointNormal)
+KDEREG_EXTERN_TEMPLATE(pcl::PointXYZINormal)
+KDEREG_EXTERN_TEMPLATE(pcl::PointXYZRGBNormal)
+#undef KDEREG_EXTERN_TEMPLATE
+#endif

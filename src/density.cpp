@@ -1,0 +1,150 @@
+#include "kdereg/density.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <vector>
+
+#include "kdereg/errors.h"
+
+namespace kdereg {
+namespace {
+
+constexpr double kMadToSigma = 1.482602218505602;   // 1 / Φ⁻¹(3/4)
+constexpr double kMeanAdToSigma = 1.2533141373155;  // sqrt(π/2)
+constexpr double kChi3MedianRoot = 1.5381722544550;  // sqrt of the median of χ²₃
+constexpr double kChi3Mean = 1.5957691216057;        // E‖z‖ for z ~ N(0, I₃) = 2 sqrt(2/π)
+
+double median(std::vector<double>& v) {
+  const std::size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid), v.end());
+  const double upper = v[mid];
+  if (v.size() % 2 == 1) return upper;
+  const double lower = *std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid));
+  return 0.5 * (lower + upper);
+}
+
+// Robust scale of one axis: 1.4826·MAD, else 1.2533·mean |e − median|, floored.
+double robustScale(const Points& e, int axis, double floor, std::vector<double>& buffer) {
+  const Eigen::Index n = e.cols();
+  buffer.resize(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) buffer[static_cast<std::size_t>(i)] = e(axis, i);
+  const double med = median(buffer);
+  double mean_abs = 0.0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double d = std::abs(e(axis, i) - med);
+    buffer[static_cast<std::size_t>(i)] = d;
+    mean_abs += d;
+  }
+  mean_abs /= static_cast<double>(n);
+  double sigma = kMadToSigma * median(buffer);
+  if (!(sigma > 0.0)) sigma = kMeanAdToSigma * mean_abs;
+  return std::max(sigma, floor);
+}
+
+// Spatial (geometric) median by Weiszfeld's iteration with Vardi & Zhang's rule for an estimate
+// that sits on samples; started at the coordinate-wise median. Rotation equivariant at convergence.
+Eigen::Vector3d spatialMedian(const Points& e, std::vector<double>& buffer) {
+  const Eigen::Index n = e.cols();
+  Eigen::Vector3d m;
+  buffer.resize(static_cast<std::size_t>(n));
+  for (int k = 0; k < 3; ++k) {
+    for (Eigen::Index i = 0; i < n; ++i) buffer[static_cast<std::size_t>(i)] = e(k, i);
+    m(k) = median(buffer);
+  }
+  const double scale = (e.colwise() - m).cwiseAbs().maxCoeff();
+  if (!(scale > 0.0)) return m;
+  for (int it = 0; it < 100; ++it) {
+    Eigen::Vector3d num = Eigen::Vector3d::Zero();
+    double den = 0.0;
+    int at_m = 0;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const double dist = (e.col(i) - m).norm();
+      if (dist <= 1e-12 * scale) {
+        ++at_m;
+        continue;
+      }
+      num += e.col(i) / dist;
+      den += 1.0 / dist;
+    }
+    if (!(den > 0.0)) break;
+    // Samples at m: m is the median if the pull of the others does not exceed their count.
+    if (at_m > 0 && (num - den * m).norm() <= at_m) break;
+    const Eigen::Vector3d next = num / den;
+    const double step = (next - m).norm();
+    m = next;
+    if (step <= 1e-10 * scale) break;
+  }
+  return m;
+}
+
+// Rotation-invariant robust scale: median ‖e_i − m‖ / sqrt(χ²₃ median), else the mean, floored.
+double isotropicScale(const Points& e, double floor, std::vector<double>& buffer) {
+  const Eigen::Vector3d m = spatialMedian(e, buffer);
+  const Eigen::Index n = e.cols();
+  buffer.resize(static_cast<std::size_t>(n));
+  double mean = 0.0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double d = (e.col(i) - m).norm();
+    buffer[static_cast<std::size_t>(i)] = d;
+    mean += d;
+  }
+  mean /= static_cast<double>(n);
+  double sigma = median(buffer) / kChi3MedianRoot;
+  if (!(sigma > 0.0)) sigma = mean / kChi3Mean;
+  return std::max(sigma, floor);
+}
+
+}  // namespace
+
+Eigen::Vector3d selectBandwidth(const Points& residuals, const DensityParams& params,
+                                double scale_floor) {
+  if (!std::isfinite(params.bandwidth) || params.bandwidth < 0.0) {
+    std::ostringstream msg;
+    msg << "kdereg: bandwidth " << params.bandwidth << " is invalid; use a positive value, or 0"
+        << " to choose it from the data";
+    throw InvalidInput(msg.str());
+  }
+  if (params.bandwidth > 0.0) return Eigen::Vector3d::Constant(params.bandwidth);
+  const Eigen::Index n = residuals.cols();
+  if (n < 1) throw InvalidInput("kdereg: no residuals to choose a bandwidth from");
+  std::vector<double> buffer;
+  const double scott = std::pow(static_cast<double>(n), -1.0 / 7.0);
+  if (params.rule == BandwidthRule::RobustScottIsotropic) {
+    return Eigen::Vector3d::Constant(isotropicScale(residuals, scale_floor, buffer) * scott);
+  }
+  Eigen::Vector3d sigma;
+  for (int k = 0; k < 3; ++k) sigma(k) = robustScale(residuals, k, scale_floor, buffer);
+  return sigma * scott;
+}
+
+Eigen::VectorXd densityWeights(const Points& residuals, const Eigen::Vector3d& h,
+                               bool leave_one_out) {
+  if (!(h.array() > 0.0).all() || !h.allFinite()) {
+    std::ostringstream msg;
+    msg << "kdereg::densityWeights: bandwidth (" << h.transpose() << ") must be positive";
+    throw InvalidInput(msg.str());
+  }
+  const Eigen::Index n = residuals.cols();
+  if (n < (leave_one_out ? 2 : 1)) {
+    throw InvalidInput("kdereg::densityWeights: " + std::to_string(n) + " residuals are too few");
+  }
+  // Scaled residuals u_i = e_i / h, so the kernel is exp(−½‖u_i − u_j‖²).
+  const Points u = h.cwiseInverse().asDiagonal() * residuals;
+  Eigen::VectorXd sums = Eigen::VectorXd::Constant(n, leave_one_out ? 0.0 : 1.0);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Eigen::Vector3d ui = u.col(i);
+    double si = 0.0;
+    for (Eigen::Index j = i + 1; j < n; ++j) {
+      const double k = std::exp(-0.5 * (u.col(j) - ui).squaredNorm());
+      si += k;
+      sums(j) += k;
+    }
+    sums(i) += si;
+  }
+  constexpr double kTwoPiPow1_5 = 15.749609945722419;  // (2π)^{3/2}
+  const double m = static_cast<double>(leave_one_out ? n - 1 : n);
+  return sums / (m * kTwoPiPow1_5 * h.prod());
+}
+
+}  // namespace kdereg

@@ -1,0 +1,183 @@
+#include "kdereg/estimator.h"
+
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "kdereg/errors.h"
+
+namespace kdereg {
+namespace {
+
+void validate(const Params& p) {
+  std::ostringstream msg;
+  if (p.max_iterations < 0) {
+    msg << "kdereg: max_iterations is " << p.max_iterations << ", must be >= 0";
+  } else if (!(p.tolerance >= 0.0) || !std::isfinite(p.tolerance)) {
+    msg << "kdereg: tolerance is " << p.tolerance << ", must be finite and >= 0";
+  } else if (p.min_pairs_for_density < 3) {
+    msg << "kdereg: min_pairs_for_density is " << p.min_pairs_for_density << ", must be >= 3";
+  } else if (!(p.degeneracy_ratio >= 0.0 && p.degeneracy_ratio < 1.0)) {
+    msg << "kdereg: degeneracy_ratio is " << p.degeneracy_ratio << ", must be in [0, 1)";
+  } else if (!std::isfinite(p.density.bandwidth) || p.density.bandwidth < 0.0) {
+    msg << "kdereg: bandwidth is " << p.density.bandwidth << ", must be > 0, or 0 for automatic";
+  } else {
+    return;
+  }
+  throw InvalidInput(msg.str());
+}
+
+Points residualVectors(const Eigen::Isometry3d& t, const Points& s, const Points& d) {
+  return (t.linear() * s).colwise() + t.translation() - d;
+}
+
+}  // namespace
+
+Params Params::paper() {
+  Params p;
+  p.max_iterations = 3;
+  p.early_stop = false;
+  p.density.leave_one_out = false;
+  p.density.rule = BandwidthRule::RobustScottIsotropic;
+  return p;
+}
+
+Params Params::leastSquares() {
+  Params p;
+  p.max_iterations = 0;
+  return p;
+}
+
+const char* toString(Termination t) {
+  switch (t) {
+    case Termination::LeastSquares: return "least_squares";
+    case Termination::TooFewPairs: return "too_few_pairs";
+    case Termination::Converged: return "converged";
+    case Termination::MaxIterations: return "max_iterations";
+    case Termination::DegenerateWeights: return "degenerate_weights";
+  }
+  return "unknown";
+}
+
+Result estimate(const Points& source, const Points& target, const Params& params,
+                const Eigen::VectorXd& prior) {
+  validate(params);
+  const Eigen::Index n = source.cols();
+  if (target.cols() != n) {
+    std::ostringstream msg;
+    msg << "kdereg::estimate: " << n << " source points but " << target.cols()
+        << " target points; pairs must match one to one";
+    throw InvalidInput(msg.str());
+  }
+  if (prior.size() != 0 && prior.size() != n) {
+    std::ostringstream msg;
+    msg << "kdereg::estimate: " << prior.size() << " prior weights for " << n << " pairs";
+    throw InvalidInput(msg.str());
+  }
+
+  // Gather the finite pairs (index map back to input order).
+  std::vector<Eigen::Index> used;
+  used.reserve(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (source.col(i).allFinite() && target.col(i).allFinite()) {
+      if (prior.size() != 0 && (!std::isfinite(prior(i)) || prior(i) < 0.0)) {
+        std::ostringstream msg;
+        msg << "kdereg::estimate: prior weight " << i << " is " << prior(i)
+            << "; must be finite and >= 0";
+        throw InvalidInput(msg.str());
+      }
+      used.push_back(i);
+    }
+  }
+  Result result;
+  result.used_pairs = used.size();
+  result.skipped_nonfinite = static_cast<std::size_t>(n) - used.size();
+  const auto m = static_cast<Eigen::Index>(used.size());
+  if (m < 3) {
+    std::ostringstream msg;
+    msg << "kdereg::estimate: " << m << " usable pairs (of " << n << ", "
+        << result.skipped_nonfinite << " skipped as non-finite); at least 3 are needed";
+    throw InvalidInput(msg.str());
+  }
+  const bool all_used = (m == n);
+  Points s(3, m), d(3, m);
+  Eigen::VectorXd p0 = Eigen::VectorXd::Ones(m);
+  for (Eigen::Index k = 0; k < m; ++k) {
+    const Eigen::Index i = used[static_cast<std::size_t>(k)];
+    s.col(k) = source.col(i);
+    d.col(k) = target.col(i);
+    if (prior.size() != 0) p0(k) = prior(i);
+  }
+
+  Eigen::VectorXd w = p0;
+  Eigen::Isometry3d t = fitRigid(s, d, w, params.degeneracy_ratio);
+  const double target_spread = std::sqrt((d.colwise() - d.rowwise().mean()).squaredNorm() /
+                                         static_cast<double>(m));
+  const double scale_floor = 1e-9 * target_spread;
+
+  if (params.max_iterations == 0) {
+    result.termination = Termination::LeastSquares;
+    result.converged = true;
+  } else if (m < params.min_pairs_for_density) {
+    result.termination = Termination::TooFewPairs;
+    result.converged = true;
+  } else {
+    result.termination = Termination::MaxIterations;
+    for (int it = 0; it < params.max_iterations; ++it) {
+      const Points e = residualVectors(t, s, d);
+      const Eigen::Vector3d h = selectBandwidth(e, params.density, scale_floor);
+      Eigen::VectorXd f = densityWeights(e, h, params.density.leave_one_out).cwiseProduct(p0);
+      const double fmax = f.maxCoeff();
+      if (!(fmax > 0.0) || !std::isfinite(fmax)) {
+        std::ostringstream msg;
+        msg << "kdereg::estimate: all density weights are zero in round " << it + 1
+            << " (bandwidth " << h.transpose() << "): every residual is isolated; use a larger"
+            << " bandwidth or 0 for automatic";
+        throw DegenerateInput(msg.str());
+      }
+      f /= fmax;
+      Eigen::Isometry3d next;
+      try {
+        next = fitRigid(s, d, f, params.degeneracy_ratio);
+      } catch (const DegenerateInput&) {
+        result.termination = Termination::DegenerateWeights;
+        break;
+      }
+      result.bandwidths.push_back(h);
+      result.iterations = it + 1;
+      w = f;
+      const double dr = rotationAngle(next, t);
+      const double dt = (next.translation() - t.translation()).norm();
+      t = next;
+      const bool small = dr < params.tolerance && dt <= params.tolerance * target_spread;
+      result.converged = small;
+      if (small && params.early_stop) {
+        result.termination = Termination::Converged;
+        break;
+      }
+    }
+  }
+
+  result.T_target_source = t;
+  const Points e = residualVectors(t, s, d);
+  const Eigen::VectorXd r = e.colwise().norm().transpose();
+  const double sw = w.sum();
+  result.rms = std::sqrt(r.squaredNorm() / static_cast<double>(m));
+  result.weighted_rms = std::sqrt(w.dot(r.cwiseAbs2()) / sw);
+  const double wmax = w.maxCoeff();
+  if (all_used) {
+    result.weights = w / wmax;
+    result.residuals = r;
+  } else {
+    result.weights = Eigen::VectorXd::Zero(n);
+    result.residuals = Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
+    for (Eigen::Index k = 0; k < m; ++k) {
+      const Eigen::Index i = used[static_cast<std::size_t>(k)];
+      result.weights(i) = w(k) / wmax;
+      result.residuals(i) = r(k);
+    }
+  }
+  return result;
+}
+
+}  // namespace kdereg

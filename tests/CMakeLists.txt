@@ -1,0 +1,19 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Where the tests find the bundled sample data.
+set(KDEREG_TEST_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
+
+add_executable(kdereg_test_core core/test_rigid_fit.cpp core/test_density.cpp core/test_estimator.cpp)
+target_include_directories(kdereg_test_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(kdereg_test_core PRIVATE kdereg::core GTest::gtest_main)
+kdereg_set_warnings(kdereg_test_core)
+gtest_discover_tests(kdereg_test_core DISCOVERY_TIMEOUT 60)
+
+if(KDEREG_BUILD_PCL)
+  add_executable(kdereg_test_pcl pcl/test_plugin.cpp pcl/test_icp.cpp)
+  target_include_directories(kdereg_test_pcl PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(kdereg_test_pcl PRIVATE KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}")
+  target_link_libraries(kdereg_test_pcl PRIVATE kdereg::pcl GTest::gtest_main)
+  gtest_discover_tests(kdereg_test_pcl DISCOVERY_TIMEOUT 60)
+endif()

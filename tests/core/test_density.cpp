@@ -1,0 +1,129 @@
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "kdereg/density.h"
+#include "kdereg/errors.h"
+#include "test_utils.h"
+
+namespace kdereg {
+namespace {
+
+// Brute force eq. 20 with a diagonal bandwidth, straight from the formula.
+Eigen::VectorXd bruteForce(const Points& e, const Eigen::Vector3d& h, bool loo) {
+  const Eigen::Index n = e.cols();
+  Eigen::VectorXd f(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    double sum = 0.0;
+    for (Eigen::Index j = 0; j < n; ++j) {
+      if (loo && i == j) continue;
+      double k = 1.0;
+      for (int a = 0; a < 3; ++a) {
+        const double u = (e(a, i) - e(a, j)) / h(a);
+        k *= std::exp(-0.5 * u * u) / std::sqrt(2.0 * M_PI);
+      }
+      sum += k;
+    }
+    f(i) = sum / (static_cast<double>(loo ? n - 1 : n) * h.prod());
+  }
+  return f;
+}
+
+TEST(DensityWeights, MatchesTheFormulaOfEquation20) {
+  std::mt19937 rng(10);
+  const Points e = test::randomPoints(rng, 57, 2.0);
+  const Eigen::Vector3d h(0.4, 0.7, 1.1);
+  for (bool loo : {false, true}) {
+    const Eigen::VectorXd fast = densityWeights(e, h, loo);
+    const Eigen::VectorXd ref = bruteForce(e, h, loo);
+    EXPECT_LT((fast - ref).cwiseAbs().maxCoeff(), 1e-12 * ref.maxCoeff()) << "loo " << loo;
+  }
+}
+
+TEST(DensityWeights, LeaveOneOutGivesAnIsolatedOutlierNearZeroWeight) {
+  std::mt19937 rng(11);
+  Points e = test::addNoise(rng, Points::Zero(3, 100), 1.0);
+  e.col(0) = Eigen::Vector3d(40, 0, 0);
+  const Eigen::Vector3d h = Eigen::Vector3d::Constant(0.5);
+  const Eigen::VectorXd self = densityWeights(e, h, false);
+  const Eigen::VectorXd loo = densityWeights(e, h, true);
+  // The paper's self term: 1/(n (2π)^{3/2} h³) for the isolated point.
+  EXPECT_NEAR(self(0), 1.0 / (100 * std::pow(2 * M_PI, 1.5) * 0.125), 1e-15);
+  EXPECT_LT(loo(0), 1e-100);
+  EXPECT_GT(loo.tail(99).minCoeff(), 0.0);
+}
+
+TEST(SelectBandwidth, IsScottsRuleOnTheMadPerAxis) {
+  std::mt19937 rng(12);
+  Points e = test::randomPoints(rng, 101, 1.0);
+  e.row(1) *= 5.0;
+  DensityParams per_axis;
+  per_axis.rule = BandwidthRule::RobustScottPerAxis;
+  const Eigen::Vector3d h = selectBandwidth(e, per_axis);
+  for (int a = 0; a < 3; ++a) {
+    std::vector<double> v;
+    for (Eigen::Index i = 0; i < e.cols(); ++i) v.push_back(e(a, i));
+    std::sort(v.begin(), v.end());
+    const double med = v[50];
+    for (double& x : v) x = std::abs(x - med);
+    std::sort(v.begin(), v.end());
+    EXPECT_NEAR(h(a), 1.482602218505602 * v[50] * std::pow(101.0, -1.0 / 7.0), 1e-14);
+  }
+}
+
+TEST(SelectBandwidth, IsotropicRuleIsRotationInvariantAndConsistent) {
+  std::mt19937 rng(14);
+  const Points e = test::addNoise(rng, Points::Zero(3, 20000), 2.0);
+  const Eigen::Vector3d h = selectBandwidth(e, DensityParams{});
+  EXPECT_DOUBLE_EQ(h(0), h(1));
+  EXPECT_DOUBLE_EQ(h(0), h(2));
+  // σ estimates the per-axis standard deviation of isotropic Gaussian residuals.
+  EXPECT_NEAR(h(0) / std::pow(20000.0, -1.0 / 7.0), 2.0, 0.05);
+  const Eigen::Matrix3d rot = test::randomTransform(rng).linear();
+  const Eigen::Vector3d hr = selectBandwidth(rot * e, DensityParams{});
+  EXPECT_NEAR(hr(0), h(0), 1e-9 * h(0));
+}
+
+TEST(SelectBandwidth, GrossErrorsDoNotInflateIt) {
+  std::mt19937 rng(13);
+  Points e = test::addNoise(rng, Points::Zero(3, 200), 1.0);
+  const Eigen::Vector3d clean = selectBandwidth(e, DensityParams{});
+  for (int i = 0; i < 40; ++i) e.col(i) *= 100.0;
+  const Eigen::Vector3d dirty = selectBandwidth(e, DensityParams{});
+  EXPECT_LT(dirty.maxCoeff(), 1.5 * clean.maxCoeff());
+}
+
+TEST(SelectBandwidth, ZeroMadFallsBackToMeanDeviationThenToTheFloor) {
+  Points e = Points::Zero(3, 10);
+  e(0, 9) = 1.0;  // 9 of 10 residuals identical on x: MAD = 0
+  DensityParams per_axis;
+  per_axis.rule = BandwidthRule::RobustScottPerAxis;
+  const Eigen::Vector3d h = selectBandwidth(e, per_axis, 1e-6);
+  const double scott = std::pow(10.0, -1.0 / 7.0);
+  EXPECT_NEAR(h(0), 1.2533141373155 * 0.1 * scott, 1e-12);
+  EXPECT_NEAR(h(1), 1e-6 * scott, 1e-18);  // all equal on y: the floor
+  EXPECT_GT(h.minCoeff(), 0.0);
+  // Isotropic: the spatial median is the repeated value, so the median distance is 0 and the
+  // mean distance 0.1 is used.
+  const Eigen::Vector3d hi = selectBandwidth(e, DensityParams{}, 1e-6);
+  EXPECT_NEAR(hi(0), 0.1 / 1.5957691216057 * scott, 1e-9);
+  Points all_same = Points::Zero(3, 10);
+  EXPECT_NEAR(selectBandwidth(all_same, DensityParams{}, 1e-6)(0), 1e-6 * scott, 1e-18);
+}
+
+TEST(SelectBandwidth, FixedBandwidthAndInvalidValues) {
+  DensityParams p;
+  p.bandwidth = 0.25;
+  EXPECT_EQ(selectBandwidth(Points::Zero(3, 5), p), Eigen::Vector3d::Constant(0.25));
+  p.bandwidth = -1.0;
+  EXPECT_THROW(selectBandwidth(Points::Zero(3, 5), p), InvalidInput);
+  p.bandwidth = std::nan("");
+  EXPECT_THROW(selectBandwidth(Points::Zero(3, 5), p), InvalidInput);
+  EXPECT_THROW(densityWeights(Points::Zero(3, 5), Eigen::Vector3d(1, 0, 1), true), InvalidInput);
+  EXPECT_THROW(densityWeights(Points::Zero(3, 1), Eigen::Vector3d::Ones(), true), InvalidInput);
+}
+
+}  // namespace
+}  // namespace kdereg

@@ -1,0 +1,233 @@
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <numeric>
+
+#include "kdereg/errors.h"
+#include "kdereg/estimator.h"
+#include "test_utils.h"
+
+namespace kdereg {
+namespace {
+using test::posesNear;
+
+struct Problem {
+  Eigen::Isometry3d truth;
+  Points source, target;
+};
+
+Problem makeProblem(unsigned seed, Eigen::Index n, double sigma, double outlier_fraction = 0.0,
+                    double outlier_sigmas = 30.0) {
+  std::mt19937 rng(seed);
+  Problem p;
+  p.truth = test::randomTransform(rng, 500.0);
+  p.source = test::randomPoints(rng, n, 300.0);
+  p.target = test::addNoise(rng, test::transformPoints(p.truth, p.source), sigma);
+  test::addGrossErrors(rng, p.target, outlier_fraction, outlier_sigmas * sigma);
+  return p;
+}
+
+TEST(Estimate, MaxIterationsZeroIsPlainLeastSquares) {
+  const Problem p = makeProblem(20, 80, 1.0, 0.2);
+  const Result r = estimate(p.source, p.target, Params::leastSquares());
+  EXPECT_EQ(r.termination, Termination::LeastSquares);
+  EXPECT_EQ(r.iterations, 0);
+  EXPECT_TRUE(posesNear(r.T_target_source, fitRigid(p.source, p.target), 1e-15, 1e-12));
+  EXPECT_EQ(r.weights, Eigen::VectorXd::Ones(80));
+  EXPECT_NEAR(r.rms, r.weighted_rms, 1e-12);
+}
+
+TEST(Estimate, RecoversNoiseFreeTransformsExactly) {
+  for (unsigned seed = 0; seed < 20; ++seed) {
+    const Problem p = makeProblem(seed, 50, 0.0);
+    const Result r = estimate(p.source, p.target);
+    EXPECT_TRUE(posesNear(r.T_target_source, p.truth, 1e-10, 1e-8)) << "seed " << seed;
+    // Round-off residuals are no distribution: the floor makes the weights uniform.
+    EXPECT_GT(r.weights.minCoeff(), 0.99) << "seed " << seed;
+  }
+}
+
+TEST(Estimate, FloatPrecisionInputRecoversTheTransform) {
+  const Problem p = makeProblem(21, 100, 0.0);
+  const Result r = estimate(p.source.cast<float>().cast<double>(),
+                            p.target.cast<float>().cast<double>());
+  EXPECT_TRUE(posesNear(r.T_target_source, p.truth, 1e-5, 1e-3));
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return 0.5 * (v[(v.size() - 1) / 2] + v[v.size() / 2]);
+}
+
+TEST(Estimate, HalvesTheErrorOfLeastSquaresWith20PercentGrossOutliers) {
+  // 20 seeds, 150 pairs, σ = 1, 20% of the targets offset by 30σ in random directions.
+  // Per seed least squares can get lucky (random offsets partly cancel), so the halving is asserted
+  // on the medians over seeds, and "better than least squares" on every seed.
+  std::vector<double> rot_lse, rot_kde, tr_lse, tr_kde;
+  for (unsigned seed = 100; seed < 120; ++seed) {
+    const Problem p = makeProblem(seed, 150, 1.0, 0.2, 30.0);
+    const Result lse = estimate(p.source, p.target, Params::leastSquares());
+    const Result kde = estimate(p.source, p.target);
+    rot_lse.push_back(rotationAngle(lse.T_target_source, p.truth));
+    rot_kde.push_back(rotationAngle(kde.T_target_source, p.truth));
+    tr_lse.push_back(test::translationError(lse.T_target_source, p.truth));
+    tr_kde.push_back(test::translationError(kde.T_target_source, p.truth));
+    EXPECT_LT(rot_kde.back(), rot_lse.back()) << "seed " << seed;
+    EXPECT_LT(tr_kde.back(), tr_lse.back()) << "seed " << seed;
+  }
+  EXPECT_LT(median(rot_kde), 0.5 * median(rot_lse));
+  EXPECT_LT(median(tr_kde), 0.5 * median(tr_lse));
+  std::printf("[ measured ] median rotation error (rad): KDE %.3g, LSE %.3g; translation: KDE %.3g,"
+              " LSE %.3g\n", median(rot_kde), median(rot_lse), median(tr_kde), median(tr_lse));
+}
+
+TEST(Estimate, OutliersGetSmallWeights) {
+  std::mt19937 rng(22);
+  Problem p = makeProblem(22, 120, 1.0);
+  const auto bad = test::addGrossErrors(rng, p.target, 0.2, 30.0);
+  const Result r = estimate(p.source, p.target);
+  double worst_outlier = 0.0;
+  for (Eigen::Index i : bad) worst_outlier = std::max(worst_outlier, r.weights(i));
+  EXPECT_LT(worst_outlier, 1e-6);
+  EXPECT_DOUBLE_EQ(r.weights.maxCoeff(), 1.0);
+}
+
+TEST(Estimate, IsInvariantToThePairOrder) {
+  const Problem p = makeProblem(23, 90, 1.0, 0.2);
+  std::vector<Eigen::Index> perm(90);
+  std::iota(perm.begin(), perm.end(), 0);
+  std::mt19937 rng(23);
+  std::shuffle(perm.begin(), perm.end(), rng);
+  Points s(3, 90), d(3, 90);
+  for (Eigen::Index k = 0; k < 90; ++k) {
+    s.col(k) = p.source.col(perm[static_cast<std::size_t>(k)]);
+    d.col(k) = p.target.col(perm[static_cast<std::size_t>(k)]);
+  }
+  const Result a = estimate(p.source, p.target);
+  const Result b = estimate(s, d);
+  EXPECT_TRUE(posesNear(a.T_target_source, b.T_target_source, 1e-10, 1e-8));
+  for (Eigen::Index k = 0; k < 90; ++k) {
+    EXPECT_NEAR(b.weights(k), a.weights(perm[static_cast<std::size_t>(k)]), 1e-9);
+  }
+}
+
+TEST(Estimate, IsEquivariantUnderRigidChangesOfEitherFrame) {
+  const Problem p = makeProblem(24, 100, 1.0, 0.2);
+  std::mt19937 rng(24);
+  const Eigen::Isometry3d a = test::randomTransform(rng, 1000.0);  // new target frame
+  const Eigen::Isometry3d b = test::randomTransform(rng, 1000.0);  // new source frame
+  const Result r0 = estimate(p.source, p.target);
+  const Result r1 = estimate(test::transformPoints(b, p.source), test::transformPoints(a, p.target));
+  EXPECT_TRUE(posesNear(r1.T_target_source, a * r0.T_target_source * b.inverse(), 1e-9, 1e-6));
+  // The per-axis rule is invariant only to changes of the source frame (residuals unchanged).
+  Params per_axis;
+  per_axis.density.rule = BandwidthRule::RobustScottPerAxis;
+  const Result r2 = estimate(test::transformPoints(b, p.source), p.target, per_axis);
+  const Result r3 = estimate(p.source, p.target, per_axis);
+  EXPECT_TRUE(posesNear(r2.T_target_source, r3.T_target_source * b.inverse(), 1e-9, 1e-6));
+}
+
+TEST(Estimate, PaperPresetDoesExactlyThreeSelfInclusiveRounds) {
+  const Problem p = makeProblem(25, 150, 1.0, 0.1);
+  const Params paper = Params::paper();
+  EXPECT_FALSE(paper.density.leave_one_out);
+  const Result r = estimate(p.source, p.target, paper);
+  EXPECT_EQ(r.iterations, 3);
+  EXPECT_EQ(r.bandwidths.size(), 3u);
+  EXPECT_EQ(r.termination, Termination::MaxIterations);
+  EXPECT_DOUBLE_EQ(r.bandwidths[0](0), r.bandwidths[0](2));  // one isotropic h
+}
+
+TEST(Estimate, EarlyStopEndsWhenTheTransformStopsChanging) {
+  const Problem p = makeProblem(26, 150, 1.0, 0.2);
+  Params many;
+  many.max_iterations = 100;
+  const Result r = estimate(p.source, p.target, many);
+  EXPECT_EQ(r.termination, Termination::Converged);
+  EXPECT_TRUE(r.converged);
+  EXPECT_LT(r.iterations, 100);
+  EXPECT_EQ(static_cast<int>(r.bandwidths.size()), r.iterations);
+}
+
+TEST(Estimate, SkipsNonFinitePairsAndReportsThem) {
+  Problem p = makeProblem(27, 60, 1.0);
+  p.source(0, 5) = std::nan("");
+  p.target(2, 17) = std::numeric_limits<double>::infinity();
+  const Result r = estimate(p.source, p.target);
+  EXPECT_EQ(r.skipped_nonfinite, 2u);
+  EXPECT_EQ(r.used_pairs, 58u);
+  ASSERT_EQ(r.weights.size(), 60);
+  EXPECT_EQ(r.weights(5), 0.0);
+  EXPECT_EQ(r.weights(17), 0.0);
+  EXPECT_TRUE(std::isnan(r.residuals(5)));
+  EXPECT_TRUE(posesNear(r.T_target_source, p.truth, 0.01, 1.0));
+  Points few = p.source.leftCols(4);
+  few(0, 0) = few(0, 1) = std::nan("");
+  try {
+    estimate(few, p.target.leftCols(4));
+    FAIL() << "2 usable pairs accepted";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("2 usable pairs"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Estimate, ThreeToFivePairsFallBackToLeastSquares) {
+  for (Eigen::Index n = 3; n <= 5; ++n) {
+    const Problem p = makeProblem(28, n, 0.5);
+    const Result r = estimate(p.source, p.target);
+    EXPECT_EQ(r.termination, Termination::TooFewPairs);
+    EXPECT_TRUE(posesNear(r.T_target_source, fitRigid(p.source, p.target), 1e-15, 1e-12));
+  }
+  const Problem p6 = makeProblem(28, 6, 0.5);
+  EXPECT_EQ(estimate(p6.source, p6.target).iterations > 0, true);
+}
+
+TEST(Estimate, MoreThanHalfExactPairsDoNotDivideByZero) {
+  Problem p = makeProblem(29, 40, 0.0);
+  std::mt19937 rng(29);
+  test::addGrossErrors(rng, p.target, 0.3, 50.0);
+  const Result r = estimate(p.source, p.target);
+  EXPECT_TRUE(r.weights.allFinite());
+  EXPECT_TRUE(posesNear(r.T_target_source, p.truth, 1e-8, 1e-6));
+}
+
+TEST(Estimate, AllWeightsZeroIsATypedError) {
+  const Problem p = makeProblem(30, 50, 10.0);
+  Params tiny;
+  tiny.density.bandwidth = 1e-9;
+  EXPECT_THROW(estimate(p.source, p.target, tiny), DegenerateInput);
+}
+
+TEST(Estimate, RejectsBadSizesAndParams) {
+  const Problem p = makeProblem(31, 20, 1.0);
+  EXPECT_THROW(estimate(p.source, p.target.leftCols(19)), InvalidInput);
+  EXPECT_THROW(estimate(p.source, p.target, Params{}, Eigen::VectorXd::Ones(3)), InvalidInput);
+  Params bad;
+  bad.max_iterations = -1;
+  EXPECT_THROW(estimate(p.source, p.target, bad), InvalidInput);
+  bad = Params{};
+  bad.density.bandwidth = -2.0;
+  EXPECT_THROW(estimate(p.source, p.target, bad), InvalidInput);
+  bad = Params{};
+  bad.min_pairs_for_density = 2;
+  EXPECT_THROW(estimate(p.source, p.target, bad), InvalidInput);
+  Points line(3, 10);
+  for (int i = 0; i < 10; ++i) line.col(i) = Eigen::Vector3d(i, 2 * i, 3 * i);
+  EXPECT_THROW(estimate(line, line), DegenerateInput);
+}
+
+TEST(Estimate, PriorWeightsMultiplyIn) {
+  Problem p = makeProblem(32, 60, 1.0);
+  Eigen::VectorXd prior = Eigen::VectorXd::Ones(60);
+  for (int i = 0; i < 15; ++i) {
+    p.target.col(i) += Eigen::Vector3d(3, 3, 3);  // small bias that the density would not catch
+    prior(i) = 0.0;
+  }
+  const Result r = estimate(p.source, p.target, Params::leastSquares(), prior);
+  const Result ref = estimate(p.source.rightCols(45), p.target.rightCols(45), Params::leastSquares());
+  EXPECT_TRUE(posesNear(r.T_target_source, ref.T_target_source, 1e-12, 1e-9));
+}
+
+}  // namespace
+}  // namespace kdereg

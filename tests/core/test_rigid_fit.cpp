@@ -1,0 +1,109 @@
+#include <gtest/gtest.h>
+
+#include "kdereg/errors.h"
+#include "kdereg/rigid_fit.h"
+#include "test_utils.h"
+
+namespace kdereg {
+namespace {
+using test::posesNear;
+
+TEST(FitRigid, RecoversRandomTransformsExactlyWithoutNoise) {
+  std::mt19937 rng(1);
+  for (int trial = 0; trial < 50; ++trial) {
+    const Eigen::Isometry3d truth = test::randomTransform(rng);
+    const Points s = test::randomPoints(rng, 20);
+    const Points d = test::transformPoints(truth, s);
+    EXPECT_TRUE(posesNear(fitRigid(s, d), truth, 1e-10, 1e-10)) << "trial " << trial;
+  }
+}
+
+TEST(FitRigid, FloatInputWithLargeOffsetKeepsPrecision) {
+  // Millimetre coordinates 1e5 away from the origin, stored as float.
+  std::mt19937 rng(2);
+  const Eigen::Isometry3d truth = test::randomTransform(rng, 100.0);
+  Points s = test::randomPoints(rng, 200, 500.0).colwise() + Eigen::Vector3d(1e5, -1e5, 1e5);
+  Points d = test::transformPoints(truth, s);
+  s = s.cast<float>().cast<double>();
+  d = d.cast<float>().cast<double>();
+  // float spacing at 1e5 is 0.0078; over a 500 mm spread the rotation is good to ~1e-5 rad.
+  const Eigen::Isometry3d est = fitRigid(s, d);
+  EXPECT_LT(rotationAngle(est, truth), 2e-5);
+  const Eigen::Vector3d probe = s.rowwise().mean();
+  EXPECT_LT((est * probe - truth * probe).norm(), 0.01);
+}
+
+TEST(FitRigid, NeverReturnsAReflection) {
+  // A planar set and its mirror image: the best rotation, not the reflection, must come back.
+  std::mt19937 rng(3);
+  Points s = test::randomPoints(rng, 30);
+  s.row(2).setZero();
+  Points d = s;
+  d.row(0) *= -1.0;
+  const Eigen::Isometry3d est = fitRigid(s, d);
+  EXPECT_NEAR(est.linear().determinant(), 1.0, 1e-12);
+  EXPECT_TRUE(est.linear().isUnitary(1e-12));
+}
+
+TEST(FitRigid, WeightsSelectThePairsThatCount) {
+  std::mt19937 rng(4);
+  const Eigen::Isometry3d truth = test::randomTransform(rng);
+  const Points s = test::randomPoints(rng, 40);
+  Points d = test::transformPoints(truth, s);
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(40);
+  for (int i = 0; i < 10; ++i) {
+    d.col(i) += Eigen::Vector3d(5, -3, 2);
+    w(i) = 0.0;
+  }
+  EXPECT_TRUE(posesNear(fitRigid(s, d, w), truth, 1e-10, 1e-10));
+  // Scaling every weight changes nothing.
+  EXPECT_TRUE(posesNear(fitRigid(s, d, 1e-200 * w), truth, 1e-10, 1e-10));
+}
+
+TEST(FitRigid, RejectsBadInputWithTypedErrors) {
+  std::mt19937 rng(5);
+  const Points s = test::randomPoints(rng, 10);
+  EXPECT_THROW(fitRigid(s, test::randomPoints(rng, 9)), InvalidInput);
+  EXPECT_THROW(fitRigid(s.leftCols(2), s.leftCols(2)), InvalidInput);
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(10);
+  w(3) = -1.0;
+  EXPECT_THROW(fitRigid(s, s, w), InvalidInput);
+  w(3) = std::nan("");
+  EXPECT_THROW(fitRigid(s, s, w), InvalidInput);
+  EXPECT_THROW(fitRigid(s, s, Eigen::VectorXd::Zero(10)), DegenerateInput);
+  Eigen::VectorXd two = Eigen::VectorXd::Zero(10);
+  two(0) = two(1) = 1.0;
+  EXPECT_THROW(fitRigid(s, s, two), DegenerateInput);
+  Points bad = s;
+  bad(1, 4) = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(fitRigid(bad, s), InvalidInput);
+}
+
+TEST(FitRigid, RejectsCoincidentAndCollinearPoints) {
+  const Points same = Eigen::Vector3d(1, 2, 3).replicate(1, 8);
+  try {
+    fitRigid(same, same);
+    FAIL() << "coincident points accepted";
+  } catch (const DegenerateInput& e) {
+    EXPECT_NE(std::string(e.what()).find("coincident"), std::string::npos) << e.what();
+  }
+  Points line(3, 8);
+  for (int i = 0; i < 8; ++i) line.col(i) = Eigen::Vector3d(1, 2, 3) + i * Eigen::Vector3d(0.3, -1, 2);
+  try {
+    fitRigid(line, line);
+    FAIL() << "collinear points accepted";
+  } catch (const DegenerateInput& e) {
+    EXPECT_NE(std::string(e.what()).find("collinear"), std::string::npos) << e.what();
+  }
+  // Nearly collinear: 1e-9 off the line relative to its length.
+  Points near = line;
+  near(0, 3) += 1e-9;
+  EXPECT_THROW(fitRigid(near, near), DegenerateInput);
+  // A thin but genuine triangle is accepted.
+  Points thin = line;
+  thin(0, 3) += 1e-3;
+  EXPECT_NO_THROW(fitRigid(thin, thin));
+}
+
+}  // namespace
+}  // namespace kdereg
