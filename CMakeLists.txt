@@ -23,7 +23,8 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 add_library(kdereg_core
   src/rigid_fit.cpp
   src/density.cpp
-  src/estimator.cpp)
+  src/estimator.cpp
+  src/table_reader.cpp)
 add_library(kdereg::core ALIAS kdereg_core)
 set_target_properties(kdereg_core PROPERTIES OUTPUT_NAME kdereg_core EXPORT_NAME core
                       POSITION_INDEPENDENT_CODE ON)

@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Installs kdereg's Debian 12 build dependencies with apt, only those that are missing.
+set -euo pipefail
+packages=(cmake make g++ pkg-config libpcl-dev libeigen3-dev libflann-dev libboost-program-options-dev
+          nlohmann-json3-dev libyaml-cpp-dev googletest libgtest-dev libbenchmark-dev)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ "${#missing[@]}" -gt 0 ]; then
+  echo "kdereg: installing missing packages: ${missing[*]}" >&2
+  SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
