@@ -28,9 +28,11 @@ namespace registration {
 /// The resulting matrix maps source points onto target points (T_target_source), as in PCL.
 ///
 /// - Non-finite pairs are skipped (count in getLastResult().skipped_nonfinite).
-/// - On an input error (size mismatch, fewer than 3 usable pairs, degenerate geometry) the error is
-///   reported with PCL_ERROR, the output matrix is set to **identity**, lastEstimateSucceeded()
-///   returns false and getLastError() holds the message. The matrix is never left stale.
+/// - On an input error (size mismatch, out-of-range index, fewer than 3 usable pairs) the error is
+///   reported with PCL_ERROR; on degenerate geometry (coincident or collinear points, which
+///   sample-consensus loops draw routinely) with PCL_WARN. Either way the output matrix is set to
+///   **identity**, lastEstimateSucceeded() returns false and getLastError() holds the message.
+///   The matrix is never left stale.
 /// - pcl::Correspondence keeps `distance` and `weight` in one union and ICP stores squared distances
 ///   there, so correspondence weights are ignored unless setUseCorrespondenceWeights(true).
 /// - Thread safety: estimateRigidTransformation() is const, as PCL requires. The options must not
@@ -115,7 +117,8 @@ class TransformationEstimationKDE
   template <typename SourceAt, typename TargetAt, typename PriorAt>
   void run(std::size_t n, SourceAt src, TargetAt tgt, PriorAt prior, bool use_prior,
            Matrix4& transformation_matrix, const char* overload) const;
-  void fail(const std::string& message, Matrix4& transformation_matrix) const;
+  void fail(const std::string& message, Matrix4& transformation_matrix,
+            bool degenerate = false) const;
 
   kdereg::Params params_;
   bool use_correspondence_weights_ = false;

@@ -39,16 +39,21 @@ void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::run(
     last_ok_ = true;
     last_error_.clear();
   } catch (const std::exception& e) {
+    const bool degenerate = dynamic_cast<const kdereg::DegenerateInput*>(&e) != nullptr;
     fail(std::string("[pcl::TransformationEstimationKDE::estimateRigidTransformation") + overload +
              "] " + e.what(),
-         transformation_matrix);
+         transformation_matrix, degenerate);
   }
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
 void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::fail(
-    const std::string& message, Matrix4& transformation_matrix) const {
-  PCL_ERROR("%s\n", message.c_str());
+    const std::string& message, Matrix4& transformation_matrix, bool degenerate) const {
+  if (degenerate) {
+    PCL_WARN("%s\n", message.c_str());
+  } else {
+    PCL_ERROR("%s\n", message.c_str());
+  }
   transformation_matrix.setIdentity();
   const std::lock_guard<std::mutex> lock(mutex_);
   last_ = kdereg::Result{};
