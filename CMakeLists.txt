@@ -24,7 +24,9 @@ add_library(kdereg_core
   src/rigid_fit.cpp
   src/density.cpp
   src/estimator.cpp
-  src/table_reader.cpp)
+  src/table_reader.cpp
+  src/pose.cpp
+  src/handeye.cpp)
 add_library(kdereg::core ALIAS kdereg_core)
 set_target_properties(kdereg_core PROPERTIES OUTPUT_NAME kdereg_core EXPORT_NAME core
                       POSITION_INDEPENDENT_CODE ON)

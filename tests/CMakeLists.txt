@@ -5,7 +5,7 @@ include(GoogleTest)
 set(KDEREG_TEST_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
 
 add_executable(kdereg_test_core core/test_rigid_fit.cpp core/test_density.cpp core/test_estimator.cpp
-  core/test_table_reader.cpp)
+  core/test_table_reader.cpp core/test_handeye.cpp)
 target_include_directories(kdereg_test_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(kdereg_test_core PRIVATE kdereg::core GTest::gtest_main)
 kdereg_set_warnings(kdereg_test_core)

@@ -1,0 +1,572 @@
+#include "kdereg/handeye.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <sstream>
+
+#include "kdereg/density.h"
+#include "kdereg/errors.h"
+#include "kdereg/rigid_fit.h"
+
+namespace kdereg {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d s;
+  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return s;
+}
+
+Eigen::Matrix3d nearestRotation(const Eigen::Matrix3d& m) {
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
+  return svd.matrixU() * d * svd.matrixV().transpose();
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return kNaN;
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  if (v.size() % 2 == 1) return *mid;
+  return 0.5 * (*mid + *std::max_element(v.begin(), mid));
+}
+
+// The pose-mode problem with markers renumbered 0..M-1 and B_j = pose transform of sample j.
+struct PoseProblem {
+  Points c;                               // 3×n camera points
+  std::vector<Eigen::Isometry3d> B;       // per sample
+  std::vector<int> m;                     // per sample, 0..M-1
+  std::vector<int> ids;                   // marker id of each index
+  Eigen::Index n = 0;
+  int M = 0;
+};
+
+PoseProblem makeProblem(const HandEyeData& data, const PoseSolverOptions& options) {
+  PoseProblem p;
+  p.n = data.camera.cols();
+  const auto n = static_cast<std::size_t>(p.n);
+  if (data.pose_index.size() != n || data.marker_id.size() != n) {
+    std::ostringstream msg;
+    msg << "kdereg::calibratePoses: " << n << " camera points but " << data.pose_index.size()
+        << " pose indices and " << data.marker_id.size() << " marker ids";
+    throw InvalidInput(msg.str());
+  }
+  if (n < 3) {
+    throw InvalidInput("kdereg::calibratePoses: " + std::to_string(n) +
+                       " marker observations; at least 3 are needed");
+  }
+  std::map<int, std::vector<std::size_t>> poses_of;
+  for (std::size_t j = 0; j < n; ++j) {
+    if (data.pose_index[j] >= data.poses.size()) {
+      throw InvalidInput("kdereg::calibratePoses: observation " + std::to_string(j) +
+                         " refers to pose " + std::to_string(data.pose_index[j]) + " of " +
+                         std::to_string(data.poses.size()));
+    }
+    if (!data.camera.col(static_cast<Eigen::Index>(j)).allFinite()) {
+      throw InvalidInput("kdereg::calibratePoses: observation " + std::to_string(j) +
+                         " has a non-finite coordinate");
+    }
+    poses_of[data.marker_id[j]].push_back(data.pose_index[j]);
+  }
+  for (auto& [id, list] : poses_of) {
+    std::sort(list.begin(), list.end());
+    const auto distinct = std::unique(list.begin(), list.end()) - list.begin();
+    if (distinct < options.min_poses_per_marker) {
+      throw InvalidInput("kdereg::calibratePoses: marker " + std::to_string(id) + " is seen in " +
+                         std::to_string(distinct) + " pose(s); at least " +
+                         std::to_string(options.min_poses_per_marker) + " are needed");
+    }
+    p.ids.push_back(id);
+  }
+  p.M = static_cast<int>(p.ids.size());
+  p.c = data.camera;
+  p.B.reserve(n);
+  p.m.reserve(n);
+  for (std::size_t j = 0; j < n; ++j) {
+    const Eigen::Isometry3d& a = data.poses[data.pose_index[j]];
+    if (!a.matrix().allFinite()) {
+      throw InvalidInput("kdereg::calibratePoses: pose " + std::to_string(data.pose_index[j]) +
+                         " is not finite");
+    }
+    p.B.push_back(data.mounting == Mounting::EyeToHand ? a : a.inverse());
+    p.m.push_back(static_cast<int>(
+        std::lower_bound(p.ids.begin(), p.ids.end(), data.marker_id[j]) - p.ids.begin()));
+  }
+  return p;
+}
+
+struct PoseState {
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  Points o;  // 3×M
+};
+
+Points poseResiduals(const PoseProblem& p, const PoseState& s) {
+  Points e(3, p.n);
+  for (Eigen::Index j = 0; j < p.n; ++j) {
+    const auto& b = p.B[static_cast<std::size_t>(j)];
+    e.col(j) = s.X * Eigen::Vector3d(p.c.col(j)) - b * Eigen::Vector3d(s.o.col(p.m[static_cast<std::size_t>(j)]));
+  }
+  return e;
+}
+
+// Given the rotation, t and the offsets solve a linear weighted least-squares problem:
+//   [I  −R_Bj (block m)] [t; o] = t_Bj − R c_j.
+// Throws DegenerateInput naming the worst-determined unknown when the system is ill-conditioned.
+void solveTranslationAndOffsets(const PoseProblem& p, const Eigen::VectorXd& w, PoseState& s,
+                                double min_conditioning) {
+  const Eigen::Index dim = 3 + 3 * p.M;
+  Eigen::MatrixXd N = Eigen::MatrixXd::Zero(dim, dim);
+  Eigen::VectorXd rhs = Eigen::VectorXd::Zero(dim);
+  for (Eigen::Index j = 0; j < p.n; ++j) {
+    const auto& b = p.B[static_cast<std::size_t>(j)];
+    Eigen::Matrix<double, 3, Eigen::Dynamic> G = Eigen::MatrixXd::Zero(3, dim);
+    G.leftCols<3>().setIdentity();
+    G.block<3, 3>(0, 3 + 3 * p.m[static_cast<std::size_t>(j)]) = -b.linear();
+    const Eigen::Vector3d y = b.translation() - s.X.linear() * p.c.col(j);
+    N.noalias() += w(j) * G.transpose() * G;
+    rhs.noalias() += w(j) * G.transpose() * y;
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(N);
+  const Eigen::VectorXd& ev = eig.eigenvalues();
+  if (!(ev(dim - 1) > 0.0) || std::sqrt(std::max(ev(0), 0.0) / ev(dim - 1)) < min_conditioning) {
+    const Eigen::VectorXd v = eig.eigenvectors().col(0);
+    int worst = -1;
+    double worst_norm = v.head<3>().norm();
+    for (int k = 0; k < p.M; ++k) {
+      const double nk = v.segment<3>(3 + 3 * k).norm();
+      if (nk > worst_norm) worst_norm = nk, worst = k;
+    }
+    std::ostringstream msg;
+    msg << "kdereg::calibratePoses: the robot poses do not rotate enough to determine ";
+    if (worst < 0) {
+      msg << "the translation";
+    } else {
+      msg << "the offset of marker " << p.ids[static_cast<std::size_t>(worst)];
+    }
+    msg << " (conditioning " << std::sqrt(std::max(ev(0), 0.0) / ev(dim - 1)) << " < "
+        << min_conditioning << "); add poses rotated about at least two different axes";
+    throw DegenerateInput(msg.str());
+  }
+  const Eigen::VectorXd x = eig.eigenvectors() *
+                            ((eig.eigenvectors().transpose() * rhs).array() / ev.array()).matrix();
+  s.X.translation() = x.head<3>();
+  s.o = Eigen::Map<const Points>(x.data() + 3, 3, p.M);
+}
+
+PoseState linearInit(const PoseProblem& p, double min_conditioning) {
+  // Unknowns: vec(R) column-major (9), t (3), o (3M).  R c = Σ_k c_k R.col(k).
+  const Eigen::Index dim = 12 + 3 * p.M;
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(3 * p.n, dim);
+  Eigen::VectorXd y(3 * p.n);
+  // Shift camera points by their mean so the linear system is well scaled in R and t.
+  const Eigen::Vector3d c0 = p.c.rowwise().mean();
+  for (Eigen::Index j = 0; j < p.n; ++j) {
+    const auto& b = p.B[static_cast<std::size_t>(j)];
+    const Eigen::Vector3d c = p.c.col(j) - c0;
+    for (int k = 0; k < 3; ++k) A.block<3, 3>(3 * j, 3 * k) = c(k) * Eigen::Matrix3d::Identity();
+    A.block<3, 3>(3 * j, 9).setIdentity();
+    A.block<3, 3>(3 * j, 12 + 3 * p.m[static_cast<std::size_t>(j)]) = -b.linear();
+    y.segment<3>(3 * j) = b.translation();
+  }
+  const Eigen::VectorXd x = A.completeOrthogonalDecomposition().solve(y);
+  PoseState s;
+  s.X.linear() = nearestRotation(Eigen::Map<const Eigen::Matrix3d>(x.data()));
+  solveTranslationAndOffsets(p, Eigen::VectorXd::Ones(p.n), s, min_conditioning);
+  return s;
+}
+
+void solveOffsets(const PoseProblem& p, const Eigen::VectorXd& w, PoseState& s) {
+  Points sum = Points::Zero(3, p.M);
+  Eigen::VectorXd wsum = Eigen::VectorXd::Zero(p.M);
+  for (Eigen::Index j = 0; j < p.n; ++j) {
+    const auto& b = p.B[static_cast<std::size_t>(j)];
+    const int m = p.m[static_cast<std::size_t>(j)];
+    sum.col(m) += w(j) * b.linear().transpose() * (s.X * Eigen::Vector3d(p.c.col(j)) - b.translation());
+    wsum(m) += w(j);
+  }
+  for (int m = 0; m < p.M; ++m) {
+    if (!(wsum(m) > 0.0)) {
+      throw DegenerateInput("kdereg::calibratePoses: every observation of marker " +
+                            std::to_string(p.ids[static_cast<std::size_t>(m)]) +
+                            " has weight zero");
+    }
+    s.o.col(m) = sum.col(m) / wsum(m);
+  }
+}
+
+// Weighted joint solve from `s`: alternations of offsets and rigid fit, then Gauss-Newton.
+void solveWeighted(const PoseProblem& p, const Eigen::VectorXd& w, PoseState& s,
+                   const Params& params, const PoseSolverOptions& options) {
+  Points target(3, p.n);
+  for (int it = 0; it < options.alternations; ++it) {
+    solveOffsets(p, w, s);
+    for (Eigen::Index j = 0; j < p.n; ++j) {
+      target.col(j) = p.B[static_cast<std::size_t>(j)] * Eigen::Vector3d(s.o.col(p.m[static_cast<std::size_t>(j)]));
+    }
+    s.X = fitRigid(p.c, target, w, params.degeneracy_ratio);
+  }
+  const Eigen::Index dim = 6 + 3 * p.M;
+  const double scale = 1.0 + s.X.translation().norm() + s.o.norm();
+  for (int it = 0; it < options.gauss_newton_steps; ++it) {
+    Eigen::MatrixXd N = Eigen::MatrixXd::Zero(dim, dim);
+    Eigen::VectorXd g = Eigen::VectorXd::Zero(dim);
+    for (Eigen::Index j = 0; j < p.n; ++j) {
+      const auto& b = p.B[static_cast<std::size_t>(j)];
+      const int m = p.m[static_cast<std::size_t>(j)];
+      const Eigen::Vector3d rc = s.X.linear() * p.c.col(j);
+      const Eigen::Vector3d e = rc + s.X.translation() - b * Eigen::Vector3d(s.o.col(m));
+      Eigen::Matrix<double, 3, Eigen::Dynamic> J = Eigen::MatrixXd::Zero(3, dim);
+      J.leftCols<3>() = -skew(rc);
+      J.block<3, 3>(0, 3).setIdentity();
+      J.block<3, 3>(0, 6 + 3 * m) = -b.linear();
+      N.noalias() += w(j) * J.transpose() * J;
+      g.noalias() += w(j) * J.transpose() * e;
+    }
+    Eigen::LDLT<Eigen::MatrixXd> ldlt(N);
+    if (ldlt.info() != Eigen::Success) break;
+    const Eigen::VectorXd d = ldlt.solve(-g);
+    if (!d.allFinite()) break;
+    const Eigen::Vector3d dtheta = d.head<3>();
+    if (dtheta.norm() > 0.0) {
+      s.X.linear() = nearestRotation(
+          Eigen::AngleAxisd(dtheta.norm(), dtheta.normalized()).toRotationMatrix() * s.X.linear());
+    }
+    s.X.translation() += d.segment<3>(3);
+    s.o += Eigen::Map<const Points>(d.data() + 6, 3, p.M);
+    if (dtheta.norm() < 1e-13 && d.tail(dim - 3).norm() < 1e-12 * scale) break;
+  }
+}
+
+void validateParams(const Params& p) {
+  // estimate() validates the same fields; reuse its checks on a trivial problem would be costly,
+  // so the essential ones are repeated here.
+  if (p.max_iterations < 0) {
+    throw InvalidInput("kdereg: max_iterations is " + std::to_string(p.max_iterations) +
+                       ", must be >= 0");
+  }
+  if (!std::isfinite(p.density.bandwidth) || p.density.bandwidth < 0.0) {
+    std::ostringstream msg;
+    msg << "kdereg: bandwidth is " << p.density.bandwidth << ", must be > 0, or 0 for automatic";
+    throw InvalidInput(msg.str());
+  }
+  if (!(p.tolerance >= 0.0) || !std::isfinite(p.tolerance)) {
+    throw InvalidInput("kdereg: tolerance must be finite and >= 0");
+  }
+}
+
+void finishStats(HandEyeResult& r) {
+  double sq = 0.0, wsq = 0.0, ws = 0.0;
+  std::size_t used = 0;
+  for (Eigen::Index i = 0; i < r.residuals.size(); ++i) {
+    const double x = r.residuals(i);
+    if (!std::isfinite(x)) continue;
+    ++used;
+    sq += x * x;
+    wsq += r.weights(i) * x * x;
+    ws += r.weights(i);
+  }
+  r.rms = used ? std::sqrt(sq / static_cast<double>(used)) : kNaN;
+  r.weighted_rms = ws > 0.0 ? std::sqrt(wsq / ws) : kNaN;
+}
+
+double rotationDifferenceDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
+  return rotationAngle(a, b) * 180.0 / 3.14159265358979323846;
+}
+
+}  // namespace
+
+const char* toString(Mounting mounting) {
+  return mounting == Mounting::EyeToHand ? "eye-to-hand" : "eye-in-hand";
+}
+
+std::size_t HandEyeData::group(std::size_t sample) const {
+  return poseMode() ? pose_index[sample] : sample;
+}
+
+HandEyeData HandEyeData::subset(const std::vector<std::size_t>& samples) const {
+  HandEyeData out;
+  out.mounting = mounting;
+  out.poses = poses;
+  out.camera.resize(3, static_cast<Eigen::Index>(samples.size()));
+  if (!poseMode()) out.base.resize(3, static_cast<Eigen::Index>(samples.size()));
+  for (std::size_t k = 0; k < samples.size(); ++k) {
+    const auto i = static_cast<Eigen::Index>(samples[k]);
+    const auto col = static_cast<Eigen::Index>(k);
+    out.camera.col(col) = camera.col(i);
+    if (poseMode()) {
+      out.pose_index.push_back(pose_index[samples[k]]);
+      out.marker_id.push_back(marker_id[samples[k]]);
+    } else {
+      out.base.col(col) = base.col(i);
+    }
+  }
+  return out;
+}
+
+HandEyeResult calibratePairs(const Points& camera, const Points& base, const Params& params) {
+  const Result r = estimate(camera, base, params);
+  HandEyeResult out;
+  out.transform = r.T_target_source;
+  out.residual_vectors = (r.T_target_source.linear() * camera).colwise() +
+                         r.T_target_source.translation() - base;
+  out.residuals = r.residuals;
+  out.weights = r.weights;
+  out.bandwidths = r.bandwidths;
+  out.iterations = r.iterations;
+  out.converged = r.converged;
+  out.termination = r.termination;
+  out.rms = r.rms;
+  out.weighted_rms = r.weighted_rms;
+  return out;
+}
+
+HandEyeResult calibratePoses(const HandEyeData& data, const Params& params,
+                             const PoseSolverOptions& options) {
+  validateParams(params);
+  const PoseProblem p = makeProblem(data, options);
+  PoseState s = linearInit(p, options.min_conditioning);
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(p.n);
+  solveWeighted(p, w, s, params, options);
+
+  HandEyeResult out;
+  out.termination = Termination::MaxIterations;
+  if (params.max_iterations == 0) {
+    out.termination = Termination::LeastSquares;
+    out.converged = true;
+  } else if (p.n < params.min_pairs_for_density) {
+    out.termination = Termination::TooFewPairs;
+    out.converged = true;
+  } else {
+    Points target(3, p.n);
+    for (Eigen::Index j = 0; j < p.n; ++j) {
+      target.col(j) = p.B[static_cast<std::size_t>(j)] * Eigen::Vector3d(s.o.col(p.m[static_cast<std::size_t>(j)]));
+    }
+    const double spread = std::sqrt((target.colwise() - target.rowwise().mean()).squaredNorm() /
+                                    static_cast<double>(p.n));
+    for (int it = 0; it < params.max_iterations; ++it) {
+      const Points e = poseResiduals(p, s);
+      const Eigen::Vector3d h = selectBandwidth(e, params.density, 1e-9 * spread);
+      Eigen::VectorXd f = densityWeights(e, h, params.density.leave_one_out);
+      const double fmax = f.maxCoeff();
+      if (!(fmax > 0.0) || !std::isfinite(fmax)) {
+        std::ostringstream msg;
+        msg << "kdereg::calibratePoses: all density weights are zero in round " << it + 1
+            << " (bandwidth " << h.transpose() << "); use a larger bandwidth or 0 for automatic";
+        throw DegenerateInput(msg.str());
+      }
+      f /= fmax;
+      PoseState next = s;
+      try {
+        solveWeighted(p, f, next, params, options);
+      } catch (const DegenerateInput&) {
+        out.termination = Termination::DegenerateWeights;
+        break;
+      }
+      out.bandwidths.push_back(h);
+      out.iterations = it + 1;
+      w = f;
+      const double dr = rotationAngle(next.X, s.X);
+      const double dt = (next.X.translation() - s.X.translation()).norm();
+      s = next;
+      out.converged = dr < params.tolerance && dt <= params.tolerance * spread;
+      if (out.converged && params.early_stop) {
+        out.termination = Termination::Converged;
+        break;
+      }
+    }
+  }
+  out.transform = s.X;
+  for (int m = 0; m < p.M; ++m) out.marker_offsets[p.ids[static_cast<std::size_t>(m)]] = s.o.col(m);
+  out.residual_vectors = poseResiduals(p, s);
+  out.residuals = out.residual_vectors.colwise().norm().transpose();
+  out.weights = w / w.maxCoeff();
+  finishStats(out);
+  return out;
+}
+
+HandEyeResult calibrate(const HandEyeData& data, const Params& params,
+                        const PoseSolverOptions& options) {
+  if (data.poseMode()) return calibratePoses(data, params, options);
+  return calibratePairs(data.camera, data.base, params);
+}
+
+Eigen::VectorXd reconstructionErrors(const HandEyeData& test, const HandEyeResult& calibration) {
+  const Eigen::Index n = test.camera.cols();
+  Eigen::VectorXd r(n);
+  if (!test.poseMode()) {
+    if (test.base.cols() != n) {
+      throw InvalidInput("kdereg::reconstructionErrors: " + std::to_string(n) +
+                         " camera points but " + std::to_string(test.base.cols()) + " base points");
+    }
+    for (Eigen::Index i = 0; i < n; ++i) {
+      r(i) = (calibration.transform * Eigen::Vector3d(test.camera.col(i)) - test.base.col(i)).norm();
+    }
+    return r;
+  }
+  if (calibration.marker_offsets.empty()) {
+    throw InvalidInput("kdereg::reconstructionErrors: pose-mode test data needs a pose-mode calibration");
+  }
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const auto k = static_cast<std::size_t>(j);
+    const auto it = calibration.marker_offsets.find(test.marker_id[k]);
+    if (it == calibration.marker_offsets.end()) {
+      throw InvalidInput("kdereg::reconstructionErrors: test marker " +
+                         std::to_string(test.marker_id[k]) + " has no estimated offset");
+    }
+    if (test.pose_index[k] >= test.poses.size()) {
+      throw InvalidInput("kdereg::reconstructionErrors: pose index out of range");
+    }
+    const Eigen::Isometry3d& a = test.poses[test.pose_index[k]];
+    const Eigen::Isometry3d b = test.mounting == Mounting::EyeToHand ? a : a.inverse();
+    r(j) = (calibration.transform * Eigen::Vector3d(test.camera.col(j)) - b * it->second).norm();
+  }
+  return r;
+}
+
+ErrorStats errorStats(const Eigen::VectorXd& errors) {
+  ErrorStats s;
+  std::vector<double> v;
+  for (Eigen::Index i = 0; i < errors.size(); ++i) {
+    if (std::isfinite(errors(i))) v.push_back(errors(i));
+  }
+  s.count = v.size();
+  if (v.empty()) {
+    s.mean = s.mean_squared = s.median = s.max = kNaN;
+    return s;
+  }
+  for (double x : v) {
+    s.mean += x;
+    s.mean_squared += x * x;
+    s.max = std::max(s.max, x);
+  }
+  s.mean /= static_cast<double>(v.size());
+  s.mean_squared /= static_cast<double>(v.size());
+  s.median = median(v);
+  return s;
+}
+
+double outlierThreshold(const Eigen::VectorXd& residuals) {
+  std::vector<double> v;
+  for (Eigen::Index i = 0; i < residuals.size(); ++i) {
+    if (std::isfinite(residuals(i))) v.push_back(residuals(i));
+  }
+  const double med = median(v);
+  for (double& x : v) x = std::abs(x - med);
+  return med + 3.0 * 1.4826 * median(v);
+}
+
+const char* outlierRule() { return "residual > median(r) + 3 * 1.4826 * MAD(r)"; }
+
+namespace {
+
+// Sample indices of each group, groups in order of first appearance.
+std::vector<std::vector<std::size_t>> groupsOf(const HandEyeData& data) {
+  std::map<std::size_t, std::size_t> slot;
+  std::vector<std::vector<std::size_t>> groups;
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    const std::size_t g = data.group(i);
+    auto it = slot.find(g);
+    if (it == slot.end()) it = slot.emplace(g, groups.size()).first, groups.emplace_back();
+    groups[it->second].push_back(i);
+  }
+  return groups;
+}
+
+}  // namespace
+
+CrossValidation crossValidate(const HandEyeData& data, const Params& params, int k,
+                              std::uint32_t seed, const PoseSolverOptions& options) {
+  const auto groups = groupsOf(data);
+  if (k < 2 || static_cast<std::size_t>(k) > groups.size()) {
+    throw InvalidInput("kdereg::crossValidate: " + std::to_string(k) + " folds for " +
+                       std::to_string(groups.size()) + (data.poseMode() ? " poses" : " pairs") +
+                       "; need 2 <= K <= that number");
+  }
+  std::vector<std::size_t> order(groups.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::mt19937 rng(seed);
+  std::shuffle(order.begin(), order.end(), rng);
+  CrossValidation cv;
+  cv.folds = k;
+  Eigen::VectorXd all = Eigen::VectorXd::Constant(static_cast<Eigen::Index>(data.size()), kNaN);
+  for (int f = 0; f < k; ++f) {
+    std::vector<std::size_t> train, test;
+    for (std::size_t g = 0; g < order.size(); ++g) {
+      auto& dst = static_cast<int>(g % static_cast<std::size_t>(k)) == f ? test : train;
+      dst.insert(dst.end(), groups[order[g]].begin(), groups[order[g]].end());
+    }
+    try {
+      const HandEyeResult r = calibrate(data.subset(train), params, options);
+      const Eigen::VectorXd e = reconstructionErrors(data.subset(test), r);
+      for (std::size_t t = 0; t < test.size(); ++t) all(static_cast<Eigen::Index>(test[t])) = e(static_cast<Eigen::Index>(t));
+    } catch (const Error&) {
+      ++cv.failed_folds;
+    }
+  }
+  cv.errors = errorStats(all);
+  return cv;
+}
+
+Uncertainty bootstrap(const HandEyeData& data, const Params& params,
+                      const HandEyeResult& estimate, int replicates, std::uint32_t seed,
+                      const PoseSolverOptions& options) {
+  if (replicates < 2) {
+    throw InvalidInput("kdereg::bootstrap: " + std::to_string(replicates) +
+                       " replicates; at least 2 are needed");
+  }
+  const auto groups = groupsOf(data);
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<std::size_t> pick(0, groups.size() - 1);
+  Uncertainty u;
+  double angle_sq = 0.0, dt_sq = 0.0;
+  Eigen::Vector3d axis_sq = Eigen::Vector3d::Zero();
+  std::map<int, Eigen::Vector3d> offset_sq;
+  for (int b = 0; b < replicates; ++b) {
+    std::vector<std::size_t> samples;
+    for (std::size_t g = 0; g < groups.size(); ++g) {
+      const auto& chosen = groups[pick(rng)];
+      samples.insert(samples.end(), chosen.begin(), chosen.end());
+    }
+    HandEyeResult r;
+    try {
+      r = calibrate(data.subset(samples), params, options);
+    } catch (const Error&) {
+      ++u.failed;
+      continue;
+    }
+    ++u.replicates;
+    const double a = rotationDifferenceDeg(r.transform, estimate.transform);
+    const Eigen::Vector3d dt = r.transform.translation() - estimate.transform.translation();
+    angle_sq += a * a;
+    dt_sq += dt.squaredNorm();
+    axis_sq += dt.cwiseAbs2();
+    for (const auto& [id, o] : r.marker_offsets) {
+      const auto ref = estimate.marker_offsets.find(id);
+      if (ref == estimate.marker_offsets.end()) continue;
+      auto& acc = offset_sq.emplace(id, Eigen::Vector3d::Zero()).first->second;
+      acc += (o - ref->second).cwiseAbs2();
+    }
+  }
+  if (u.replicates == 0) {
+    throw DegenerateInput("kdereg::bootstrap: all " + std::to_string(replicates) +
+                          " bootstrap replicates were degenerate");
+  }
+  const double nb = u.replicates;
+  u.rotation_deg = std::sqrt(angle_sq / nb);
+  u.translation_norm = std::sqrt(dt_sq / nb);
+  u.translation = (axis_sq / nb).cwiseSqrt();
+  for (const auto& [id, acc] : offset_sq) u.marker_offsets[id] = (acc / nb).cwiseSqrt();
+  return u;
+}
+
+}  // namespace kdereg
