@@ -1,0 +1,86 @@
+// Concurrency: the estimator from several threads, with separate estimator objects and with one
+// shared TransformationEstimationKDE (documented as safe for concurrent estimates). Run under
+// ThreadSanitizer by scripts/sanitize.sh; in the normal suite it checks the results.
+#include <gtest/gtest.h>
+#include <pcl/point_types.h>
+#include <pcl/registration/transformation_estimation_kde.h>
+
+#include <thread>
+#include <vector>
+
+#include "kdereg/estimator.h"
+#include "test_utils.h"
+
+namespace {
+constexpr int kThreads = 4;
+
+struct Case {
+  Eigen::Isometry3d truth;
+  kdereg::Points s, d;
+  pcl::PointCloud<pcl::PointXYZ> src, tgt;
+};
+
+Case makeCase(unsigned seed) {
+  std::mt19937 rng(seed);
+  Case c;
+  c.truth = kdereg::test::randomTransform(rng, 1.0);
+  c.s = kdereg::test::randomPoints(rng, 300, 1.0);
+  c.d = kdereg::test::addNoise(rng, kdereg::test::transformPoints(c.truth, c.s), 0.005);
+  kdereg::test::addGrossErrors(rng, c.d, 0.2, 0.3);
+  for (Eigen::Index i = 0; i < c.s.cols(); ++i) {
+    c.src.push_back(pcl::PointXYZ(float(c.s(0, i)), float(c.s(1, i)), float(c.s(2, i))));
+    c.tgt.push_back(pcl::PointXYZ(float(c.d(0, i)), float(c.d(1, i)), float(c.d(2, i))));
+  }
+  return c;
+}
+
+TEST(Threads, CoreEstimatesInParallelMatchTheSerialOnes) {
+  std::vector<Case> cases;
+  std::vector<Eigen::Isometry3d> serial;
+  for (unsigned k = 0; k < kThreads; ++k) {
+    cases.push_back(makeCase(k));
+    serial.push_back(kdereg::estimate(cases.back().s, cases.back().d).T_target_source);
+  }
+  std::vector<Eigen::Isometry3d> parallel(kThreads);
+  std::vector<std::thread> pool;
+  for (int k = 0; k < kThreads; ++k) {
+    pool.emplace_back([&, k] {
+      for (int rep = 0; rep < 5; ++rep) {
+        parallel[static_cast<std::size_t>(k)] =
+            kdereg::estimate(cases[static_cast<std::size_t>(k)].s, cases[static_cast<std::size_t>(k)].d)
+                .T_target_source;
+      }
+    });
+  }
+  for (auto& t : pool) t.join();
+  for (std::size_t k = 0; k < kThreads; ++k) {
+    EXPECT_TRUE(kdereg::test::posesNear(parallel[k], serial[k], 0.0, 0.0)) << "thread " << k;
+  }
+}
+
+TEST(Threads, OneSharedPluginObjectServesConcurrentEstimates) {
+  std::vector<Case> cases;
+  for (unsigned k = 0; k < kThreads; ++k) cases.push_back(makeCase(10 + k));
+  pcl::registration::TransformationEstimationKDE<pcl::PointXYZ, pcl::PointXYZ> shared;
+  std::vector<Eigen::Matrix4f> results(kThreads);
+  std::vector<std::thread> pool;
+  for (int k = 0; k < kThreads; ++k) {
+    pool.emplace_back([&, k] {
+      for (int rep = 0; rep < 5; ++rep) {
+        const auto& c = cases[static_cast<std::size_t>(k)];
+        shared.estimateRigidTransformation(c.src, c.tgt, results[static_cast<std::size_t>(k)]);
+        (void)shared.getWeights();  // reading the last result while others write it
+      }
+    });
+  }
+  for (auto& t : pool) t.join();
+  for (std::size_t k = 0; k < kThreads; ++k) {
+    Eigen::Isometry3d t;
+    t.matrix() = results[k].cast<double>();
+    EXPECT_TRUE(kdereg::test::posesNear(t, cases[k].truth, 0.01, 0.01)) << "thread " << k;
+  }
+  EXPECT_TRUE(shared.lastEstimateSucceeded());
+  EXPECT_EQ(shared.getWeights().size(), 300);
+}
+
+}  // namespace
