@@ -3,3 +3,24 @@ add_library(kdereg_apps_common STATIC common/output_file.cpp)
 target_include_directories(kdereg_apps_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/common)
 target_link_libraries(kdereg_apps_common PUBLIC kdereg::core)
 kdereg_set_warnings(kdereg_apps_common)
+
+# ---------------------------------------------------------------- registration tools (issue 4)
+# Option parsing, exit codes, matrices and JSON (no PCL), shared by every tool.
+find_package(Boost REQUIRED COMPONENTS program_options)
+find_package(nlohmann_json 3 REQUIRED)
+target_sources(kdereg_apps_common PRIVATE common/cli.cpp common/estimator_options.cpp)
+target_link_libraries(kdereg_apps_common PUBLIC Boost::program_options nlohmann_json::nlohmann_json)
+
+if(KDEREG_BUILD_PCL)
+  # .pcd reading and writing for any point type with x y z.
+  add_library(kdereg_apps_cloud STATIC common/cloud_io.cpp)
+  target_link_libraries(kdereg_apps_cloud PUBLIC kdereg_apps_common kdereg::pcl)
+  kdereg_set_warnings(kdereg_apps_cloud)
+
+  foreach(tool kdereg_icp kdereg_estimate)
+    add_executable(${tool} ${tool}.cpp)
+    target_link_libraries(${tool} PRIVATE kdereg_apps_cloud)
+    kdereg_set_warnings(${tool})
+    install(TARGETS ${tool} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  endforeach()
+endif()

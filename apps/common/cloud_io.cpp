@@ -1,0 +1,319 @@
+#include "cloud_io.h"
+
+#include <pcl/PCLPointField.h>
+#include <pcl/common/io.h>
+#include <pcl/conversions.h>
+#include <pcl/io/pcd_io.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "kdereg/errors.h"
+#include "output_file.h"
+
+namespace kdereg::apps {
+namespace {
+
+// Byte offset and type of one scalar field, or a null field when absent.
+struct Field {
+  const pcl::PCLPointField* field = nullptr;
+  bool isDouble() const { return field->datatype == pcl::PCLPointField::FLOAT64; }
+};
+
+std::string fieldNames(const pcl::PCLPointCloud2& blob) {
+  std::string names;
+  for (const auto& f : blob.fields) {
+    if (f.name == "_") continue;
+    names += (names.empty() ? "" : " ") + f.name;
+  }
+  return names.empty() ? "none" : names;
+}
+
+Field findField(const pcl::PCLPointCloud2& blob, const std::string& name) {
+  const int i = pcl::getFieldIndex(blob, name);
+  return i < 0 ? Field{} : Field{&blob.fields[static_cast<std::size_t>(i)]};
+}
+
+bool isFloatingScalar(const pcl::PCLPointField& f) {
+  return (f.datatype == pcl::PCLPointField::FLOAT32 || f.datatype == pcl::PCLPointField::FLOAT64) &&
+         f.count <= 1;
+}
+
+double readScalar(const std::uint8_t* point, const Field& f) {
+  if (f.isDouble()) {
+    double v;
+    std::memcpy(&v, point + f.field->offset, sizeof v);
+    return v;
+  }
+  float v;
+  std::memcpy(&v, point + f.field->offset, sizeof v);
+  return static_cast<double>(v);
+}
+
+void writeScalar(std::uint8_t* point, const Field& f, double value) {
+  if (f.isDouble()) {
+    std::memcpy(point + f.field->offset, &value, sizeof value);
+  } else {
+    const auto v = static_cast<float>(value);
+    std::memcpy(point + f.field->offset, &v, sizeof v);
+  }
+}
+
+// The x y z (or normal_x ...) fields of a blob, all present and floating point, or none.
+bool vectorFields(const pcl::PCLPointCloud2& blob, const char* const names[3], Field out[3]) {
+  for (int k = 0; k < 3; ++k) {
+    out[k] = findField(blob, names[k]);
+    if (out[k].field == nullptr || !isFloatingScalar(*out[k].field)) return false;
+  }
+  return true;
+}
+
+// PCL's reader trusts the header (it crashes on some garbage files), so the header is checked
+// first: the keywords in order up to DATA, matching field counts, and for binary data the size.
+void checkPcdHeader(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InvalidInput(path + ": cannot open: " + std::strerror(errno));
+  const auto fail = [&](int line, const std::string& what) {
+    throw InvalidInput(path + ":" + std::to_string(line) + ": not a valid PCD header: " + what);
+  };
+  const auto positive = [](const std::string& t, long long& v) {
+    if (t.empty() || t.find_first_not_of("0123456789") != std::string::npos || t.size() > 12) {
+      return false;
+    }
+    v = std::stoll(t);
+    return true;
+  };
+  std::vector<std::string> fields, sizes, types, counts;
+  long long width = -1, height = 1, points = -1;
+  std::string line;
+  int number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    if (number > 1000) break;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    std::istringstream words(line);
+    std::string key;
+    if (!(words >> key) || key[0] == '#') continue;
+    std::vector<std::string> values;
+    for (std::string w; words >> w;) values.push_back(w);
+    if (key == "VERSION" || key == "VIEWPOINT") continue;
+    if (key == "FIELDS") {
+      fields = values;
+    } else if (key == "SIZE") {
+      sizes = values;
+      for (const auto& v : values) {
+        if (v != "1" && v != "2" && v != "4" && v != "8") fail(number, "SIZE " + v + " is not 1, 2, 4 or 8");
+      }
+    } else if (key == "TYPE") {
+      types = values;
+      for (const auto& v : values) {
+        if (v != "F" && v != "I" && v != "U") fail(number, "TYPE " + v + " is not F, I or U");
+      }
+    } else if (key == "COUNT") {
+      counts = values;
+      long long c = 0;
+      for (const auto& v : values) {
+        if (!positive(v, c) || c < 1) fail(number, "COUNT " + v + " is not a positive integer");
+      }
+    } else if (key == "WIDTH" || key == "HEIGHT" || key == "POINTS") {
+      long long v = 0;
+      if (values.size() != 1 || !positive(values[0], v)) {
+        fail(number, key + " needs one non-negative integer");
+      }
+      (key == "WIDTH" ? width : key == "HEIGHT" ? height : points) = v;
+    } else if (key == "DATA") {
+      const std::string kind = values.empty() ? "" : values[0];
+      if (kind != "ascii" && kind != "binary" && kind != "binary_compressed") {
+        fail(number, "DATA must be ascii, binary or binary_compressed");
+      }
+      if (fields.empty()) fail(number, "no FIELDS line before DATA");
+      if (sizes.size() != fields.size() || types.size() != fields.size() ||
+          (!counts.empty() && counts.size() != fields.size())) {
+        fail(number, "FIELDS, SIZE, TYPE and COUNT list different numbers of entries");
+      }
+      if (width < 0 || points < 0) fail(number, "WIDTH or POINTS is missing");
+      if (width * height != points) {
+        fail(number, "WIDTH x HEIGHT = " + std::to_string(width * height) + " but POINTS = " +
+                         std::to_string(points));
+      }
+      if (kind == "binary") {
+        long long point_size = 0;
+        for (std::size_t i = 0; i < fields.size(); ++i) {
+          point_size += std::stoll(sizes[i]) * (counts.empty() ? 1 : std::stoll(counts[i]));
+        }
+        const std::streamoff data_start = in.tellg();
+        in.seekg(0, std::ios::end);
+        const std::streamoff have = in.tellg() - data_start;
+        if (have < point_size * points) {
+          throw InvalidInput(path + ": corrupt PCD data: binary data of " + std::to_string(points) +
+                             " points needs " + std::to_string(point_size * points) +
+                             " bytes, the file has " + std::to_string(have));
+        }
+      }
+      return;
+    } else {
+      fail(number, "unexpected '" + key.substr(0, 40) + "' (expected VERSION, FIELDS, SIZE, TYPE, "
+                   "COUNT, WIDTH, HEIGHT, VIEWPOINT, POINTS or DATA)");
+    }
+  }
+  throw InvalidInput(path + ": not a valid PCD header: no DATA line");
+}
+
+constexpr const char* kXyz[3] = {"x", "y", "z"};
+constexpr const char* kNormal[3] = {"normal_x", "normal_y", "normal_z"};
+
+}  // namespace
+
+LoadedCloud loadCloud(const std::string& path) {
+  checkPcdHeader(path);
+  LoadedCloud cloud;
+  cloud.path = path;
+  pcl::PCDReader reader;
+  int version = 0, data_type = 0;
+  unsigned int data_idx = 0;
+  if (reader.readHeader(path, cloud.blob, cloud.origin, cloud.orientation, version, data_type,
+                        data_idx) < 0) {
+    throw InvalidInput(path + ": not a PCD file (the header is missing or malformed)");
+  }
+  const std::size_t announced = static_cast<std::size_t>(cloud.blob.width) * cloud.blob.height;
+  if (reader.read(path, cloud.blob, cloud.origin, cloud.orientation, version) < 0) {
+    std::ostringstream msg;
+    msg << path << ": corrupt PCD data: the header announces " << announced
+        << " points that could not be read";
+    throw InvalidInput(msg.str());
+  }
+  const std::size_t n = static_cast<std::size_t>(cloud.blob.width) * cloud.blob.height;
+  if (cloud.blob.data.size() < n * cloud.blob.point_step) {
+    std::ostringstream msg;
+    msg << path << ": corrupt PCD data: " << cloud.blob.data.size() << " bytes for " << n
+        << " points of " << cloud.blob.point_step << " bytes";
+    throw InvalidInput(msg.str());
+  }
+
+  Field xyz[3];
+  for (int k = 0; k < 3; ++k) {
+    xyz[k] = findField(cloud.blob, kXyz[k]);
+    if (xyz[k].field == nullptr) {
+      throw InvalidInput(path + ": no x y z fields (the file has: " + fieldNames(cloud.blob) + ")");
+    }
+    if (!isFloatingScalar(*xyz[k].field)) {
+      throw InvalidInput(path + ": field " + kXyz[k] +
+                         " is not a single float or double (TYPE F, SIZE 4 or 8, COUNT 1)");
+    }
+  }
+
+  cloud.points.resize(3, static_cast<Eigen::Index>(n));
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::uint8_t* p = cloud.blob.data.data() + i * cloud.blob.point_step;
+    bool finite = true;
+    for (int k = 0; k < 3; ++k) {
+      const double v = readScalar(p, xyz[k]);
+      cloud.points(k, static_cast<Eigen::Index>(i)) = v;
+      finite = finite && std::isfinite(v);
+    }
+    if (finite) ++cloud.finite;
+  }
+  if (n == 0) throw InvalidInput(path + ": the cloud has no points");
+  if (cloud.finite == 0) {
+    throw InvalidInput(path + ": no finite points (all " + std::to_string(n) +
+                       " have a NaN or infinite coordinate)");
+  }
+  return cloud;
+}
+
+nlohmann::json cloudJson(const LoadedCloud& cloud) {
+  return {{"path", cloud.path},
+          {"points", cloud.size()},
+          {"nonfinite", cloud.nonfinite()},
+          {"fields", fieldNames(cloud.blob)},
+          {"width", cloud.blob.width},
+          {"height", cloud.blob.height}};
+}
+
+std::string nonFiniteNote(const LoadedCloud& cloud) {
+  if (cloud.nonfinite() == 0) return {};
+  return cloud.path + ": dropped " + std::to_string(cloud.nonfinite()) + " of " +
+         std::to_string(cloud.size()) + " points with a NaN or infinite coordinate";
+}
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr finitePoints(const LoadedCloud& cloud,
+                                                 std::vector<std::size_t>* indices) {
+  auto out = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  out->reserve(cloud.finite);
+  if (indices != nullptr) {
+    indices->clear();
+    indices->reserve(cloud.finite);
+  }
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    if (!cloud.isFinite(i)) continue;
+    const auto p = cloud.points.col(static_cast<Eigen::Index>(i)).cast<float>();
+    out->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+    if (indices != nullptr) indices->push_back(i);
+  }
+  return out;
+}
+
+void writeBinaryPcd(const std::string& path, const pcl::PCLPointCloud2& blob,
+                    const Eigen::Vector4f& origin, const Eigen::Quaternionf& orientation) {
+  pcl::PCDWriter writer;
+  const std::string header = writer.generateHeaderBinary(blob, origin, orientation);
+  if (header.empty()) throw InvalidInput(path + ": cannot describe the cloud's fields as PCD");
+  OutputFile out(path, /*binary=*/true);
+  out.stream() << header << "DATA binary\n";
+  out.stream().write(reinterpret_cast<const char*>(blob.data.data()),
+                     static_cast<std::streamsize>(blob.data.size()));
+  out.commit();
+}
+
+void saveTransformedCloud(const std::string& path, const LoadedCloud& cloud,
+                          const Eigen::Isometry3d& T_target_source) {
+  pcl::PCLPointCloud2 blob = cloud.blob;
+  Field xyz[3], normal[3];
+  vectorFields(blob, kXyz, xyz);
+  const bool has_normals = vectorFields(blob, kNormal, normal);
+  const std::size_t n = static_cast<std::size_t>(blob.width) * blob.height;
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uint8_t* p = blob.data.data() + i * blob.point_step;
+    if (cloud.isFinite(i)) {
+      const Eigen::Vector3d q = T_target_source * cloud.points.col(static_cast<Eigen::Index>(i));
+      for (int k = 0; k < 3; ++k) writeScalar(p, xyz[k], q(k));
+    }
+    if (has_normals) {
+      Eigen::Vector3d m;
+      for (int k = 0; k < 3; ++k) m(k) = readScalar(p, normal[k]);
+      if (m.allFinite()) {
+        m = T_target_source.linear() * m;
+        for (int k = 0; k < 3; ++k) writeScalar(p, normal[k], m(k));
+      }
+    }
+  }
+  const Eigen::Isometry3f T = T_target_source.cast<float>();
+  Eigen::Vector4f origin = cloud.origin;
+  origin.head<3>() = T * cloud.origin.head<3>();
+  const Eigen::Quaternionf orientation(T.linear() * cloud.orientation.toRotationMatrix());
+  writeBinaryPcd(path, blob, origin, orientation);
+}
+
+void saveIntensityCloud(const std::string& path, const pcl::PointCloud<pcl::PointXYZ>& points,
+                        const Eigen::Isometry3d& T_target_source,
+                        const std::vector<float>& intensity) {
+  if (points.size() != intensity.size()) {
+    throw InvalidInput(path + ": " + std::to_string(points.size()) + " points but " +
+                       std::to_string(intensity.size()) + " intensities");
+  }
+  const Eigen::Isometry3f T = T_target_source.cast<float>();
+  pcl::PointCloud<pcl::PointXYZI> out;
+  out.resize(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    out[i].getVector3fMap() = T * points[i].getVector3fMap();
+    out[i].intensity = intensity[i];
+  }
+  pcl::PCLPointCloud2 blob;
+  pcl::toPCLPointCloud2(out, blob);
+  writeBinaryPcd(path, blob);
+}
+
+}  // namespace kdereg::apps
