@@ -19,3 +19,18 @@ if(KDEREG_BUILD_PCL)
   target_link_libraries(kdereg_test_pcl PRIVATE kdereg::pcl GTest::gtest_main)
   gtest_discover_tests(kdereg_test_pcl DISCOVERY_TIMEOUT 60)
 endif()
+
+# kdereg_icp / kdereg_estimate run as built, on data/pcl and on broken files (issue 4).
+if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
+  find_package(nlohmann_json 3 REQUIRED)
+  add_executable(kdereg_test_registration_tools apps/test_registration_tools.cpp)
+  target_include_directories(kdereg_test_registration_tools PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(kdereg_test_registration_tools PRIVATE
+    KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}"
+    KDEREG_ICP_EXE="$<TARGET_FILE:kdereg_icp>"
+    KDEREG_ESTIMATE_EXE="$<TARGET_FILE:kdereg_estimate>")
+  target_link_libraries(kdereg_test_registration_tools PRIVATE kdereg::pcl
+                        nlohmann_json::nlohmann_json GTest::gtest_main)
+  add_dependencies(kdereg_test_registration_tools kdereg_icp kdereg_estimate)
+  gtest_discover_tests(kdereg_test_registration_tools DISCOVERY_TIMEOUT 60)
+endif()

@@ -2,7 +2,6 @@
 
 #include <pcl/PCLPointField.h>
 #include <pcl/common/io.h>
-#include <pcl/conversions.h>
 #include <pcl/io/pcd_io.h>
 
 #include <cerrno>
@@ -304,15 +303,29 @@ void saveIntensityCloud(const std::string& path, const pcl::PointCloud<pcl::Poin
     throw InvalidInput(path + ": " + std::to_string(points.size()) + " points but " +
                        std::to_string(intensity.size()) + " intensities");
   }
-  const Eigen::Isometry3f T = T_target_source.cast<float>();
-  pcl::PointCloud<pcl::PointXYZI> out;
-  out.resize(points.size());
-  for (std::size_t i = 0; i < points.size(); ++i) {
-    out[i].getVector3fMap() = T * points[i].getVector3fMap();
-    out[i].intensity = intensity[i];
-  }
+  // Packed x y z intensity floats (pcl::PointXYZI's memory layout has padding PCL would write).
   pcl::PCLPointCloud2 blob;
-  pcl::toPCLPointCloud2(out, blob);
+  const char* names[4] = {"x", "y", "z", "intensity"};
+  for (std::uint32_t k = 0; k < 4; ++k) {
+    pcl::PCLPointField f;
+    f.name = names[k];
+    f.offset = 4 * k;
+    f.datatype = pcl::PCLPointField::FLOAT32;
+    f.count = 1;
+    blob.fields.push_back(f);
+  }
+  blob.point_step = 16;
+  blob.width = static_cast<std::uint32_t>(points.size());
+  blob.height = 1;
+  blob.row_step = blob.point_step * blob.width;
+  blob.is_dense = false;
+  blob.data.resize(static_cast<std::size_t>(blob.row_step));
+  const Eigen::Isometry3f T = T_target_source.cast<float>();
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector3f p = T * points[i].getVector3fMap();
+    const float v[4] = {p.x(), p.y(), p.z(), intensity[i]};
+    std::memcpy(blob.data.data() + 16 * i, v, sizeof v);
+  }
   writeBinaryPcd(path, blob);
 }
 

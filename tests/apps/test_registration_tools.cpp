@@ -1,0 +1,517 @@
+// Runs the built kdereg_icp and kdereg_estimate on PCL's bunny scans, on a perturbed real cloud
+// with 30% outliers, on other point types, and on every class of bad input the tools promise to
+// reject (exit code, the one stderr line, no output file left, an existing one untouched).
+#include <pcl/PCLPointCloud2.h>
+#include <pcl/common/common.h>
+#include <pcl/common/transforms.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/registration/icp.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "apps/tool_runner.h"
+#include "test_utils.h"
+
+namespace kdereg {
+namespace {
+
+using test::ToolRun;
+using Cloud = pcl::PointCloud<pcl::PointXYZ>;
+
+const std::string kIcp = KDEREG_ICP_EXE;
+const std::string kEstimate = KDEREG_ESTIMATE_EXE;
+const std::string kData = std::string(KDEREG_TEST_DATA_DIR) + "/pcl/";
+const std::string kBun0 = kData + "bun0.pcd";
+const std::string kBun4 = kData + "bun4.pcd";
+
+// The last four lines of stdout as a 4×4.
+Eigen::Matrix4d lastMatrix(const std::string& out) {
+  std::vector<std::string> lines;
+  std::istringstream in(out);
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  Eigen::Matrix4d m = Eigen::Matrix4d::Constant(std::nan(""));
+  if (lines.size() < 4) {
+    ADD_FAILURE() << "stdout has fewer than 4 lines:\n" << out;
+    return m;
+  }
+  for (int r = 0; r < 4; ++r) {
+    std::istringstream row(lines[lines.size() - 4 + static_cast<std::size_t>(r)]);
+    for (int c = 0; c < 4; ++c) row >> m(r, c);
+    EXPECT_FALSE(row.fail()) << "row " << r << " of:\n" << out;
+  }
+  return m;
+}
+
+Eigen::Isometry3d isometry(const Eigen::Matrix4d& m) {
+  Eigen::Isometry3d t;
+  t.matrix() = m;
+  return t;
+}
+
+Cloud::Ptr loadXyz(const std::string& path) {
+  auto c = pcl::make_shared<Cloud>();
+  EXPECT_EQ(pcl::io::loadPCDFile(path, *c), 0) << path;
+  return c;
+}
+
+nlohmann::json loadJson(const std::string& path) {
+  return nlohmann::json::parse(test::readWholeFile(path));
+}
+
+// Known perturbation: ~3° about a random axis and 1% of the diagonal, seeded.
+Eigen::Isometry3d perturbation(std::mt19937& rng, double diagonal) {
+  std::normal_distribution<double> g(0.0, 1.0);
+  const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.linear() = Eigen::AngleAxisd(3.0 * M_PI / 180.0, axis).toRotationMatrix();
+  t.translation() = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized() * 0.01 * diagonal;
+  return t;
+}
+
+// Rotation error in degrees plus translation error in percent of the diagonal.
+double poseError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, double diagonal) {
+  return rotationAngle(a, b) * 180.0 / M_PI + test::translationError(a, b) / diagonal * 100.0;
+}
+
+class RegistrationTools : public test::ToolTest {};
+
+// --------------------------------------------------------------------------- bunny scans
+
+TEST_F(RegistrationTools, IcpWithSvdMatchesPclsOwnIcpOnTheBunnyScans) {
+  const Cloud::Ptr src = loadXyz(kBun0);
+  const Cloud::Ptr tgt = loadXyz(kBun4);
+  pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> icp;
+  icp.setInputSource(src);
+  icp.setInputTarget(tgt);
+  icp.setMaximumIterations(50);
+  icp.setTransformationEpsilon(1e-8);
+  icp.setMaxCorrespondenceDistance(0.05);
+  Cloud unused;
+  icp.align(unused);
+  ASSERT_TRUE(icp.hasConverged());
+  const Eigen::Matrix4d pcl_result = icp.getFinalTransformation().cast<double>();
+
+  const ToolRun r = run(kIcp, kBun0 + " " + kBun4 +
+                                  " --estimator svd --max-iterations 50 --transformation-epsilon "
+                                  "1e-8 --max-correspondence-distance 0.05 --output " +
+                                  path("aligned.pcd") + " --json " + path("icp.json") +
+                                  " --matrix " + path("m.txt"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  const Eigen::Matrix4d tool = lastMatrix(r.out);
+  const double diff = (tool - pcl_result).cwiseAbs().maxCoeff();
+  std::printf("[ measured ] kdereg_icp --estimator svd vs pcl::IterativeClosestPoint: max |diff| %.3g\n",
+              diff);
+  EXPECT_LT(diff, 1e-3) << "tool:\n" << tool << "\nPCL:\n" << pcl_result;
+  EXPECT_LT((lastMatrix(test::readWholeFile(path("m.txt"))) - tool).cwiseAbs().maxCoeff(), 1e-9);
+
+  const nlohmann::json j = loadJson(path("icp.json"));
+  EXPECT_TRUE(j.at("converged").get<bool>());
+  EXPECT_EQ(j.at("estimator").at("name"), "svd");
+  ASSERT_GE(j.at("iterations").get<int>(), 2);
+  ASSERT_EQ(j.at("log").size(), j.at("iterations").get<std::size_t>());
+  for (int rr = 0; rr < 4; ++rr) {
+    for (int c = 0; c < 4; ++c) EXPECT_NEAR(j["transform"][rr][c].get<double>(), tool(rr, c), 1e-8);
+  }
+  for (const auto& e : j.at("log")) {
+    EXPECT_GE(e.at("correspondences").get<int>(), 3);
+    EXPECT_TRUE(e.at("bandwidth").is_null());
+  }
+  // The fitness of the last iteration is far below that of the first: ICP made progress.
+  EXPECT_LT(j["log"].back()["fitness"].get<double>(), 0.5 * j["log"][0]["fitness"].get<double>());
+  EXPECT_GT(j.at("fitness_score").get<double>(), 0.0);
+
+  // The aligned cloud: bun0's fields in binary, each point and normal moved by the result.
+  const std::string text = test::readWholeFile(path("aligned.pcd"));
+  EXPECT_NE(text.find("FIELDS x y z normal_x normal_y normal_z curvature\n"), std::string::npos);
+  EXPECT_NE(text.find("\nDATA binary\n"), std::string::npos);
+  pcl::PointCloud<pcl::PointNormal> in, out;
+  ASSERT_EQ(pcl::io::loadPCDFile(kBun0, in), 0);
+  ASSERT_EQ(pcl::io::loadPCDFile(path("aligned.pcd"), out), 0);
+  ASSERT_EQ(out.size(), in.size());
+  const Eigen::Isometry3d t = isometry(tool);
+  double worst_point = 0.0, worst_normal = 0.0;
+  for (std::size_t i = 0; i < in.size(); ++i) {
+    const Eigen::Vector3d p = t * in[i].getVector3fMap().cast<double>();
+    const Eigen::Vector3d n = t.linear() * in[i].getNormalVector3fMap().cast<double>();
+    worst_point = std::max(worst_point, (p - out[i].getVector3fMap().cast<double>()).norm());
+    worst_normal = std::max(worst_normal, (n - out[i].getNormalVector3fMap().cast<double>()).norm());
+    EXPECT_EQ(in[i].curvature, out[i].curvature);
+  }
+  EXPECT_LT(worst_point, 1e-6);
+  EXPECT_LT(worst_normal, 1e-5);
+}
+
+TEST_F(RegistrationTools, IcpWithKdeLogsTheBandwidthOfEveryIterationAndWritesWeights) {
+  const ToolRun r = run(kIcp, kBun0 + " " + kBun4 + " --max-correspondence-distance 0.05 --json " +
+                                  path("icp.json") + " --weights-pcd " + path("w.pcd") + " -v");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = loadJson(path("icp.json"));
+  EXPECT_EQ(j.at("estimator").at("name"), "kde");
+  ASSERT_GE(j.at("log").size(), 2u);
+  for (const auto& e : j.at("log")) {
+    ASSERT_EQ(e.at("bandwidth").size(), 3u) << e.dump();
+    for (const auto& h : e.at("bandwidth")) EXPECT_GT(h.get<double>(), 0.0);
+    EXPECT_GE(e.at("kde_rounds").get<int>(), 1);
+  }
+  // Verbose progress: one line per iteration, with its time.
+  std::size_t lines = 0;
+  for (std::size_t at = r.err.find("iteration "); at != std::string::npos;
+       at = r.err.find("iteration ", at + 1)) {
+    ++lines;
+  }
+  EXPECT_EQ(lines, j.at("log").size()) << r.err;
+  EXPECT_NE(r.err.find(" ms)"), std::string::npos);
+
+  pcl::PCLPointCloud2 blob;
+  ASSERT_EQ(pcl::io::loadPCDFile(path("w.pcd"), blob), 0);
+  EXPECT_EQ(pcl::getFieldsList(blob), "x y z intensity");
+  pcl::PointCloud<pcl::PointXYZI> w;
+  pcl::fromPCLPointCloud2(blob, w);
+  ASSERT_EQ(w.size(), 397u);
+  float hi = 0.0f;
+  for (const auto& p : w) {
+    EXPECT_GE(p.intensity, 0.0f);
+    EXPECT_LE(p.intensity, 1.0f);
+    hi = std::max(hi, p.intensity);
+  }
+  EXPECT_FLOAT_EQ(hi, 1.0f);
+}
+
+TEST_F(RegistrationTools, EstimateRecoversAKnownMoveOfBun0ByIndexAndFromACorrespondenceFile) {
+  std::mt19937 rng(7);
+  const Eigen::Isometry3d truth = test::randomTransform(rng, 0.5);
+  pcl::PointCloud<pcl::PointNormal> bun0, moved;
+  ASSERT_EQ(pcl::io::loadPCDFile(kBun0, bun0), 0);
+  pcl::transformPointCloudWithNormals(bun0, moved, truth.matrix().cast<float>());
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path("moved.pcd"), moved), 0);
+
+  const ToolRun by_index = run(kEstimate, kBun0 + " " + path("moved.pcd") + " --estimator svd");
+  ASSERT_EQ(by_index.code, 0) << by_index.err;
+  EXPECT_TRUE(test::posesNear(isometry(lastMatrix(by_index.out)), truth, 1e-5, 1e-5));
+
+  // The target in shuffled order, paired through a file with a header line and a comment.
+  std::vector<std::size_t> order(moved.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::shuffle(order.begin(), order.end(), rng);
+  pcl::PointCloud<pcl::PointNormal> shuffled;
+  std::string pairs = "src tgt\n# shuffled\n";
+  for (std::size_t k = 0; k < order.size(); ++k) {
+    shuffled.push_back(moved[order[k]]);
+    pairs += std::to_string(order[k]) + " " + std::to_string(k) + "\n";
+  }
+  ASSERT_EQ(pcl::io::savePCDFileASCII(path("shuffled.pcd"), shuffled), 0);
+  write("pairs.txt", pairs);
+  const ToolRun from_file = run(kEstimate, kBun0 + " " + path("shuffled.pcd") + " -c " +
+                                               path("pairs.txt") + " --json " + path("e.json"));
+  ASSERT_EQ(from_file.code, 0) << from_file.err;
+  EXPECT_TRUE(test::posesNear(isometry(lastMatrix(from_file.out)), truth, 1e-5, 1e-5));
+  const nlohmann::json j = loadJson(path("e.json"));
+  ASSERT_EQ(j.at("pairs").size(), order.size());
+  EXPECT_EQ(j["pairs"][5]["source_index"].get<std::size_t>(), order[5]);
+  EXPECT_EQ(j["pairs"][5]["target_index"].get<std::size_t>(), 5u);
+  EXPECT_LT(j["pairs"][5]["residual"].get<double>(), 1e-5);
+  EXPECT_GT(j["pairs"][5]["weight"].get<double>(), 0.0);
+}
+
+// --------------------------------------------------------------------------- 30% outliers
+
+// bun0 moved by a known perturbation, with 30% of its points replaced by outliers uniform in the
+// bounding box grown by 20%. ICP starts from identity and must recover the perturbation.
+TEST_F(RegistrationTools, IcpWithKdeRecoversAPerturbationWith30PercentOutliersBetterThanSvd) {
+  const Cloud::Ptr bun0 = loadXyz(kBun0);
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(*bun0, lo, hi);
+  const double diagonal = (hi - lo).head<3>().norm();
+  const std::string settings = " --max-iterations 50 --transformation-epsilon 1e-8 "
+                               "--max-correspondence-distance " + std::to_string(0.1 * diagonal);
+  double sum_kde = 0.0, sum_svd = 0.0;
+  for (unsigned seed = 0; seed < 3; ++seed) {
+    std::mt19937 rng(seed);
+    const Eigen::Isometry3d truth = perturbation(rng, diagonal);
+    Cloud target;
+    pcl::transformPointCloud(*bun0, target, truth.matrix().cast<float>());
+    std::vector<std::size_t> idx(target.size());
+    std::iota(idx.begin(), idx.end(), 0);
+    std::shuffle(idx.begin(), idx.end(), rng);
+    std::uniform_real_distribution<float> u(0.f, 1.f);
+    const Eigen::Vector3f span = 1.4f * (hi - lo).head<3>();
+    const Eigen::Vector3f base = lo.head<3>() - 0.2f * (hi - lo).head<3>();
+    const std::size_t outliers = target.size() * 3 / 10;
+    for (std::size_t k = 0; k < outliers; ++k) {
+      target[idx[k]].getVector3fMap() =
+          truth.cast<float>() * (base + Eigen::Vector3f(u(rng), u(rng), u(rng)).cwiseProduct(span));
+    }
+    const std::string target_path = path("target" + std::to_string(seed) + ".pcd");
+    ASSERT_EQ(pcl::io::savePCDFileBinary(target_path, target), 0);
+    const ToolRun kde = run(kIcp, kBun0 + " " + target_path + settings + " --estimator kde");
+    const ToolRun svd = run(kIcp, kBun0 + " " + target_path + settings + " --estimator svd");
+    ASSERT_EQ(kde.code, 0) << kde.err;
+    ASSERT_EQ(svd.code, 0) << svd.err;
+    const double e_kde = poseError(isometry(lastMatrix(kde.out)), truth, diagonal);
+    const double e_svd = poseError(isometry(lastMatrix(svd.out)), truth, diagonal);
+    std::printf("[ measured ] kdereg_icp, 30%% outliers, seed %u: error (deg + %% of diagonal) "
+                "KDE %.4g, SVD %.4g\n", seed, e_kde, e_svd);
+    EXPECT_LT(e_kde, e_svd) << "seed " << seed;
+    sum_kde += e_kde;
+    sum_svd += e_svd;
+  }
+  EXPECT_LT(sum_kde, 0.5 * sum_svd);
+}
+
+// The same with known pairs: 30% of bun0's pairs get a gross error of 20% of the diagonal.
+TEST_F(RegistrationTools, EstimateWithKdeRecoversAPerturbationWith30PercentOutlierPairs) {
+  const Cloud::Ptr bun0 = loadXyz(kBun0);
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(*bun0, lo, hi);
+  const double diagonal = (hi - lo).head<3>().norm();
+  std::mt19937 rng(11);
+  const Eigen::Isometry3d truth = perturbation(rng, diagonal);
+  Cloud target;
+  pcl::transformPointCloud(*bun0, target, truth.matrix().cast<float>());
+  std::normal_distribution<float> g(0.f, 1.f);
+  std::vector<std::size_t> idx(target.size());
+  std::iota(idx.begin(), idx.end(), 0);
+  std::shuffle(idx.begin(), idx.end(), rng);
+  std::vector<bool> is_outlier(target.size(), false);
+  for (std::size_t k = 0; k < target.size() * 3 / 10; ++k) {
+    const Eigen::Vector3f dir = Eigen::Vector3f(g(rng), g(rng), g(rng)).normalized();
+    target[idx[k]].getVector3fMap() += static_cast<float>(0.2 * diagonal) * dir;
+    is_outlier[idx[k]] = true;
+  }
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path("target.pcd"), target), 0);
+  const ToolRun kde =
+      run(kEstimate, kBun0 + " " + path("target.pcd") + " --json " + path("kde.json"));
+  const ToolRun svd = run(kEstimate, kBun0 + " " + path("target.pcd") + " --estimator svd");
+  ASSERT_EQ(kde.code, 0) << kde.err;
+  ASSERT_EQ(svd.code, 0) << svd.err;
+  const double e_kde = poseError(isometry(lastMatrix(kde.out)), truth, diagonal);
+  const double e_svd = poseError(isometry(lastMatrix(svd.out)), truth, diagonal);
+  std::printf("[ measured ] kdereg_estimate, 30%% outlier pairs: error (deg + %% of diagonal) "
+              "KDE %.4g, SVD %.4g\n", e_kde, e_svd);
+  EXPECT_LT(e_kde, 0.1 * e_svd);
+
+  // The JSON's per-pair weights single out the outliers.
+  const nlohmann::json j = loadJson(path("kde.json"));
+  ASSERT_EQ(j.at("pairs").size(), target.size());
+  double w_in = 0.0, w_out = 0.0;
+  std::size_t n_in = 0, n_out = 0;
+  for (const auto& p : j.at("pairs")) {
+    const bool out = is_outlier[p.at("source_index").get<std::size_t>()];
+    (out ? w_out : w_in) += p.at("weight").get<double>();
+    ++(out ? n_out : n_in);
+    EXPECT_GE(p.at("residual").get<double>(), 0.0);
+  }
+  EXPECT_LT(w_out / static_cast<double>(n_out), 0.1 * w_in / static_cast<double>(n_in));
+}
+
+// --------------------------------------------------------------------------- point types
+
+// An organized XYZRGBA cloud with NaN holes: the holes are dropped and counted, the output keeps
+// the organization, the colour field and the holes.
+TEST_F(RegistrationTools, OrganizedColourCloudWithNaNsKeepsItsLayoutAndReportsTheDroppedPoints) {
+  pcl::PointCloud<pcl::PointXYZRGBA> grid(20, 15);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-0.01f, 0.01f);
+  std::size_t holes = 0;
+  for (std::uint32_t r = 0; r < grid.height; ++r) {
+    for (std::uint32_t c = 0; c < grid.width; ++c) {
+      auto& p = grid.at(c, r);
+      const float x = 0.01f * static_cast<float>(c), y = 0.01f * static_cast<float>(r);
+      p.x = x;
+      p.y = y;
+      p.z = 0.02f * std::sin(20.0f * x) * std::cos(15.0f * y) + u(rng);
+      p.r = static_cast<std::uint8_t>(c * 10);
+      p.g = static_cast<std::uint8_t>(r * 10);
+      p.b = 7;
+      p.a = 255;
+      if ((r * grid.width + c) % 13 == 0) {
+        p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
+        ++holes;
+      }
+    }
+  }
+  grid.is_dense = false;
+  ASSERT_EQ(pcl::io::savePCDFileBinaryCompressed(path("grid.pcd"), grid), 0);
+  const ToolRun r = run(kIcp, path("grid.pcd") + " " + path("grid.pcd") + " --output " +
+                                  path("out.pcd") + " --json " + path("j.json"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("dropped " + std::to_string(holes) + " of 300 points"), std::string::npos)
+      << r.err;
+  EXPECT_TRUE(test::posesNear(isometry(lastMatrix(r.out)), Eigen::Isometry3d::Identity(), 1e-5, 1e-6));
+  EXPECT_EQ(loadJson(path("j.json"))["source"]["nonfinite"].get<std::size_t>(), holes);
+  pcl::PointCloud<pcl::PointXYZRGBA> out;
+  ASSERT_EQ(pcl::io::loadPCDFile(path("out.pcd"), out), 0);
+  EXPECT_NE(test::readWholeFile(path("out.pcd")).find("FIELDS x y z rgba\n"), std::string::npos);
+  ASSERT_EQ(out.width, grid.width);
+  ASSERT_EQ(out.height, grid.height);
+  for (std::size_t i = 0; i < grid.size(); ++i) {
+    EXPECT_EQ(std::isfinite(out[i].x), std::isfinite(grid[i].x)) << i;
+    EXPECT_EQ(out[i].rgba, grid[i].rgba) << i;
+  }
+}
+
+// Double-precision x y z (TYPE F, SIZE 8) load as well.
+TEST_F(RegistrationTools, DoublePrecisionCoordinatesLoad) {
+  std::string pcd = "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 6\n"
+                    "HEIGHT 1\nPOINTS 6\nDATA ascii\n";
+  const char* pts[] = {"0 0 0", "1 0 0", "0 1 0", "0 0 1", "1 1 0.5", "0.25 0.5 1"};
+  std::string moved = pcd;
+  for (const char* p : pts) {
+    pcd += std::string(p) + "\n";
+    std::istringstream s(p);
+    double x, y, z;
+    s >> x >> y >> z;
+    moved += std::to_string(x + 100.0) + " " + std::to_string(y) + " " + std::to_string(z) + "\n";
+  }
+  write("a.pcd", pcd);
+  write("b.pcd", moved);
+  const ToolRun r = run(kEstimate, path("a.pcd") + " " + path("b.pcd"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NEAR(lastMatrix(r.out)(0, 3), 100.0, 1e-9);
+}
+
+TEST_F(RegistrationTools, HelpListsTheOptionsWithTheirDefaults) {
+  const ToolRun icp = run(kIcp, "--help");
+  ASSERT_EQ(icp.code, 0);
+  for (const char* o : {"--estimator arg (=kde)", "--max-iterations arg (=50)",
+                        "--max-correspondence-distance arg (=0)", "--transformation-epsilon arg (=1e-08)",
+                        "--euclidean-fitness-epsilon arg (=0)", "--initial-guess", "--voxel-leaf arg (=0)",
+                        "--reject", "--output", "--matrix", "--json", "--weights-pcd",
+                        "--kde-iterations arg (=3)", "--bandwidth arg (=0)", "--leave-one-out arg (=on)"}) {
+    EXPECT_NE(icp.out.find(o), std::string::npos) << o;
+  }
+  const ToolRun est = run(kEstimate, "--help");
+  ASSERT_EQ(est.code, 0);
+  for (const char* o : {"--correspondences", "--estimator arg (=kde)", "--json", "--weights-pcd"}) {
+    EXPECT_NE(est.out.find(o), std::string::npos) << o;
+  }
+}
+
+TEST_F(RegistrationTools, InitialGuessFromAFileIsApplied) {
+  // bun0 onto itself moved by a small rotation: the guess is the exact answer, so ICP stays put.
+  std::mt19937 rng(5);
+  const Eigen::Isometry3d truth = perturbation(rng, 0.2);
+  pcl::PointCloud<pcl::PointXYZ> moved;
+  pcl::transformPointCloud(*loadXyz(kBun0), moved, truth.matrix().cast<float>());
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path("moved.pcd"), moved), 0);
+  std::ostringstream guess;
+  guess.precision(17);
+  guess << truth.matrix() << "\n";
+  write("guess.txt", guess.str());
+  const ToolRun r = run(kIcp, kBun0 + " " + path("moved.pcd") + " --estimator svd --initial-guess " +
+                                  path("guess.txt"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(test::posesNear(isometry(lastMatrix(r.out)), truth, 1e-5, 1e-5));
+  const ToolRun bad = run(kIcp, kBun0 + " " + kBun4 + " --initial-guess '1 0 0 0 0 1 0 0 0 0 2 0 0 0 0 1'");
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.err.find("not a rigid transform"), std::string::npos) << bad.err;
+}
+
+// --------------------------------------------------------------------------- bad input
+
+struct BadInput {
+  const char* name;
+  const char* tool;  // "icp" or "estimate"
+  std::string args;  // {dir} is the scratch directory, {data} the bundled data
+  const char* message;
+  int code = 1;  // 2 for a usage error
+};
+
+std::string expand(std::string s, const std::string& dir) {
+  for (const auto& [key, value] : {std::pair<std::string, std::string>{"{dir}", dir},
+                                   std::pair<std::string, std::string>{"{data}", kData}}) {
+    for (std::size_t at = s.find(key); at != std::string::npos; at = s.find(key)) {
+      s.replace(at, key.size(), value);
+    }
+  }
+  return s;
+}
+
+class BadInputs : public test::ToolTest, public ::testing::WithParamInterface<BadInput> {
+ protected:
+  void SetUp() override {
+    test::ToolTest::SetUp();
+    write("garbage.pcd", "this is not\na point cloud\n");
+    write("noxyz.pcd", "VERSION 0.7\nFIELDS a b c\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                       "WIDTH 3\nHEIGHT 1\nPOINTS 3\nDATA ascii\n1 2 3\n4 5 6\n7 8 9\n");
+    write("allnan.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                        "WIDTH 3\nHEIGHT 1\nPOINTS 3\nDATA ascii\nnan nan nan\nnan 1 2\n3 nan 4\n");
+    write("fewer.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                       "WIDTH 5\nHEIGHT 1\nPOINTS 5\nDATA ascii\n0 0 0\n1 0 0\nnan 0 0\n0 1 0\n"
+                       "0 0 nan\n");
+    write("ascii_short.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                             "WIDTH 5\nHEIGHT 1\nPOINTS 5\nDATA ascii\n0 0 0\n1 0 0\n");
+    // A binary cloud cut short in its data.
+    pcl::PointCloud<pcl::PointXYZ> bun4;
+    pcl::io::loadPCDFile(kData + "bun4.pcd", bun4);
+    pcl::io::savePCDFileBinary(path("bin.pcd"), bun4);
+    const std::string bin = test::readWholeFile(path("bin.pcd"));
+    write("truncated.pcd", bin.substr(0, bin.size() / 2));
+    write("out_of_range.txt", "0 0\n1 1\n397 2\n");
+    write("two_pairs.txt", "0 0\n1 1\n");
+    write("nan_pairs.txt", "0 0\n1 1\n2 2\n4 4\n");
+    write("fractional.txt", "0 0\n1.5 1\n2 2\n");
+    write("existing.json", "old content\n");
+  }
+};
+
+TEST_P(BadInputs, OneStderrLineNonZeroExitAndNoOutputFile) {
+  const BadInput& c = GetParam();
+  const std::size_t files_before = fileCount();
+  const std::string exe = std::string(c.tool) == "icp" ? kIcp : kEstimate;
+  const ToolRun r = run(exe, expand(c.args, dir_.string()) + " --output " + path("new.pcd") +
+                                 " --json " + path("existing.json"));
+  EXPECT_EQ(r.code, c.code) << r.err;
+  EXPECT_EQ(r.errLines(), 1u) << r.err;
+  EXPECT_NE(r.err.find(c.message), std::string::npos) << "stderr: " << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_EQ(fileCount(), files_before) << "an output or temporary file was left";
+  EXPECT_EQ(test::readWholeFile(path("existing.json")), "old content\n");
+}
+
+const BadInput kBadInputs[] = {
+    {"IcpMissingSource", "icp", "{dir}/missing.pcd {data}bun4.pcd", "missing.pcd: cannot open"},
+    {"IcpMissingTarget", "icp", "{data}bun0.pcd {dir}/missing.pcd", "missing.pcd: cannot open"},
+    {"IcpGarbage", "icp", "{dir}/garbage.pcd {data}bun4.pcd", "garbage.pcd:1: not a valid PCD header"},
+    {"IcpTruncatedBinary", "icp", "{data}bun0.pcd {dir}/truncated.pcd", "truncated.pcd: corrupt PCD data"},
+    {"IcpTruncatedAscii", "icp", "{dir}/ascii_short.pcd {data}bun4.pcd", "ascii_short.pcd: corrupt PCD data"},
+    {"IcpNoXyz", "icp", "{dir}/noxyz.pcd {data}bun4.pcd", "noxyz.pcd: no x y z fields (the file has: a b c)"},
+    {"IcpEmptyAfterNaN", "icp", "{data}bun0.pcd {dir}/allnan.pcd", "allnan.pcd: no finite points"},
+    {"IcpNoCorrespondences", "icp", "{data}bun0.pcd {data}bun4.pcd --max-correspondence-distance 1e-9",
+     "fewer than 3 usable correspondences"},
+    {"IcpUnwritableOutput", "icp", "{data}bun0.pcd {data}bun4.pcd --matrix {dir}/no/such/dir/m.txt",
+     "cannot write to directory"},
+    {"IcpBadOption", "icp", "{data}bun0.pcd {data}bun4.pcd --reject median:x", "median:x", 2},
+    {"EstimateMissing", "estimate", "{dir}/missing.pcd {data}bun0.pcd", "missing.pcd: cannot open"},
+    {"EstimateGarbage", "estimate", "{data}bun0.pcd {dir}/garbage.pcd", "not a valid PCD header"},
+    {"EstimateNoXyz", "estimate", "{dir}/noxyz.pcd {dir}/noxyz.pcd", "no x y z fields"},
+    {"EstimateEmptyAfterNaN", "estimate", "{dir}/allnan.pcd {dir}/allnan.pcd", "no finite points"},
+    {"EstimateIndexOutOfRange", "estimate", "{data}bun0.pcd {data}bun0.pcd -c {dir}/out_of_range.txt",
+     "out_of_range.txt:3: source index 397 is outside"},
+    {"EstimateFractionalIndex", "estimate", "{data}bun0.pcd {data}bun0.pcd -c {dir}/fractional.txt",
+     "fractional.txt:2: source index 1.5 is not a non-negative integer"},
+    {"EstimateMissingPairFile", "estimate", "{data}bun0.pcd {data}bun0.pcd -c {dir}/none.txt", "none.txt"},
+    {"EstimateTwoPairs", "estimate", "{data}bun0.pcd {data}bun0.pcd -c {dir}/two_pairs.txt",
+     "only 2 usable pairs (2 given"},
+    {"EstimateNaNPairs", "estimate", "{dir}/fewer.pcd {dir}/fewer.pcd -c {dir}/nan_pairs.txt",
+     "only 2 usable pairs (4 given, 2 with a NaN or infinite point)"},
+    {"EstimateSizeMismatch", "estimate", "{data}bun0.pcd {data}bun4.pcd", "must have equal sizes"},
+    {"EstimateUnwritableOutput", "estimate", "{data}bun0.pcd {data}bun0.pcd --weights-pcd {dir}/no/w.pcd",
+     "cannot write to directory"},
+};
+
+INSTANTIATE_TEST_SUITE_P(Tools, BadInputs, ::testing::ValuesIn(kBadInputs),
+                         [](const ::testing::TestParamInfo<BadInput>& info) {
+                           return std::string(info.param.name);
+                         });
+
+}  // namespace
+}  // namespace kdereg
