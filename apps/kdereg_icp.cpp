@@ -160,8 +160,8 @@ int run(int argc, char** argv) {
        "initial T_target_source: 16 numbers row-major (quoted), or a file of 4x4; default "
        "identity")
       ("voxel-leaf", po::value<double>(&s.voxel_leaf)->default_value(s.voxel_leaf, "0"),
-       "voxel-grid downsample both clouds with this leaf size before ICP; 0 = off. The KDE "
-       "estimate costs O(n^2) in the correspondences: use this above ~20000 points")
+       "voxel-grid downsample both clouds with this leaf size (in the clouds' units) before "
+       "ICP; 0 = off. --output still moves every source point")
       ("reject", po::value<std::vector<std::string>>(&s.rejectors)->composing(),
        "add a PCL correspondence rejector, applied in the order given (repeatable): one-to-one | "
        "median[:F] (squared distance <= F x median, F default 3) | trimmed:R (keep the best "
@@ -202,10 +202,6 @@ int run(int argc, char** argv) {
   if (s.voxel_leaf > 0.0) {
     say("voxel leaf %g: source %zu -> %zu, target %zu -> %zu points in %.1f ms", s.voxel_leaf,
         source.finite, src->size(), target.finite, tgt->size(), step.ms());
-  }
-  if (est.kind() == EstimatorKind::Kde && src->size() > 20000) {
-    std::cerr << kTool << ": note: KDE weighting of up to " << src->size()
-              << " correspondences costs O(n^2) per estimate; --voxel-leaf makes it faster\n";
   }
 
   step.reset();

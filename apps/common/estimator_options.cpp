@@ -1,5 +1,6 @@
 #include "estimator_options.h"
 
+#include <cmath>
 #include <set>
 #include <sstream>
 
@@ -40,10 +41,7 @@ void EstimatorOptions::declare(po::options_description& desc) {
        "automatic bandwidth rule: isotropic (robust Scott, rotation invariant) or per-axis")
       ("leave-one-out", po::value<bool>(&leave_one_out_)
            ->default_value(leave_one_out_, leave_one_out_ ? "on" : "off"),
-       "leave each residual's own kernel out of its density (on|off)")
-      ("weight-cap", po::value<double>(&params_.weight_cap)
-           ->default_value(params_.weight_cap, number(params_.weight_cap)),
-       "KDE weight capping c: w = min(1, f / (c * median f)); 0 = off (w = f / max f)");
+       "leave each residual's own kernel out of its density (on|off)");
 }
 
 void EstimatorOptions::finish() {
@@ -68,9 +66,6 @@ void EstimatorOptions::finish() {
   if (!(params_.density.bandwidth >= 0.0) || !std::isfinite(params_.density.bandwidth)) {
     throw UsageError("--bandwidth must be >= 0, not " + number(params_.density.bandwidth));
   }
-  if (!(params_.weight_cap >= 0.0) || !std::isfinite(params_.weight_cap)) {
-    throw UsageError("--weight-cap must be >= 0, not " + number(params_.weight_cap));
-  }
 }
 
 nlohmann::json EstimatorOptions::json() const {
@@ -80,7 +75,6 @@ nlohmann::json EstimatorOptions::json() const {
     j["bandwidth"] = params_.density.bandwidth;
     j["bandwidth_rule"] = ruleName(params_.density.rule);
     j["leave_one_out"] = params_.density.leave_one_out;
-    j["weight_cap"] = params_.weight_cap;
   }
   return j;
 }
