@@ -1,0 +1,141 @@
+#pragma once
+/// \file robust_start.h
+/// \brief The two steps the accuracy study (docs/ACCURACY.md) added around the paper's iteration:
+/// a high-breakdown start by density consensus, and a final least-squares refit on the pairs an
+/// explicit, stated rule accepts.
+///
+/// Both exist because the density iteration started from least squares inherits least squares'
+/// breakdown point: with many outliers (≥ ~50% uniform, or a clustered group) the first residuals
+/// are dominated by the outliers and the density follows them. And density weights are not the
+/// Gaussian likelihood, so on clean data they lose efficiency against least squares.
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <vector>
+
+#include "kdereg/rigid_fit.h"
+
+namespace kdereg {
+
+/// \brief sqrt of the 99.9% quantile of χ²₃ (16.2662): the default acceptance radius in units of
+/// the residual standard deviation.
+inline constexpr double kChi3Quantile999Root = 4.033139;
+
+/// \brief Options of consensusStart().
+struct ConsensusParams {
+  /// Run the density-consensus start before the density rounds. The accuracy study chose `true`
+  /// for the default (it is what lets the estimator survive 50–90% outliers); Params::paper()
+  /// turns it off.
+  bool enabled = true;
+  /// Upper bound on the minimal samples drawn; 90% outliers need ~6900 at 99.9% confidence.
+  int max_samples = 10000;
+  /// Lower bound on the samples drawn, however good the first ones look. The stopping rule counts
+  /// the pairs a refined hypothesis accepts, and from a wrong hypothesis in uniformly spread
+  /// outliers that set can grow to all pairs and stop the sampling early; at ≥ 80% outliers set
+  /// min_samples = max_samples (Params::highBreakdown()).
+  int min_samples = 50;
+  /// Stop once a sample of three accepted pairs has been drawn with this probability
+  /// (RANSAC's rule N = log(1 − p) / log(1 − (m/n)³), m = accepted pairs of the best hypothesis).
+  double confidence = 0.999;
+  /// Seed of the sample generator; the result is a deterministic function of the input and seed.
+  std::uint32_t seed = 0x6b646572u;
+};
+
+/// \brief Options of refitAccepted().
+struct AcceptanceParams {
+  /// Replace the last density-weighted fit by least squares on the accepted pairs. The study chose
+  /// `true` for the default (it restores least squares' efficiency); off in Params::paper().
+  bool enabled = true;
+  /// A pair is accepted iff its residual's squared Mahalanobis distance under the accepted
+  /// pairs' residual covariance is at most threshold² (default: the 99.9% quantile of χ²₃, so an
+  /// inlier with Gaussian noise is rejected with probability 0.1%).
+  double threshold = kChi3Quantile999Root;
+  /// Accept/refit rounds at most; the rounds stop as soon as the accepted set repeats.
+  int max_rounds = 10;
+};
+
+/// \brief What consensusStart() found.
+struct ConsensusResult {
+  /// Best hypothesis after its local refinement (least squares on the pairs it accepts).
+  Eigen::Isometry3d T_target_source = Eigen::Isometry3d::Identity();
+  /// Density score of the best raw hypothesis, max_{k≥6} (k − 3) / r₍ₖ₎³ (units 1/length³).
+  double score = 0.0;
+  /// Pairs the refined hypothesis accepts.
+  std::size_t accepted = 0;
+  /// Which pairs it accepts, and their residual covariance (the rule of refitAccepted()); the
+  /// estimator takes the density bandwidth of its rounds from this scale, which, unlike the median
+  /// of all residuals, survives more than 50% outliers.
+  std::vector<bool> accepted_pairs;
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  /// Minimal samples drawn (degenerate ones included).
+  int samples = 0;
+};
+
+/// \brief High-breakdown start by density consensus (an LO-RANSAC whose score needs no
+/// threshold): draws minimal samples of 3 pairs, fits each exactly with fitRigid(), and scores
+/// the hypothesis by a k-nearest-neighbour estimate of the density of its residual vectors at
+/// the origin,
+///   score = max_{k ≥ 6} (k − 3) / max(r₍ₖ₎, floor)³,
+/// r₍ₖ₎ the k-th smallest residual norm (the 3 fitted pairs are not counted; k ≥ 6 asks for 3
+/// supporting pairs, so one outlier near the origin by chance cannot win). Under the right
+/// transform the inliers crowd the origin with density ∝ m/σ³; under a wrong one the residuals
+/// spread over the workspace with density ∝ n/L³, so the margin grows as (L/σ)³ and no noise
+/// scale has to be given. Each new best hypothesis is refined by refitAccepted()'s rule from the
+/// radius 2 r₍ₖ*₎, which also gives the accepted count m for the stopping rule.
+///
+/// \param[in] source, target 3×n pairs, n ≥ 6, finite
+/// \param[in] prior          n non-negative weights used in the refinement fits (empty: none)
+/// \param[in] params         sampling options
+/// \param[in] scale_floor    lower bound on residual norms (> 0; the estimator passes 1e-9 × the
+///                           target spread), so noise-free data scores finitely
+/// \param[in] degeneracy_ratio collinearity threshold of the fits
+/// \throws InvalidInput    bad sizes or options
+/// \throws DegenerateInput no minimal sample spans a plane
+ConsensusResult consensusStart(const Points& source, const Points& target,
+                               const Eigen::VectorXd& prior, const ConsensusParams& params,
+                               double scale_floor,
+                               double degeneracy_ratio = kDefaultDegeneracyRatio);
+
+/// \brief What refitAccepted() found.
+struct AcceptanceResult {
+  Eigen::Isometry3d T_target_source = Eigen::Isometry3d::Identity();
+  /// 1 for accepted pairs, 0 for rejected ones.
+  std::vector<bool> accepted;
+  std::size_t accepted_count = 0;
+  /// Residual covariance Σ of the accepted pairs (corrected for the truncation at the threshold)
+  /// that defines the rule e_iᵀ Σ⁻¹ e_i ≤ threshold².
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  int rounds = 0;
+  /// True when the accepted set repeated (a fixed point of the rule) within max_rounds.
+  bool converged = false;
+};
+
+/// \brief Final step: least squares on the accepted pairs, with the stated rule
+///   accept i  ⇔  e_iᵀ Σ⁻¹ e_i ≤ threshold²,  e_i = T s_i − d_i,
+///   Σ = Σ_{accepted} e eᵀ / (Σ_{accepted} 1 · κ) + floor² I,
+/// κ = P(χ²₅ ≤ c²) / P(χ²₃ ≤ c²) the variance lost by truncating a Gaussian at c = threshold.
+/// Round 0 takes Σ from the pairs whose `weights` (the density weights of the last round) are at
+/// least exp(−c²/2) of the largest (a Gaussian-weight version of the same test), unweighted;
+/// each round then accepts by the rule, refits by least squares on the accepted pairs (times
+/// `prior`) and re-estimates Σ, until the accepted set repeats. Mahalanobis distances make the
+/// rule follow anisotropic noise (camera depth) and keep it equivariant under rotations of
+/// either frame.
+///
+/// \param[in] source, target 3×n pairs
+/// \param[in] start          transform whose residuals start the rule
+/// \param[in] weights        n non-negative weights selecting the pairs of Σ in round 0
+/// \param[in] prior          n non-negative weights multiplied into the fits (empty: none)
+/// \param[in] params         threshold and rounds
+/// \param[in] scale_floor    regularisation of Σ (length; > 0)
+/// \param[in] degeneracy_ratio collinearity threshold of the fits
+/// \return the refit; if fewer than 3 pairs are ever accepted or the accepted set is degenerate,
+///         `start` with every pair accepted by the rule at that point (converged = false)
+/// \throws InvalidInput bad sizes or options
+AcceptanceResult refitAccepted(const Points& source, const Points& target,
+                               const Eigen::Isometry3d& start, const Eigen::VectorXd& weights,
+                               const Eigen::VectorXd& prior, const AcceptanceParams& params,
+                               double scale_floor,
+                               double degeneracy_ratio = kDefaultDegeneracyRatio);
+
+}  // namespace kdereg

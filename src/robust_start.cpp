@@ -1,0 +1,240 @@
+#include "kdereg/robust_start.h"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <sstream>
+
+#include "kdereg/errors.h"
+
+namespace kdereg {
+namespace {
+
+// Smallest k of the score: 3 pairs beyond the sample. With k = 4 a single outlier landing near the
+// origin by chance outscores a true hypothesis with few inliers (measured: 90% outliers, n = 150).
+constexpr std::size_t kMinSupport = 6;
+
+// P(χ²₃ ≤ x) and P(χ²₅ ≤ x) via P(k + 2, x) = P(k, x) − (x/2)^{k/2} e^{−x/2} / Γ(k/2 + 1).
+double chi3Cdf(double x) {
+  return std::erf(std::sqrt(0.5 * x)) - std::sqrt(2.0 * x / M_PI) * std::exp(-0.5 * x);
+}
+double chi5Cdf(double x) {
+  constexpr double kGamma2_5 = 1.329340388179137;  // Γ(5/2)
+  return chi3Cdf(x) - std::pow(0.5 * x, 1.5) * std::exp(-0.5 * x) / kGamma2_5;
+}
+
+void checkPairs(const Points& source, const Points& target, const Eigen::VectorXd& v,
+                const char* what, const char* fn) {
+  if (target.cols() != source.cols() || (v.size() != 0 && v.size() != source.cols())) {
+    std::ostringstream msg;
+    msg << "kdereg::" << fn << ": " << source.cols() << " source points, " << target.cols()
+        << " target points and " << v.size() << " " << what << " do not match";
+    throw InvalidInput(msg.str());
+  }
+}
+
+Points residualVectors(const Eigen::Isometry3d& t, const Points& s, const Points& d) {
+  return (t.linear() * s).colwise() + t.translation() - d;
+}
+
+struct Loop {
+  Eigen::Isometry3d t;
+  std::vector<bool> accepted;
+  std::size_t count = 0;
+  Eigen::Matrix3d covariance;
+  int rounds = 0;
+  bool converged = false;
+};
+
+// Marks e_iᵀ Σ⁻¹ e_i ≤ c² and returns the count.
+std::size_t applyRule(const Points& e, const Eigen::Matrix3d& cov, double c,
+                      std::vector<bool>& accepted) {
+  const Eigen::LLT<Eigen::Matrix3d> llt(cov);
+  const Eigen::Matrix3d l_inv =
+      llt.matrixL().solve(Eigen::Matrix3d::Identity());  // Σ⁻¹ = L⁻ᵀ L⁻¹
+  const Eigen::Matrix3Xd z = l_inv * e;
+  const double c2 = c * c;
+  std::size_t count = 0;
+  accepted.assign(static_cast<std::size_t>(e.cols()), false);
+  for (Eigen::Index i = 0; i < e.cols(); ++i) {
+    if (z.col(i).squaredNorm() <= c2) {
+      accepted[static_cast<std::size_t>(i)] = true;
+      ++count;
+    }
+  }
+  return count;
+}
+
+// Accept by the rule with Σ = cov0, refit on the accepted pairs, re-estimate Σ; repeat.
+Loop acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& start,
+                    Eigen::Matrix3d cov, const Eigen::VectorXd& prior, const AcceptanceParams& p,
+                    double floor, double degeneracy_ratio) {
+  const Eigen::Index n = s.cols();
+  const double c = p.threshold;
+  const double kappa = chi5Cdf(c * c) / chi3Cdf(c * c);
+  const Eigen::Matrix3d reg = floor * floor * Eigen::Matrix3d::Identity();
+  Loop out;
+  out.t = start;
+  out.covariance = cov + reg;
+  out.count = applyRule(residualVectors(start, s, d), out.covariance, c, out.accepted);
+  std::vector<bool> prev = out.accepted;
+  for (int round = 0; round < p.max_rounds; ++round) {
+    if (out.count < 3) break;
+    Eigen::VectorXd w(n);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      w(i) = out.accepted[static_cast<std::size_t>(i)] ? (prior.size() ? prior(i) : 1.0) : 0.0;
+    }
+    Eigen::Isometry3d next;
+    try {
+      next = fitRigid(s, d, w, degeneracy_ratio);
+    } catch (const DegenerateInput&) {
+      break;
+    }
+    const Points e = residualVectors(next, s, d);
+    Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (out.accepted[static_cast<std::size_t>(i)]) sum.noalias() += e.col(i) * e.col(i).transpose();
+    }
+    cov = sum / (static_cast<double>(out.count) * kappa) + reg;
+    out.t = next;
+    out.covariance = cov;
+    out.rounds = round + 1;
+    out.count = applyRule(e, cov, c, out.accepted);
+    if (out.accepted == prev) {
+      out.converged = true;
+      break;
+    }
+    prev = out.accepted;
+  }
+  return out;
+}
+
+void validate(const AcceptanceParams& p, double floor) {
+  if (!(p.threshold > 0.0) || !std::isfinite(p.threshold) || p.max_rounds < 1 || !(floor > 0.0)) {
+    std::ostringstream msg;
+    msg << "kdereg::refitAccepted: threshold " << p.threshold << " must be > 0, max_rounds "
+        << p.max_rounds << " >= 1 and scale_floor " << floor << " > 0";
+    throw InvalidInput(msg.str());
+  }
+}
+
+}  // namespace
+
+AcceptanceResult refitAccepted(const Points& source, const Points& target,
+                               const Eigen::Isometry3d& start, const Eigen::VectorXd& weights,
+                               const Eigen::VectorXd& prior, const AcceptanceParams& params,
+                               double scale_floor, double degeneracy_ratio) {
+  checkPairs(source, target, weights, "weights", "refitAccepted");
+  checkPairs(source, target, prior, "prior weights", "refitAccepted");
+  if (weights.size() != source.cols() || !(weights.array() >= 0.0).all() || !(weights.sum() > 0.0)) {
+    throw InvalidInput("kdereg::refitAccepted: weights must be one non-negative value per pair,"
+                       " not all zero");
+  }
+  validate(params, scale_floor);
+  // Round 0: Σ from the pairs whose weight is at least exp(−c²/2) of the largest; for density
+  // weights (≈ a Gaussian in the residual) this is the same Mahalanobis test, and it keeps the many
+  // small weights of far outliers out of Σ.
+  const Points e = residualVectors(start, source, target);
+  const double cut = weights.maxCoeff() * std::exp(-0.5 * params.threshold * params.threshold);
+  const Eigen::VectorXd w0 = (weights.array() >= cut).cast<double>().matrix();
+  const double c2 = params.threshold * params.threshold;
+  const Eigen::Matrix3d cov0 =
+      e * w0.asDiagonal() * e.transpose() / (w0.sum() * chi5Cdf(c2) / chi3Cdf(c2));
+  Loop loop = acceptanceLoop(source, target, start, cov0, prior, params, scale_floor,
+                             degeneracy_ratio);
+  AcceptanceResult r;
+  r.T_target_source = loop.t;
+  r.accepted = std::move(loop.accepted);
+  r.accepted_count = loop.count;
+  r.covariance = loop.covariance;
+  r.rounds = loop.rounds;
+  r.converged = loop.converged;
+  return r;
+}
+
+ConsensusResult consensusStart(const Points& source, const Points& target,
+                               const Eigen::VectorXd& prior, const ConsensusParams& params,
+                               double scale_floor, double degeneracy_ratio) {
+  checkPairs(source, target, prior, "prior weights", "consensusStart");
+  const Eigen::Index n = source.cols();
+  if (n < static_cast<Eigen::Index>(kMinSupport)) {
+    throw InvalidInput("kdereg::consensusStart: " + std::to_string(n) +
+                       " pairs; at least 6 are needed");
+  }
+  if (params.max_samples < 1 || params.min_samples < 1 || params.min_samples > params.max_samples ||
+      !(params.confidence > 0.0 && params.confidence < 1.0) || !(scale_floor > 0.0)) {
+    std::ostringstream msg;
+    msg << "kdereg::consensusStart: need 1 <= min_samples (" << params.min_samples
+        << ") <= max_samples (" << params.max_samples << "), confidence (" << params.confidence
+        << ") in (0, 1) and scale_floor (" << scale_floor << ") > 0";
+    throw InvalidInput(msg.str());
+  }
+  std::mt19937 rng(params.seed);
+  std::uniform_int_distribution<Eigen::Index> pick(0, n - 1);
+  const AcceptanceParams lo;  // the refinement uses the default acceptance rule
+  ConsensusResult best;
+  best.score = -1.0;
+  bool have_best = false;
+  int needed = params.max_samples;
+  std::vector<double> r2(static_cast<std::size_t>(n));
+  Points s3(3, 3), d3(3, 3);
+  const double floor2 = scale_floor * scale_floor;
+  int drawn = 0;
+  while (drawn < needed) {
+    ++drawn;
+    Eigen::Index a = pick(rng), b = pick(rng), c = pick(rng);
+    if (a == b || a == c || b == c) continue;
+    s3 << source.col(a), source.col(b), source.col(c);
+    d3 << target.col(a), target.col(b), target.col(c);
+    Eigen::Isometry3d h;
+    try {
+      h = fitRigid(s3, d3, degeneracy_ratio);
+    } catch (const DegenerateInput&) {
+      continue;
+    }
+    const Points e = residualVectors(h, source, target);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      r2[static_cast<std::size_t>(i)] = std::max(e.col(i).squaredNorm(), floor2);
+    }
+    std::sort(r2.begin(), r2.end());
+    double score = 0.0;
+    std::size_t kbest = kMinSupport;
+    for (std::size_t k = kMinSupport; k <= r2.size(); ++k) {
+      const double v = static_cast<double>(k - 3) / (r2[k - 1] * std::sqrt(r2[k - 1]));
+      if (v > score) score = v, kbest = k;
+    }
+    if (score <= best.score) continue;
+    // New best: refine from the radius 2 r₍ₖ*₎ and update the number of samples needed.
+    const double radius = 2.0 * std::sqrt(r2[kbest - 1]);
+    const Eigen::Matrix3d cov0 =
+        Eigen::Matrix3d::Identity() * (radius / lo.threshold) * (radius / lo.threshold);
+    const Loop loop = acceptanceLoop(source, target, h, cov0, prior, lo, scale_floor,
+                                     degeneracy_ratio);
+    best.score = score;
+    best.T_target_source = loop.t;
+    best.accepted = loop.count;
+    best.accepted_pairs = loop.accepted;
+    best.covariance = loop.covariance;
+    have_best = true;
+    const double frac = std::min(1.0, static_cast<double>(loop.count) / static_cast<double>(n));
+    const double p3 = frac * frac * frac;
+    double want = static_cast<double>(params.max_samples);
+    if (p3 >= 1.0) {
+      want = 1.0;
+    } else if (p3 > 0.0) {
+      want = std::ceil(std::log(1.0 - params.confidence) / std::log1p(-p3));
+    }
+    needed = static_cast<int>(std::clamp(want, static_cast<double>(params.min_samples),
+                                         static_cast<double>(params.max_samples)));
+  }
+  if (!have_best) {
+    throw DegenerateInput("kdereg::consensusStart: none of " + std::to_string(drawn) +
+                          " minimal samples of 3 pairs spans a plane");
+  }
+  best.samples = drawn;
+  return best;
+}
+
+}  // namespace kdereg
