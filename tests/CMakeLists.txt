@@ -34,3 +34,19 @@ if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   add_dependencies(kdereg_test_registration_tools kdereg_icp kdereg_estimate)
   gtest_discover_tests(kdereg_test_registration_tools DISCOVERY_TIMEOUT 60)
 endif()
+
+# kdereg_handeye / kdereg_simulate run as built, on data/ and on broken files.
+if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
+  find_package(yaml-cpp REQUIRED)
+  find_package(nlohmann_json 3 REQUIRED)
+  add_executable(kdereg_test_handeye_app apps/test_handeye_app.cpp)
+  target_include_directories(kdereg_test_handeye_app PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(kdereg_test_handeye_app PRIVATE
+    KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}"
+    KDEREG_HANDEYE_EXE="$<TARGET_FILE:kdereg_handeye>"
+    KDEREG_SIMULATE_EXE="$<TARGET_FILE:kdereg_simulate>")
+  target_link_libraries(kdereg_test_handeye_app PRIVATE kdereg::core yaml-cpp
+                        nlohmann_json::nlohmann_json GTest::gtest_main)
+  add_dependencies(kdereg_test_handeye_app kdereg_handeye kdereg_simulate)
+  gtest_discover_tests(kdereg_test_handeye_app DISCOVERY_TIMEOUT 60)
+endif()

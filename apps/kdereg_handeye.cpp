@@ -1,0 +1,774 @@
+// kdereg_handeye: robot hand-eye calibration from files, by kernel-density weighting of residuals.
+//
+//   kdereg_handeye PAIRS.txt [options]                      point pairs -> T_base_camera
+//   kdereg_handeye --camera CAM.pcd --robot ROBOT.pcd        point pairs by index -> T_base_camera
+//   kdereg_handeye --poses POSES.txt --markers MARKERS.txt --mounting eye-to-hand|eye-in-hand
+//                  --pose-format xyzrpy|xyzrpy-deg|xyzq|matrix [--euler zyx]
+//
+// Results: the 4×4 on stdout, a summary on stderr, --output FILE(.json|.yaml|.txt), --plot,
+// --weights-pcd. Exit codes: 0 ok, 1 bad data, 2 usage error. See docs/HANDEYE.md.
+
+#include <fcntl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "cli.h"
+#include "cloud_io.h"
+#include "kdereg/errors.h"
+#include "kdereg/handeye.h"
+#include "kdereg/pose.h"
+#include "kdereg/table_reader.h"
+#include "output_file.h"
+
+namespace kdereg::apps {
+namespace {
+
+constexpr const char* kTool = "kdereg_handeye";
+constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
+
+// ---------------------------------------------------------------- options
+
+struct Options {
+  std::string pairs, camera_pcd, robot_pcd, poses, markers;
+  std::string mounting_name = "eye-to-hand", pose_format_name = "xyzrpy", euler_name = "zyx";
+  std::string method = "kde";
+  int iterations = -1;  // -1: the method's own
+  double bandwidth = 0.0;
+  std::string leave_one_out = "default", bandwidth_rule = "isotropic";
+  double tolerance = Params{}.tolerance;
+  std::vector<std::string> outputs, tests;
+  std::string plot, weights_pcd;
+  std::string parent_frame, child_frame, units = "mm";
+  int cv = 0, bootstrap = 0;
+  std::uint32_t seed = 1;
+  bool compare = false, verbose = false;
+
+  Mounting mounting = Mounting::EyeToHand;
+  PoseFormat pose_format = PoseFormat::XyzRpy;
+  EulerOrder euler = EulerOrder::ZYX;
+  bool pose_mode = false;
+};
+
+const char* const kUsage =
+    "kdereg_handeye: robot hand-eye calibration, robust to bad samples by kernel-density\n"
+    "weighting of residuals (Zhang, Qu, Xu, Zou 2017).\n\n"
+    "Usage:\n"
+    "  kdereg_handeye PAIRS.txt [options]\n"
+    "      PAIRS.txt: 6 numbers per row, camera x y z then robot-base x y z (commas, blanks or\n"
+    "      tabs; '#' comments and one header row allowed). Result: T_base_camera,\n"
+    "      p_base = R p_camera + t.\n"
+    "  kdereg_handeye --camera CAM.pcd --robot ROBOT.pcd [options]\n"
+    "      the same from two clouds paired by point index.\n"
+    "  kdereg_handeye --poses POSES.txt --markers MARKERS.txt --mounting eye-to-hand|eye-in-hand\n"
+    "                 --pose-format xyzrpy|xyzrpy-deg|xyzq|matrix [--euler ORDER] [options]\n"
+    "      POSES.txt: one robot pose T_base_tool per row; MARKERS.txt: rows\n"
+    "      'pose_index marker_id x y z' (camera frame, pose_index = 0-based row of POSES.txt).\n"
+    "      eye-to-hand: camera fixed, markers on the tool; solves T_base_camera and each\n"
+    "      marker's offset in the tool frame. eye-in-hand: camera on the tool, markers fixed;\n"
+    "      solves T_tool_camera and each marker's position in the base frame.\n\n"
+    "Pose formats (p_base = R p_tool + t):\n"
+    "  xyzrpy      x y z roll pitch yaw, radians     xyzrpy-deg  the same in degrees\n"
+    "  xyzq        x y z qx qy qz qw (unit quaternion, w last)\n"
+    "  matrix      16 numbers, the 4x4 row-major\n"
+    "Euler orders (--euler): roll is about x, pitch about y, yaw about z; ORDER names the product\n"
+    "  from left to right. zyx (default): R = Rz(yaw)*Ry(pitch)*Rx(roll) (ROS/URDF rpy, fixed axes\n"
+    "  x then y then z). Also zxy, yxz, yzx, xyz (R = Rx(roll)*Ry(pitch)*Rz(yaw)), xzy.\n\n"
+    "Outputs: the 4x4 on stdout (one row per line), a summary on stderr; --output by extension:\n"
+    "  .json full report, .yaml easy_handeye layout (metres, quaternion), .txt bare 4x4.\n"
+    "Exit codes: 0 success, 1 bad data (message names file:line), 2 usage error.\n";
+
+bool parseOptions(int argc, char** argv, Options& o) {
+  po::options_description desc("Options");
+  desc.add_options()
+      ("help,h", "show this help")
+      ("camera", po::value(&o.camera_pcd), "camera-frame points (.pcd), paired by index with --robot")
+      ("robot", po::value(&o.robot_pcd), "robot-base-frame points (.pcd)")
+      ("poses", po::value(&o.poses), "robot poses T_base_tool, one per row (pose mode)")
+      ("markers", po::value(&o.markers), "marker observations 'pose_index marker_id x y z' (pose mode)")
+      ("mounting", po::value(&o.mounting_name)->default_value(o.mounting_name),
+       "eye-to-hand (camera fixed) or eye-in-hand (camera on the tool)")
+      ("pose-format", po::value(&o.pose_format_name)->default_value(o.pose_format_name),
+       "xyzrpy | xyzrpy-deg | xyzq | matrix")
+      ("euler", po::value(&o.euler_name)->default_value(o.euler_name),
+       "Euler order of xyzrpy poses: zyx = Rz(yaw)*Ry(pitch)*Rx(roll), zxy, yxz, yzx, xyz, xzy")
+      ("method", po::value(&o.method)->default_value(o.method),
+       "lse (least squares) | kde (kernel-density weighting, the core defaults) | paper (the "
+       "paper's exact variant: self-inclusive density, 3 rounds)")
+      ("iterations", po::value(&o.iterations)->default_value(o.iterations, "method's"),
+       "weighting rounds (0 = least squares); default 3 for kde and paper")
+      ("bandwidth", po::value(&o.bandwidth)->default_value(0.0, "0"),
+       "fixed kernel bandwidth in the data's units; 0 = automatic (robust Scott rule)")
+      ("bandwidth-rule", po::value(&o.bandwidth_rule)->default_value(o.bandwidth_rule),
+       "automatic bandwidth: isotropic (rotation invariant) or per-axis")
+      ("leave-one-out", po::value(&o.leave_one_out)->default_value(o.leave_one_out),
+       "on | off: leave each residual's own kernel out of its density (default: on for kde, off "
+       "for paper)")
+      ("tolerance", po::value(&o.tolerance)->default_value(o.tolerance),
+       "stop the rounds when the rotation changes by less (rad), translation by less x spread")
+      ("output,o", po::value(&o.outputs)->composing(),
+       "write the calibration: .json (report), .yaml (easy_handeye), .txt (4x4); repeatable")
+      ("parent-frame", po::value(&o.parent_frame),
+       "YAML parent frame (default base_link for eye-to-hand, tool0 for eye-in-hand)")
+      ("child-frame", po::value(&o.child_frame), "YAML child frame (default camera_link)")
+      ("units", po::value(&o.units)->default_value(o.units),
+       "length unit of the inputs: mm, cm or m (YAML is written in metres)")
+      ("plot", po::value(&o.plot), "residual/weight plot, .png or .svg (needs gnuplot)")
+      ("weights-pcd", po::value(&o.weights_pcd),
+       "the samples' camera points in the parent frame, weight as intensity (.pcd)")
+      ("test", po::value(&o.tests)->composing(),
+       "held-out data, repeatable: a pairs file, or POSES.txt,MARKERS.txt in pose mode; prints the "
+       "mean (and mean squared) reconstruction error")
+      ("cv", po::value(&o.cv)->default_value(0), "K-fold cross-validated reconstruction error (K >= 2)")
+      ("compare", po::bool_switch(&o.compare), "run lse, kde and paper and print a table")
+      ("bootstrap", po::value(&o.bootstrap)->default_value(0),
+       "bootstrap replicates for standard errors of rotation and translation (>= 2)")
+      ("seed", po::value(&o.seed)->default_value(1), "seed of --cv folds and --bootstrap")
+      ("verbose,v", po::bool_switch(&o.verbose), "timings and per-round bandwidths on stderr");
+  po::options_description hidden;
+  hidden.add_options()("pairs", po::value(&o.pairs));
+  po::positional_options_description positional;
+  positional.add("pairs", 1);
+  po::variables_map vm;
+  // The positional is optional here, so parseCommandLine's positional check is not used.
+  po::options_description all;
+  all.add(desc).add(hidden);
+  po::store(po::command_line_parser(argc, argv).options(all).positional(positional).run(), vm);
+  if (vm.count("help") != 0) {
+    std::cout << kUsage << "\n" << desc << "\n";
+    return false;
+  }
+  po::notify(vm);
+
+  const bool pcd = !o.camera_pcd.empty() || !o.robot_pcd.empty();
+  o.pose_mode = !o.poses.empty() || !o.markers.empty();
+  const int modes = (o.pairs.empty() ? 0 : 1) + (pcd ? 1 : 0) + (o.pose_mode ? 1 : 0);
+  if (modes == 0) throw UsageError("no input: give PAIRS.txt, --camera/--robot, or --poses/--markers");
+  if (modes > 1) throw UsageError("give only one input: PAIRS.txt, --camera/--robot, or --poses/--markers");
+  if (pcd && (o.camera_pcd.empty() || o.robot_pcd.empty())) {
+    throw UsageError("--camera and --robot go together");
+  }
+  if (o.pose_mode && (o.poses.empty() || o.markers.empty())) {
+    throw UsageError("--poses and --markers go together");
+  }
+  if (o.mounting_name == "eye-to-hand") {
+    o.mounting = Mounting::EyeToHand;
+  } else if (o.mounting_name == "eye-in-hand") {
+    o.mounting = Mounting::EyeInHand;
+  } else {
+    throw UsageError("--mounting must be eye-to-hand or eye-in-hand, not '" + o.mounting_name + "'");
+  }
+  if (!o.pose_mode && (vm["mounting"].defaulted() == false || !vm["pose-format"].defaulted() ||
+                       !vm["euler"].defaulted())) {
+    throw UsageError("--mounting, --pose-format and --euler apply to --poses/--markers only");
+  }
+  try {
+    o.pose_format = parsePoseFormat(o.pose_format_name);
+    o.euler = parseEulerOrder(o.euler_name);
+  } catch (const InvalidInput& e) {
+    throw UsageError(std::string("--pose-format/--euler: ") + e.what());
+  }
+  if (o.method != "lse" && o.method != "kde" && o.method != "paper") {
+    throw UsageError("--method must be lse, kde or paper, not '" + o.method + "'");
+  }
+  if (o.iterations < -1) throw UsageError("--iterations must be >= 0");
+  if (!(o.bandwidth >= 0.0) || !std::isfinite(o.bandwidth)) throw UsageError("--bandwidth must be >= 0");
+  if (!(o.tolerance >= 0.0) || !std::isfinite(o.tolerance)) throw UsageError("--tolerance must be >= 0");
+  if (o.leave_one_out != "on" && o.leave_one_out != "off" && o.leave_one_out != "default") {
+    throw UsageError("--leave-one-out must be on or off, not '" + o.leave_one_out + "'");
+  }
+  if (o.bandwidth_rule != "isotropic" && o.bandwidth_rule != "per-axis") {
+    throw UsageError("--bandwidth-rule must be isotropic or per-axis, not '" + o.bandwidth_rule + "'");
+  }
+  if (o.units != "mm" && o.units != "cm" && o.units != "m") {
+    throw UsageError("--units must be mm, cm or m, not '" + o.units + "'");
+  }
+  if (vm.count("cv") && o.cv != 0 && o.cv < 2) throw UsageError("--cv must be >= 2");
+  if (o.bootstrap != 0 && o.bootstrap < 2) throw UsageError("--bootstrap must be >= 2");
+  for (const auto& out : o.outputs) {
+    const auto dot = out.find_last_of('.');
+    const std::string ext = dot == std::string::npos ? "" : out.substr(dot);
+    if (ext != ".json" && ext != ".yaml" && ext != ".yml" && ext != ".txt") {
+      throw UsageError("--output " + out + ": extension must be .json, .yaml, .yml or .txt");
+    }
+  }
+  if (!o.plot.empty()) {
+    const auto dot = o.plot.find_last_of('.');
+    const std::string ext = dot == std::string::npos ? "" : o.plot.substr(dot);
+    if (ext != ".png" && ext != ".svg") throw UsageError("--plot " + o.plot + ": must end in .png or .svg");
+  }
+  if (o.parent_frame.empty()) o.parent_frame = o.mounting == Mounting::EyeToHand ? "base_link" : "tool0";
+  if (o.child_frame.empty()) o.child_frame = "camera_link";
+  return true;
+}
+
+Params paramsFor(const std::string& method, const Options& o) {
+  Params p = method == "lse" ? Params::leastSquares() : method == "paper" ? Params::paper() : Params{};
+  if (method != "lse") {
+    if (o.iterations >= 0) p.max_iterations = o.iterations;
+    if (o.leave_one_out != "default") p.density.leave_one_out = o.leave_one_out == "on";
+    p.density.bandwidth = o.bandwidth;
+    p.density.rule = o.bandwidth_rule == "isotropic" ? BandwidthRule::RobustScottIsotropic
+                                                     : BandwidthRule::RobustScottPerAxis;
+    p.tolerance = o.tolerance;
+  }
+  return p;
+}
+
+// ---------------------------------------------------------------- input
+
+struct Input {
+  HandEyeData data;
+  std::vector<std::string> where;  // "file:line" (or "file:point N") of each sample
+  std::string description;
+};
+
+TableOptions numericTable(int columns) {
+  TableOptions t;
+  t.columns = columns;
+  t.require_finite = true;
+  t.allow_header = true;
+  return t;
+}
+
+Input readPairs(const std::string& path) {
+  const Table t = readTableFile(path, numericTable(6));
+  Input in;
+  const auto n = static_cast<Eigen::Index>(t.rows.size());
+  in.data.camera.resize(3, n);
+  in.data.base.resize(3, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto& r = t.rows[static_cast<std::size_t>(i)];
+    in.data.camera.col(i) = Eigen::Vector3d(r[0], r[1], r[2]);
+    in.data.base.col(i) = Eigen::Vector3d(r[3], r[4], r[5]);
+    in.where.push_back(path + ":" + std::to_string(t.lines[static_cast<std::size_t>(i)]));
+  }
+  if (n < 3) {
+    throw InvalidInput(path + ": " + std::to_string(n) +
+                       " point pairs; at least 3 rows of 'camera x y z, base x y z' are needed");
+  }
+  in.description = std::to_string(n) + " point pairs from " + path;
+  return in;
+}
+
+Input readPcdPairs(const std::string& camera, const std::string& robot) {
+  const LoadedCloud c = loadCloud(camera);
+  const LoadedCloud r = loadCloud(robot);
+  if (c.size() != r.size()) {
+    throw InvalidInput(robot + ": " + std::to_string(r.size()) + " points, but " + camera +
+                       " has " + std::to_string(c.size()) + "; the clouds are paired by index");
+  }
+  Input in;
+  in.data.camera = c.points;
+  in.data.base = r.points;
+  for (std::size_t i = 0; i < c.size(); ++i) in.where.push_back(camera + ":point " + std::to_string(i));
+  std::size_t finite = 0;
+  for (std::size_t i = 0; i < c.size(); ++i) finite += c.isFinite(i) && r.isFinite(i);
+  if (finite < 3) {
+    throw InvalidInput(camera + ": " + std::to_string(finite) +
+                       " pairs with finite coordinates in both clouds; at least 3 are needed");
+  }
+  in.description = std::to_string(c.size()) + " point pairs from " + camera + " and " + robot;
+  if (finite < c.size()) {
+    in.description += " (" + std::to_string(c.size() - finite) + " non-finite pairs skipped)";
+  }
+  return in;
+}
+
+bool isInteger(double v) { return std::floor(v) == v && std::abs(v) < 1e9; }
+
+Input readPoses(const std::string& poses_path, const std::string& markers_path, const Options& o) {
+  const int cols = poseColumns(o.pose_format);
+  Table pt;
+  try {
+    pt = readTableFile(poses_path, numericTable(cols));
+  } catch (const InvalidInput& e) {
+    const std::string what = e.what();
+    if (what.find("expected") != std::string::npos) {
+      throw InvalidInput(what + " (pose format " + toString(o.pose_format) + ")");
+    }
+    throw;
+  }
+  Input in;
+  in.data.mounting = o.mounting;
+  for (std::size_t i = 0; i < pt.rows.size(); ++i) {
+    in.data.poses.push_back(poseFromValues(pt.rows[i], o.pose_format, o.euler,
+                                           poses_path + ":" + std::to_string(pt.lines[i])));
+  }
+  if (in.data.poses.size() < 3) {
+    throw InvalidInput(poses_path + ": " + std::to_string(in.data.poses.size()) +
+                       " poses; at least 3 (rotated about two different axes) are needed");
+  }
+  const Table mt = readTableFile(markers_path, numericTable(5));
+  const auto n = static_cast<Eigen::Index>(mt.rows.size());
+  in.data.camera.resize(3, n);
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const auto k = static_cast<std::size_t>(j);
+    const auto& r = mt.rows[k];
+    const std::string where = markers_path + ":" + std::to_string(mt.lines[k]);
+    if (!isInteger(r[0]) || r[0] < 0 || r[0] >= static_cast<double>(in.data.poses.size())) {
+      std::ostringstream msg;
+      msg << where << ": pose_index " << r[0] << " is not a row of " << poses_path
+          << " (expected an integer 0.." << in.data.poses.size() - 1 << ")";
+      throw InvalidInput(msg.str());
+    }
+    if (!isInteger(r[1])) {
+      std::ostringstream msg;
+      msg << where << ": marker_id " << r[1] << " is not an integer";
+      throw InvalidInput(msg.str());
+    }
+    in.data.pose_index.push_back(static_cast<std::size_t>(r[0]));
+    in.data.marker_id.push_back(static_cast<int>(r[1]));
+    in.data.camera.col(j) = Eigen::Vector3d(r[2], r[3], r[4]);
+    in.where.push_back(where);
+  }
+  if (n < 3) {
+    throw InvalidInput(markers_path + ": " + std::to_string(n) +
+                       " marker observations; at least 3 rows 'pose_index marker_id x y z' are needed");
+  }
+  std::map<int, int> ids;
+  for (int id : in.data.marker_id) ++ids[id];
+  in.description = std::to_string(n) + " observations of " + std::to_string(ids.size()) +
+                   " marker(s) at " + std::to_string(in.data.poses.size()) + " poses (" +
+                   poses_path + ", " + markers_path + ")";
+  return in;
+}
+
+Input readTest(const std::string& spec, const Options& o) {
+  if (!o.pose_mode) return readPairs(spec);
+  const auto comma = spec.find(',');
+  if (comma == std::string::npos) {
+    throw UsageError("--test " + spec + ": in pose mode give POSES.txt,MARKERS.txt");
+  }
+  return readPoses(spec.substr(0, comma), spec.substr(comma + 1), o);
+}
+
+// ---------------------------------------------------------------- evaluation
+
+struct Evaluated {
+  std::string method;
+  Params params;
+  HandEyeResult result;
+  double threshold = 0.0;
+  std::size_t outliers = 0;
+  std::vector<ErrorStats> tests;
+  CrossValidation cv;
+  bool has_cv = false;
+};
+
+Evaluated evaluate(const std::string& method, const Options& o, const Input& in,
+                   const std::vector<Input>& tests) {
+  Evaluated ev;
+  ev.method = method;
+  ev.params = paramsFor(method, o);
+  ev.result = calibrate(in.data, ev.params);
+  ev.threshold = outlierThreshold(ev.result.residuals);
+  for (Eigen::Index i = 0; i < ev.result.residuals.size(); ++i) {
+    ev.outliers += ev.result.residuals(i) > ev.threshold;
+  }
+  for (const auto& t : tests) ev.tests.push_back(errorStats(reconstructionErrors(t.data, ev.result)));
+  if (o.cv >= 2) {
+    ev.cv = crossValidate(in.data, ev.params, o.cv, o.seed);
+    ev.has_cv = true;
+  }
+  return ev;
+}
+
+std::string fixed(double v, int digits = 3) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(digits) << v;
+  return s.str();
+}
+
+std::string vec3(const Eigen::Vector3d& v, int digits = 3) {
+  return fixed(v.x(), digits) + " " + fixed(v.y(), digits) + " " + fixed(v.z(), digits);
+}
+
+const char* transformName(const Options& o) {
+  return o.mounting == Mounting::EyeInHand && o.pose_mode ? "T_tool_camera" : "T_base_camera";
+}
+
+void printSummary(const Options& o, const Input& in, const Evaluated& ev,
+                  const std::vector<Input>& tests, const Uncertainty* u) {
+  std::ostream& e = std::cerr;
+  const HandEyeResult& r = ev.result;
+  const std::string& un = o.units;
+  e << kTool << ": " << (o.pose_mode ? toString(o.mounting) : "point pairs") << ", "
+    << in.description << "\n";
+  e << "method " << ev.method << ": " << r.iterations << " weighting round(s), "
+    << toString(r.termination);
+  if (!r.bandwidths.empty()) e << ", last bandwidth " << vec3(r.bandwidths.back()) << " " << un;
+  e << "\n";
+  const Eigen::Vector3d rpy = rpyFromRotation(r.transform.linear(), o.euler) * kRadToDeg;
+  e << transformName(o) << ": translation " << vec3(r.transform.translation()) << " " << un
+    << ", roll pitch yaw " << vec3(rpy) << " deg (" << describe(o.euler) << ")\n";
+  const ErrorStats s = errorStats(r.residuals);
+  e << "residuals: rms " << fixed(r.rms) << ", weighted rms " << fixed(r.weighted_rms)
+    << ", median " << fixed(s.median) << ", max " << fixed(s.max) << " " << un << "; "
+    << ev.outliers << " outlier(s) of " << s.count << " (" << outlierRule() << " = "
+    << fixed(ev.threshold) << " " << un << ")\n";
+  for (const auto& [id, off] : r.marker_offsets) {
+    e << "marker " << id << " " << (o.mounting == Mounting::EyeToHand ? "offset (tool frame)" : "position (base frame)")
+      << ": " << vec3(off) << " " << un << "\n";
+  }
+  for (std::size_t k = 0; k < tests.size(); ++k) {
+    e << "test " << o.tests[k] << ": " << ev.tests[k].count << " samples, mean error "
+      << fixed(ev.tests[k].mean) << " " << un << ", mean squared " << fixed(ev.tests[k].mean_squared)
+      << " " << un << "^2\n";
+  }
+  if (ev.has_cv) {
+    e << o.cv << "-fold cross-validation: mean error " << fixed(ev.cv.errors.mean) << " " << un
+      << ", mean squared " << fixed(ev.cv.errors.mean_squared) << ", median "
+      << fixed(ev.cv.errors.median) << " (" << ev.cv.errors.count << " held-out samples";
+    if (ev.cv.failed_folds) e << ", " << ev.cv.failed_folds << " degenerate fold(s) skipped";
+    e << ")\n";
+  }
+  if (u) {
+    e << "bootstrap (" << u->replicates << " replicates, seed " << o.seed << "): standard error "
+      << fixed(u->rotation_deg, 4) << " deg rotation, " << fixed(u->translation_norm) << " " << un
+      << " translation (x y z " << vec3(u->translation) << ")\n";
+  }
+}
+
+void printCompare(const Options& o, const std::vector<Evaluated>& all) {
+  std::ostream& e = std::cerr;
+  e << "\nmethod   rounds  rms       w.rms     outliers  translation (" << o.units
+    << ")                 rpy (deg)";
+  for (std::size_t k = 0; k < o.tests.size(); ++k) e << "   test" << k + 1 << " mean / mean sq";
+  if (o.cv >= 2) e << "   cv" << o.cv << " mean / mean sq";
+  e << "\n";
+  for (const auto& ev : all) {
+    const auto& r = ev.result;
+    const Eigen::Vector3d rpy = rpyFromRotation(r.transform.linear(), o.euler) * kRadToDeg;
+    e << std::left << std::setw(9) << ev.method << std::setw(8) << r.iterations << std::setw(10)
+      << fixed(r.rms) << std::setw(10) << fixed(r.weighted_rms) << std::setw(10) << ev.outliers
+      << std::setw(30) << vec3(r.transform.translation(), 2) << std::setw(26) << vec3(rpy, 3);
+    for (const auto& t : ev.tests) e << "   " << fixed(t.mean, 4) << " / " << fixed(t.mean_squared, 4);
+    if (ev.has_cv) e << "   " << fixed(ev.cv.errors.mean, 4) << " / " << fixed(ev.cv.errors.mean_squared, 4);
+    e << std::right << "\n";
+  }
+}
+
+// ---------------------------------------------------------------- outputs
+
+nlohmann::json statsJson(const ErrorStats& s) {
+  return {{"count", s.count}, {"mean", s.mean}, {"mean_squared", s.mean_squared},
+          {"median", s.median}, {"max", s.max}};
+}
+
+nlohmann::json numberOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+
+nlohmann::json methodJson(const Evaluated& ev) {
+  const Params& p = ev.params;
+  const HandEyeResult& r = ev.result;
+  nlohmann::json bw = nlohmann::json::array();
+  for (const auto& h : r.bandwidths) bw.push_back({h.x(), h.y(), h.z()});
+  return {{"name", ev.method},
+          {"iterations", p.max_iterations},
+          {"bandwidth", p.density.bandwidth},
+          {"bandwidth_rule", p.density.rule == BandwidthRule::RobustScottIsotropic ? "isotropic" : "per-axis"},
+          {"leave_one_out", p.density.leave_one_out},
+          {"tolerance", p.tolerance},
+          {"early_stop", p.early_stop},
+          {"rounds_done", r.iterations},
+          {"termination", toString(r.termination)},
+          {"bandwidths", bw}};
+}
+
+nlohmann::json calibrationJson(const Options& o, const Evaluated& ev) {
+  const HandEyeResult& r = ev.result;
+  const Eigen::Quaterniond q(r.transform.linear());
+  const Eigen::Vector3d rpy = rpyFromRotation(r.transform.linear(), o.euler);
+  const Eigen::Matrix3d R = r.transform.linear();
+  nlohmann::json rot = nlohmann::json::array();
+  for (int i = 0; i < 3; ++i) rot.push_back({R(i, 0), R(i, 1), R(i, 2)});
+  nlohmann::json j = {
+      {"transform_name", transformName(o)},
+      {"transform", matrixJson(r.transform.matrix())},
+      {"rotation", rot},
+      {"translation", {r.transform.translation().x(), r.transform.translation().y(), r.transform.translation().z()}},
+      {"quaternion_xyzw", {q.x(), q.y(), q.z(), q.w()}},
+      {"rpy", {{"convention", describe(o.euler)}, {"euler", toString(o.euler)},
+               {"radians", {rpy.x(), rpy.y(), rpy.z()}},
+               {"degrees", {rpy.x() * kRadToDeg, rpy.y() * kRadToDeg, rpy.z() * kRadToDeg}}}},
+      {"units", o.units}};
+  if (o.pose_mode) {
+    nlohmann::json off = nlohmann::json::object();
+    for (const auto& [id, v] : r.marker_offsets) off[std::to_string(id)] = {v.x(), v.y(), v.z()};
+    j["marker_offsets"] = off;
+    j["marker_offsets_frame"] = o.mounting == Mounting::EyeToHand ? "tool" : "base";
+  }
+  return j;
+}
+
+nlohmann::json reportJson(const Options& o, const Input& in, const Evaluated& ev,
+                          const std::vector<Evaluated>& compared, const Uncertainty* u) {
+  const HandEyeResult& r = ev.result;
+  nlohmann::json j = calibrationJson(o, ev);
+  j["tool"] = kTool;
+  j["mode"] = o.pose_mode ? "poses" : "pairs";
+  if (o.pose_mode) {
+    j["mounting"] = toString(o.mounting);
+    j["inputs"] = {{"poses", o.poses}, {"markers", o.markers},
+                   {"pose_format", toString(o.pose_format)}, {"euler", toString(o.euler)},
+                   {"euler_convention", describe(o.euler)}};
+  } else if (!o.pairs.empty()) {
+    j["inputs"] = {{"pairs", o.pairs}};
+  } else {
+    j["inputs"] = {{"camera", o.camera_pcd}, {"robot", o.robot_pcd}};
+  }
+  j["method"] = methodJson(ev);
+  j["outlier_rule"] = outlierRule();
+  j["outlier_threshold"] = ev.threshold;
+  const ErrorStats s = errorStats(r.residuals);
+  j["summary"] = {{"samples", in.data.size()}, {"used", s.count}, {"outliers", ev.outliers},
+                  {"rms", r.rms}, {"weighted_rms", r.weighted_rms}, {"residual", statsJson(s)}};
+  nlohmann::json samples = nlohmann::json::array();
+  for (std::size_t i = 0; i < in.data.size(); ++i) {
+    const auto k = static_cast<Eigen::Index>(i);
+    nlohmann::json x = {{"index", i}, {"source", in.where[i]},
+                        {"residual", numberOrNull(r.residuals(k))}, {"weight", r.weights(k)},
+                        {"outlier", std::isfinite(r.residuals(k)) && r.residuals(k) > ev.threshold}};
+    if (o.pose_mode) {
+      x["pose_index"] = in.data.pose_index[i];
+      x["marker_id"] = in.data.marker_id[i];
+    }
+    samples.push_back(x);
+  }
+  j["samples"] = samples;
+  if (!ev.tests.empty()) {
+    nlohmann::json t = nlohmann::json::array();
+    for (std::size_t k = 0; k < ev.tests.size(); ++k) {
+      nlohmann::json x = statsJson(ev.tests[k]);
+      x["file"] = o.tests[k];
+      t.push_back(x);
+    }
+    j["test"] = t;
+  }
+  if (ev.has_cv) {
+    j["cross_validation"] = {{"folds", ev.cv.folds}, {"seed", o.seed},
+                             {"failed_folds", ev.cv.failed_folds}, {"errors", statsJson(ev.cv.errors)}};
+  }
+  if (u) {
+    nlohmann::json off = nlohmann::json::object();
+    for (const auto& [id, v] : u->marker_offsets) off[std::to_string(id)] = {v.x(), v.y(), v.z()};
+    j["uncertainty"] = {{"method", "bootstrap"}, {"replicates", u->replicates}, {"failed", u->failed},
+                        {"seed", o.seed}, {"rotation_deg", u->rotation_deg},
+                        {"translation", {u->translation.x(), u->translation.y(), u->translation.z()}},
+                        {"translation_norm", u->translation_norm}, {"marker_offsets", off}};
+  }
+  if (!compared.empty()) {
+    nlohmann::json c = nlohmann::json::array();
+    for (const auto& other : compared) {
+      nlohmann::json x = calibrationJson(o, other);
+      x["method"] = methodJson(other);
+      x["rms"] = other.result.rms;
+      x["weighted_rms"] = other.result.weighted_rms;
+      x["outliers"] = other.outliers;
+      nlohmann::json t = nlohmann::json::array();
+      for (const auto& st : other.tests) t.push_back(statsJson(st));
+      x["test"] = t;
+      if (other.has_cv) x["cross_validation"] = statsJson(other.cv.errors);
+      c.push_back(x);
+    }
+    j["compare"] = c;
+  }
+  return j;
+}
+
+std::string yamlText(const Options& o, const HandEyeResult& r) {
+  const double to_m = o.units == "mm" ? 1e-3 : o.units == "cm" ? 1e-2 : 1.0;
+  const Eigen::Quaterniond q(r.transform.linear());
+  const Eigen::Vector3d t = r.transform.translation() * to_m;
+  const bool eye_on_hand = o.pose_mode && o.mounting == Mounting::EyeInHand;
+  YAML::Emitter y;
+  y.SetDoublePrecision(12);
+  y << YAML::Comment(std::string("kdereg_handeye: ") + transformName(o) +
+                     ", easy_handeye layout; translation in metres, rotation as unit quaternion");
+  y << YAML::BeginMap;
+  y << YAML::Key << "parameters" << YAML::Value << YAML::BeginMap;
+  y << YAML::Key << "eye_on_hand" << YAML::Value << eye_on_hand;
+  y << YAML::Key << (eye_on_hand ? "robot_effector_frame" : "robot_base_frame") << YAML::Value << o.parent_frame;
+  y << YAML::Key << "tracking_base_frame" << YAML::Value << o.child_frame;
+  y << YAML::EndMap;
+  y << YAML::Key << "parent_frame" << YAML::Value << o.parent_frame;
+  y << YAML::Key << "child_frame" << YAML::Value << o.child_frame;
+  y << YAML::Key << "transformation" << YAML::Value << YAML::BeginMap;
+  y << YAML::Key << "x" << YAML::Value << t.x() << YAML::Key << "y" << YAML::Value << t.y()
+    << YAML::Key << "z" << YAML::Value << t.z();
+  y << YAML::Key << "qx" << YAML::Value << q.x() << YAML::Key << "qy" << YAML::Value << q.y()
+    << YAML::Key << "qz" << YAML::Value << q.z() << YAML::Key << "qw" << YAML::Value << q.w();
+  y << YAML::EndMap << YAML::EndMap;
+  return std::string(y.c_str()) + "\n";
+}
+
+std::string gnuplotQuote(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) out += c == '\'' ? std::string("''") : std::string(1, c);
+  return out + "'";
+}
+
+// Runs gnuplot on a generated script; the image goes to a temporary beside the target that is
+// renamed into place only when gnuplot succeeded.
+void writePlot(const std::string& path, const Options& o, const Evaluated& ev) {
+  char dir_template[] = "/tmp/kdereg_plot.XXXXXX";
+  const char* dir = ::mkdtemp(dir_template);
+  if (!dir) throw InvalidInput(path + ": cannot create a temporary directory for the plot");
+  const std::string data = std::string(dir) + "/samples.dat";
+  const std::string script = std::string(dir) + "/plot.gp";
+  const std::string tmp_image = path + ".tmp." + std::to_string(::getpid()) + ".plot";
+  const auto cleanup = [&] {
+    std::remove(data.c_str());
+    std::remove(script.c_str());
+    ::rmdir(dir);
+  };
+  const HandEyeResult& r = ev.result;
+  {
+    std::ofstream d(data);
+    for (Eigen::Index i = 0; i < r.residuals.size(); ++i) {
+      if (std::isfinite(r.residuals(i))) d << i << " " << r.residuals(i) << " " << r.weights(i) << "\n";
+    }
+    std::ofstream g(script);
+    const bool svg = path.size() >= 4 && path.compare(path.size() - 4, 4, ".svg") == 0;
+    g << (svg ? "set terminal svg size 1000,800 dynamic background rgb 'white'\n"
+              : "set terminal pngcairo size 1000,800\n");
+    g << "set termoption noenhanced\nset output " << gnuplotQuote(tmp_image) << "\n"
+      << "thr = " << ev.threshold << "\n"
+      << "set multiplot layout 2,1 title " << gnuplotQuote(std::string(kTool) + ": " + ev.method + ", " +
+                                                          std::to_string(ev.outliers) + " outlier(s)") << "\n"
+      << "set xlabel 'sample (input order)'\nset ylabel 'residual (" << o.units << ")'\n"
+      << "set cblabel 'weight'\nset cbrange [0:1]\nset palette defined (0 'red', 0.5 'orange', 1 'blue')\n"
+      << "set key top left\nset grid\n"
+      << "plot " << gnuplotQuote(data) << " using 1:2:3 with impulses lc palette notitle, "
+      << gnuplotQuote(data) << " using 1:2:3 with points pt 7 ps 0.8 lc palette title 'residual (colour = weight)', "
+      << "thr with lines dt 2 lw 2 lc rgb 'black' title sprintf('outlier threshold %.3g', thr)\n"
+      << "unset colorbox\nset xlabel 'residual (" << o.units << ")'\nset ylabel 'samples'\n"
+      << "stats " << gnuplotQuote(data) << " using 2 nooutput\n"
+      << "bw = (STATS_max - STATS_min) / 30.0 + 1e-12\n"
+      << "bin(x) = bw * floor(x / bw) + bw / 2\n"
+      << "set boxwidth bw\nset key top right\nset style fill solid 0.6\nset arrow from thr, graph 0 to thr, graph 1 nohead dt 2 lw 2\n"
+      << "plot " << gnuplotQuote(data) << " using (bin($2)):(1.0) smooth frequency with boxes lc rgb 'steelblue' title 'residual distribution'\n"
+      << "unset multiplot\n";
+    if (!d || !g) {
+      cleanup();
+      throw InvalidInput(path + ": cannot write the plot's temporary files");
+    }
+  }
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int devnull = ::open("/dev/null", O_WRONLY);
+    if (devnull >= 0 && !o.verbose) ::dup2(devnull, STDERR_FILENO);
+    ::execlp("gnuplot", "gnuplot", script.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  int status = 0;
+  if (pid > 0) ::waitpid(pid, &status, 0);
+  cleanup();
+  const bool ok = pid > 0 && WIFEXITED(status) && WEXITSTATUS(status) == 0;
+  if (!ok || std::rename(tmp_image.c_str(), path.c_str()) != 0) {
+    std::remove(tmp_image.c_str());
+    throw InvalidInput(path + ": plotting failed" +
+                       std::string(pid > 0 && WIFEXITED(status) && WEXITSTATUS(status) == 127
+                                       ? " (gnuplot not found; install gnuplot-nox)"
+                                       : " (gnuplot error; rerun with --verbose)"));
+  }
+}
+
+void writeWeightsPcd(const std::string& path, const Input& in, const HandEyeResult& r) {
+  pcl::PointCloud<pcl::PointXYZ> points;
+  std::vector<float> w;
+  for (Eigen::Index i = 0; i < in.data.camera.cols(); ++i) {
+    if (!in.data.camera.col(i).allFinite() || !std::isfinite(r.residuals(i))) continue;
+    const Eigen::Vector3f p = in.data.camera.col(i).cast<float>();
+    points.push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+    w.push_back(static_cast<float>(r.weights(i)));
+  }
+  saveIntensityCloud(path, points, r.transform, w);
+}
+
+// ---------------------------------------------------------------- main
+
+int run(int argc, char** argv) {
+  Options o;
+  if (!parseOptions(argc, argv, o)) return 0;
+  std::vector<std::string> all_outputs = o.outputs;
+  if (!o.plot.empty()) all_outputs.push_back(o.plot);
+  if (!o.weights_pcd.empty()) all_outputs.push_back(o.weights_pcd);
+  for (std::size_t a = 0; a < all_outputs.size(); ++a) {
+    for (std::size_t b = a + 1; b < all_outputs.size(); ++b) {
+      if (all_outputs[a] == all_outputs[b]) throw UsageError("two outputs name " + all_outputs[a]);
+    }
+    checkWritable(all_outputs[a]);
+  }
+  Stopwatch clock;
+  const Input in = o.pose_mode ? readPoses(o.poses, o.markers, o)
+                   : o.pairs.empty() ? readPcdPairs(o.camera_pcd, o.robot_pcd)
+                                     : readPairs(o.pairs);
+  std::vector<Input> tests;
+  for (const auto& t : o.tests) tests.push_back(readTest(t, o));
+  if (o.verbose) std::cerr << kTool << ": read inputs in " << fixed(clock.ms(), 1) << " ms\n";
+
+  const std::string input_name = o.pose_mode ? o.markers : o.pairs.empty() ? o.camera_pcd : o.pairs;
+  Evaluated ev;
+  std::vector<Evaluated> compared;
+  Uncertainty u;
+  try {
+    clock.reset();
+    ev = evaluate(o.method, o, in, tests);
+    if (o.verbose) std::cerr << kTool << ": calibrated in " << fixed(clock.ms(), 1) << " ms\n";
+    if (o.compare) {
+      for (const char* m : {"lse", "kde", "paper"}) {
+        compared.push_back(m == o.method ? ev : evaluate(m, o, in, tests));
+      }
+    }
+    if (o.bootstrap >= 2) {
+      clock.reset();
+      u = bootstrap(in.data, ev.params, ev.result, o.bootstrap, o.seed);
+      if (o.verbose) std::cerr << kTool << ": bootstrap in " << fixed(clock.ms(), 1) << " ms\n";
+    }
+  } catch (const DegenerateInput& e) {
+    throw DegenerateInput(input_name + ": degenerate data: " + e.what());
+  } catch (const InvalidInput& e) {
+    throw InvalidInput(input_name + ": " + e.what());
+  }
+  const Uncertainty* up = o.bootstrap >= 2 ? &u : nullptr;
+
+  // Every output is complete in memory before any file is written.
+  std::vector<std::pair<std::string, std::string>> files;
+  for (const auto& out : o.outputs) {
+    const std::string ext = out.substr(out.find_last_of('.'));
+    if (ext == ".json") {
+      files.emplace_back(out, reportJson(o, in, ev, compared, up).dump(2) + "\n");
+    } else if (ext == ".txt") {
+      files.emplace_back(out, formatMatrix(ev.result.transform.matrix()));
+    } else {
+      files.emplace_back(out, yamlText(o, ev.result));
+    }
+  }
+  for (const auto& [path, content] : files) writeFileAtomically(path, content);
+  if (!o.plot.empty()) writePlot(o.plot, o, ev);
+  if (!o.weights_pcd.empty()) writeWeightsPcd(o.weights_pcd, in, ev.result);
+
+  std::cout << formatMatrix(ev.result.transform.matrix()) << std::flush;
+  printSummary(o, in, ev, tests, up);
+  if (o.compare) printCompare(o, compared);
+  return 0;
+}
+
+}  // namespace
+}  // namespace kdereg::apps
+
+int main(int argc, char** argv) {
+  return kdereg::apps::runTool(kdereg::apps::kTool, [&] { return kdereg::apps::run(argc, argv); });
+}
