@@ -1,5 +1,6 @@
 #include "kdereg/estimator.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -19,12 +20,24 @@ void validate(const Params& p) {
     msg << "kdereg: min_pairs_for_density is " << p.min_pairs_for_density << ", must be >= 3";
   } else if (!(p.degeneracy_ratio >= 0.0 && p.degeneracy_ratio < 1.0)) {
     msg << "kdereg: degeneracy_ratio is " << p.degeneracy_ratio << ", must be in [0, 1)";
+  } else if (!(p.weight_cap >= 0.0) || !std::isfinite(p.weight_cap)) {
+    msg << "kdereg: weight_cap is " << p.weight_cap << ", must be finite and >= 0 (0 = off)";
   } else if (!std::isfinite(p.density.bandwidth) || p.density.bandwidth < 0.0) {
     msg << "kdereg: bandwidth is " << p.density.bandwidth << ", must be > 0, or 0 for automatic";
   } else {
     return;
   }
   throw InvalidInput(msg.str());
+}
+
+// w_i = min(1, f_i / (c · median f)); the median of n values by partial sort (upper median).
+void capWeights(Eigen::VectorXd& f, double c) {
+  std::vector<double> v(f.data(), f.data() + f.size());
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  const double level = c * *mid;
+  if (!(level > 0.0)) return;  // more than half the densities are zero: keep f / max f
+  f = (f / level).cwiseMin(1.0);
 }
 
 Points residualVectors(const Eigen::Isometry3d& t, const Points& s, const Points& d) {
@@ -136,6 +149,7 @@ Result estimate(const Points& source, const Points& target, const Params& params
         throw DegenerateInput(msg.str());
       }
       f /= fmax;
+      if (params.weight_cap > 0.0) capWeights(f, params.weight_cap);
       Eigen::Isometry3d next;
       try {
         next = fitRigid(s, d, f, params.degeneracy_ratio);

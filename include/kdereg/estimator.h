@@ -29,6 +29,12 @@ struct Params {
   int min_pairs_for_density = 6;
   /// Collinearity threshold passed to fitRigid().
   double degeneracy_ratio = kDefaultDegeneracyRatio;
+  /// Weight capping c (0 = off, the default): w_i = min(1, f_i / (c · median_j f_j)) instead of
+  /// f_i / max_j f_j. Every residual whose density is at least c times the median keeps full weight,
+  /// so the weights only reject residuals far from the bulk instead of favouring the densest
+  /// subset. Off by default: in the ICP convergence study (docs/ICP.md) c = 0.2 was no better
+  /// overall than uncapped weights (better on the cturtle scene, worse on bun0 → bun4). Must be ≥ 0.
+  double weight_cap = 0.0;
 
   /// \brief The seed paper's exact variant: self-inclusive density (eq. 20), one isotropic
   /// bandwidth, exactly 3 rounds with no early stop.

@@ -229,5 +229,32 @@ TEST(Estimate, PriorWeightsMultiplyIn) {
   EXPECT_TRUE(posesNear(r.T_target_source, ref.T_target_source, 1e-12, 1e-9));
 }
 
+TEST(Estimate, WeightCapGivesInliersFullWeightAndStillRejectsGrossErrors) {
+  std::mt19937 rng(23);
+  Problem p = makeProblem(23, 120, 1.0);
+  const auto bad = test::addGrossErrors(rng, p.target, 0.2, 30.0);
+  Params capped;
+  capped.weight_cap = 0.2;
+  const Result r = estimate(p.source, p.target, capped);
+  std::vector<bool> is_bad(static_cast<std::size_t>(p.target.cols()), false);
+  for (Eigen::Index i : bad) is_bad[static_cast<std::size_t>(i)] = true;
+  int inliers_at_one = 0, inliers = 0;
+  double worst_outlier = 0.0;
+  for (Eigen::Index i = 0; i < p.target.cols(); ++i) {
+    if (is_bad[static_cast<std::size_t>(i)]) {
+      worst_outlier = std::max(worst_outlier, r.weights(i));
+    } else {
+      ++inliers;
+      inliers_at_one += r.weights(i) == 1.0 ? 1 : 0;
+    }
+  }
+  EXPECT_LT(worst_outlier, 1e-6);
+  // Uncapped, only the densest residual has weight 1; capped, most inliers do.
+  EXPECT_GT(inliers_at_one, inliers / 2);
+  EXPECT_TRUE(posesNear(r.T_target_source, p.truth, 0.01, 1.0));
+  capped.weight_cap = -1.0;
+  EXPECT_THROW(estimate(p.source, p.target, capped), InvalidInput);
+}
+
 }  // namespace
 }  // namespace kdereg

@@ -1,0 +1,26 @@
+# Benchmarks and studies (KDEREG_BUILD_BENCH). Each target is self-contained in its own block, so
+# further targets (e.g. a Google Benchmark speed suite) can be added alongside.
+
+# ---------------------------------------------------------------- icp_basin: ICP convergence study
+# Success rate of pcl::IterativeClosestPoint vs the initial offset, per estimator; see docs/ICP.md.
+if(KDEREG_BUILD_PCL)
+  add_executable(icp_basin icp_basin/icp_basin.cpp)
+  target_include_directories(icp_basin PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/icp_basin)
+  target_link_libraries(icp_basin PRIVATE kdereg::pcl)
+  find_package(Threads REQUIRED)
+  target_link_libraries(icp_basin PRIVATE Threads::Threads)
+  target_compile_definitions(icp_basin PRIVATE
+    KDEREG_ICP_BASIN_DATA_DIR="${PROJECT_SOURCE_DIR}/data/pcl")
+  kdereg_set_warnings(icp_basin)
+endif()
+
+# ---------------------------------------------------------------- accuracy: the accuracy study
+# Paper replica + outlier sweep against the robust estimators users would pick instead; see
+# docs/ACCURACY.md. Links PCL (for its RANSAC and SVD) in this program only.
+if(KDEREG_BUILD_PCL)
+  add_executable(accuracy accuracy/accuracy.cpp accuracy/methods.cpp)
+  target_link_libraries(accuracy PRIVATE kdereg::pcl)
+  find_package(Threads REQUIRED)
+  target_link_libraries(accuracy PRIVATE Threads::Threads)
+  kdereg_set_warnings(accuracy)
+endif()

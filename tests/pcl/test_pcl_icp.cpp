@@ -1,0 +1,178 @@
+// PCL's own ICP tests (test/registration/test_registration.cpp: ICP_translated,
+// IterativeClosestPoint, IterativeClosestPointWithRejectors) with TransformationEstimationKDE
+// injected, same data, settings and tolerances. Differences from PCL, all deliberate:
+// - random numbers come from a seeded std::mt19937 instead of rand() (newer PCL calls srand(0) in
+//   sampleRandomTransform, so all its 10 rejector cases are one and the same transform);
+// - IterativeClosestPoint: PCL's reference matrix is what least squares converges to on bun0 → bun4,
+//   biased by the parts of bun0 that bun4 does not see. The KDE estimator is checked against the
+//   Stanford registration of the two scans instead, and against PCL's reference only where the two
+//   coincide (cloud size, the SVD oracle); see docs/ICP.md.
+#include <gtest/gtest.h>
+#include <pcl/common/transforms.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/registration/correspondence_rejection_median_distance.h>
+#include <pcl/registration/correspondence_rejection_sample_consensus.h>
+#include <pcl/registration/icp.h>
+#include <pcl/registration/transformation_estimation_kde.h>
+
+#include <random>
+
+#include "test_utils.h"
+
+namespace {
+using Point = pcl::PointXYZ;
+using Cloud = pcl::PointCloud<Point>;
+using KDE = pcl::registration::TransformationEstimationKDE<Point, Point>;
+
+Cloud::Ptr loadBunny(const std::string& name) {
+  Cloud::Ptr cloud(new Cloud);
+  const std::string path = std::string(KDEREG_TEST_DATA_DIR) + "/pcl/" + name;
+  if (pcl::io::loadPCDFile(path, *cloud) != 0) ADD_FAILURE() << "cannot load " << path;
+  return cloud;
+}
+
+Eigen::Isometry3d toIsometry(const Eigen::Matrix4f& m) {
+  Eigen::Isometry3d t;
+  t.matrix() = m.cast<double>();
+  return t;
+}
+
+// PCL: TEST(PCL, ICP_translated). 5 points uniform in [0, 1024)³, target = source + 0.7 x, ICP with
+// PCL's defaults. With 5 pairs the estimator is least squares (fewer than min_pairs_for_density), so
+// the 200-point variant below is the one in which the density weights act.
+void translatedCase(int n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(0.f, 1024.f);
+  Cloud::Ptr in(new Cloud), out(new Cloud);
+  for (int i = 0; i < n; ++i) in->push_back(Point(u(rng), u(rng), u(rng)));
+  *out = *in;
+  for (auto& p : *out) p.x += 0.7f;
+  pcl::IterativeClosestPoint<Point, Point> icp;
+  icp.setTransformationEstimation(pcl::make_shared<KDE>());
+  icp.setInputSource(in);
+  icp.setInputTarget(out);
+  Cloud aligned;
+  icp.align(aligned);
+  ASSERT_TRUE(icp.hasConverged());
+  EXPECT_LT(icp.getFitnessScore(), 1e-6);
+  EXPECT_NEAR(icp.getFinalTransformation()(0, 3), 0.7, 2e-3);
+  EXPECT_NEAR(icp.getFinalTransformation()(1, 3), 0.0, 2e-3);
+  EXPECT_NEAR(icp.getFinalTransformation()(2, 3), 0.0, 2e-3);
+}
+
+TEST(PclIcpWithKde, ICP_translated) { translatedCase(5, 0); }
+TEST(PclIcpWithKde, ICP_translatedWith200Points) { translatedCase(200, 1); }
+
+// Stanford's registration of bun045 to bun000 as T_bun4_bun0 (data/pcl/README.md).
+Eigen::Isometry3d stanfordBun4FromBun0() {
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.linear() =
+      Eigen::Quaterniond(0.955586, -0.00548449, 0.294635, 0.0038555).normalized().toRotationMatrix();
+  t.translation() = Eigen::Vector3d(-0.0520211, -0.000383981, -0.0109223);
+  return t.inverse();
+}
+
+Eigen::Matrix4f runBunnyIcp(const pcl::registration::TransformationEstimation<Point, Point>::Ptr& est,
+                            std::size_t* aligned_size) {
+  const Cloud::Ptr source = loadBunny("bun0.pcd");
+  pcl::IterativeClosestPoint<Point, Point> reg;
+  if (est) reg.setTransformationEstimation(est);
+  reg.setInputSource(source);
+  reg.setInputTarget(loadBunny("bun4.pcd"));
+  reg.setMaximumIterations(50);
+  reg.setTransformationEpsilon(1e-8);
+  reg.setMaxCorrespondenceDistance(0.05);
+  Cloud aligned;
+  reg.align(aligned);
+  *aligned_size = aligned.size();
+  EXPECT_EQ(aligned.size(), source->size());
+  return reg.getFinalTransformation();
+}
+
+// PCL: TEST(PCL, IterativeClosestPoint) with its reference matrix and tolerances, for the stock SVD
+// estimator (the oracle: our harness reproduces PCL's number).
+TEST(PclIcpWithKde, IterativeClosestPointSvdReproducesPclReference) {
+  std::size_t size = 0;
+  const Eigen::Matrix4f t = runBunnyIcp(nullptr, &size);
+  const double ref[3][4] = {{0.8806, 0.036481287330389023, -0.4724, 0.03453},
+                            {-0.02354, 0.9992, 0.03326, -0.001519},
+                            {0.4732, -0.01817, 0.8808, 0.04116}};
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c)
+      EXPECT_NEAR(t(r, c), ref[r][c], (r == 0 && c == 1) ? 1e-2 : 1e-3) << "(" << r << "," << c << ")";
+  EXPECT_EQ(t.row(3), Eigen::RowVector4f(0, 0, 0, 1));
+}
+
+// The same ICP with the KDE estimator. It does not reproduce PCL's least-squares reference (28.3°):
+// it down-weights the non-overlapping pairs and ends near the Stanford registration (34.3°).
+// Asserted: within 1.5° and 1 % of the diagonal (2.4 mm) of Stanford's pose (measured 1.13°,
+// 0.7 mm; the 400-point scans fix the pose only to about 0.8°: trimmed ICP started at Stanford's
+// pose drifts that far), and closer to it than PCL's reference (6.6°, 3.9 mm).
+TEST(PclIcpWithKde, IterativeClosestPoint) {
+  std::size_t size = 0;
+  const Eigen::Isometry3d kde = toIsometry(runBunnyIcp(pcl::make_shared<KDE>(), &size));
+  Eigen::Matrix4f pcl_ref;
+  pcl_ref << 0.8806f, 0.036481287f, -0.4724f, 0.03453f, -0.02354f, 0.9992f, 0.03326f, -0.001519f,
+      0.4732f, -0.01817f, 0.8808f, 0.04116f, 0, 0, 0, 1;
+  Eigen::Isometry3d ref = toIsometry(pcl_ref);
+  // Re-orthonormalise PCL's 4-digit matrix before taking its angle.
+  ref.linear() = Eigen::Quaterniond(Eigen::Matrix3d(ref.linear())).normalized().toRotationMatrix();
+  const Eigen::Isometry3d truth = stanfordBun4FromBun0();
+  std::printf("[ measured ] bun0->bun4 vs Stanford: KDE %.3f deg %.2f mm, PCL's SVD reference"
+              " %.3f deg %.2f mm\n",
+              kdereg::rotationAngle(kde, truth) * 180 / M_PI,
+              1e3 * kdereg::test::translationError(kde, truth),
+              kdereg::rotationAngle(ref, truth) * 180 / M_PI,
+              1e3 * kdereg::test::translationError(ref, truth));
+  EXPECT_TRUE(kdereg::test::posesNear(kde, truth, 1.5 * M_PI / 180.0, 0.0024));
+  EXPECT_LT(kdereg::rotationAngle(kde, truth), kdereg::rotationAngle(ref, truth));
+}
+
+// PCL: TEST(PCL, IterativeClosestPointWithRejectors): bun0 against itself moved by a random global
+// transform (angle < 2π, translation in [0, 10)³), source offset by a random translation in
+// [0, 0.05)³; median-distance (factor 4) + sample-consensus rejectors, 50 iterations, epsilon 1e-8,
+// max distance 0.15. PCL's tolerances: translation entries within 1e-2, rotation entries within 0.1.
+Eigen::Affine3f sampleRandomTransform(std::mt19937& rng, float max_angle, float max_trans) {
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  Eigen::Vector3f axis(u(rng), u(rng), u(rng));
+  axis.normalize();
+  const float angle = u(rng) * max_angle;
+  Eigen::Vector3f translation(u(rng), u(rng), u(rng));
+  translation *= max_trans;
+  return Eigen::Translation3f(translation) * Eigen::Affine3f(Eigen::AngleAxisf(angle, axis));
+}
+
+void rejectorCases(const kdereg::Params& params, unsigned seed) {
+  const Cloud::Ptr bun0 = loadBunny("bun0.pcd");
+  pcl::IterativeClosestPoint<Point, Point> reg;
+  reg.setTransformationEstimation(pcl::make_shared<KDE>(params));
+  reg.setMaximumIterations(50);
+  reg.setTransformationEpsilon(1e-8);
+  reg.setMaxCorrespondenceDistance(0.15);
+  auto rej_med = pcl::make_shared<pcl::registration::CorrespondenceRejectorMedianDistance>();
+  rej_med->setMedianFactor(4.0);
+  reg.addCorrespondenceRejector(rej_med);
+  reg.addCorrespondenceRejector(
+      pcl::make_shared<pcl::registration::CorrespondenceRejectorSampleConsensus<Point>>());
+  std::mt19937 rng(seed);
+  for (int t = 0; t < 10; ++t) {
+    const Eigen::Affine3f delta = sampleRandomTransform(rng, 0.f, 0.05f);
+    const Eigen::Affine3f net = sampleRandomTransform(rng, 2.f * static_cast<float>(M_PI), 10.f);
+    Cloud::Ptr source(new Cloud), target(new Cloud);
+    pcl::transformPointCloud(*bun0, *source, delta.inverse() * net);
+    pcl::transformPointCloud(*bun0, *target, net);
+    reg.setInputSource(source);
+    reg.setInputTarget(target);
+    Cloud aligned;
+    reg.align(aligned);
+    const Eigen::Matrix4f final_t = reg.getFinalTransformation();
+    for (int y = 0; y < 4; ++y) EXPECT_NEAR(final_t(y, 3), delta(y, 3), 1e-2) << "case " << t;
+    for (int y = 0; y < 4; ++y)
+      for (int x = 0; x < 3; ++x) EXPECT_NEAR(final_t(y, x), delta(y, x), 1e-1) << "case " << t;
+  }
+}
+
+// With the plugin's default options.
+TEST(PclIcpWithKde, IterativeClosestPointWithRejectors) { rejectorCases(KDE().getParams(), 0); }
+
+}  // namespace
