@@ -23,6 +23,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 add_library(kdereg_core
   src/rigid_fit.cpp
   src/density.cpp
+  src/fast_density.cpp
   src/estimator.cpp
   src/table_reader.cpp
   src/pose.cpp
@@ -35,6 +36,15 @@ target_include_directories(kdereg_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(kdereg_core PUBLIC Eigen3::Eigen)
+# Both cores for the density and the fit; every parallel sum has a fixed order, so the results do
+# not depend on the thread count (include/kdereg/fast_density.h).
+option(KDEREG_USE_OPENMP "Parallelise the density evaluators and the rigid fit with OpenMP" ON)
+if(KDEREG_USE_OPENMP)
+  find_package(OpenMP COMPONENTS CXX)
+  if(OpenMP_CXX_FOUND)
+    target_link_libraries(kdereg_core PRIVATE OpenMP::OpenMP_CXX)
+  endif()
+endif()
 kdereg_set_warnings(kdereg_core)
 
 # ---------------------------------------------------------------- PCL plugin
@@ -79,6 +89,11 @@ install(TARGETS ${_kdereg_targets} EXPORT kderegTargets
 set(KDEREG_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/kdereg)
 install(EXPORT kderegTargets NAMESPACE kdereg:: DESTINATION ${KDEREG_CMAKE_DIR})
 set(KDEREG_WITH_PCL ${KDEREG_BUILD_PCL})
+if(KDEREG_USE_OPENMP AND OpenMP_CXX_FOUND)
+  set(KDEREG_WITH_OPENMP ON)
+else()
+  set(KDEREG_WITH_OPENMP OFF)
+endif()
 configure_package_config_file(cmake/kdereg-config.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/kdereg-config.cmake INSTALL_DESTINATION ${KDEREG_CMAKE_DIR})
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/kdereg-config-version.cmake

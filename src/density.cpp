@@ -110,11 +110,20 @@ Eigen::Vector3d selectBandwidth(const Points& residuals, const DensityParams& pa
   if (n < 1) throw InvalidInput("kdereg: no residuals to choose a bandwidth from");
   std::vector<double> buffer;
   const double scott = std::pow(static_cast<double>(n), -1.0 / 7.0);
+  // From 2·kBandwidthSample residuals on, the scale comes from every stride-th residual
+  // (stride = n / kBandwidthSample, starting at 0): a deterministic subsample of 16384 to 32767.
+  Points sample;
+  if (n >= 2 * kBandwidthSample) {
+    const Eigen::Index stride = n / kBandwidthSample;
+    sample.resize(3, (n + stride - 1) / stride);
+    for (Eigen::Index j = 0; j < sample.cols(); ++j) sample.col(j) = residuals.col(j * stride);
+  }
+  const Points& e = sample.cols() > 0 ? sample : residuals;
   if (params.rule == BandwidthRule::RobustScottIsotropic) {
-    return Eigen::Vector3d::Constant(isotropicScale(residuals, scale_floor, buffer) * scott);
+    return Eigen::Vector3d::Constant(isotropicScale(e, scale_floor, buffer) * scott);
   }
   Eigen::Vector3d sigma;
-  for (int k = 0; k < 3; ++k) sigma(k) = robustScale(residuals, k, scale_floor, buffer);
+  for (int k = 0; k < 3; ++k) sigma(k) = robustScale(e, k, scale_floor, buffer);
   return sigma * scott;
 }
 

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "kdereg/errors.h"
+#include "kdereg/fast_density.h"
 
 namespace kdereg {
 namespace {
@@ -88,9 +89,9 @@ Result estimate(const Points& source, const Points& target, const Params& params
     throw InvalidInput(msg.str());
   }
 
-  // Gather the finite pairs (index map back to input order).
-  std::vector<Eigen::Index> used;
-  used.reserve(static_cast<std::size_t>(n));
+  // Count the finite pairs; the index map back to input order is only built when some are
+  // skipped, and when none is the caller's matrices are used without a copy.
+  Eigen::Index m = 0;
   for (Eigen::Index i = 0; i < n; ++i) {
     if (source.col(i).allFinite() && target.col(i).allFinite()) {
       if (prior.size() != 0 && (!std::isfinite(prior(i)) || prior(i) < 0.0)) {
@@ -99,13 +100,12 @@ Result estimate(const Points& source, const Points& target, const Params& params
             << "; must be finite and >= 0";
         throw InvalidInput(msg.str());
       }
-      used.push_back(i);
+      ++m;
     }
   }
   Result result;
-  result.used_pairs = used.size();
-  result.skipped_nonfinite = static_cast<std::size_t>(n) - used.size();
-  const auto m = static_cast<Eigen::Index>(used.size());
+  result.used_pairs = static_cast<std::size_t>(m);
+  result.skipped_nonfinite = static_cast<std::size_t>(n - m);
   if (m < 3) {
     std::ostringstream msg;
     msg << "kdereg::estimate: " << m << " usable pairs (of " << n << ", "
@@ -113,16 +113,33 @@ Result estimate(const Points& source, const Points& target, const Params& params
     throw InvalidInput(msg.str());
   }
   const bool all_used = (m == n);
-  Points s(3, m), d(3, m);
-  Eigen::VectorXd p0 = Eigen::VectorXd::Ones(m);
-  for (Eigen::Index k = 0; k < m; ++k) {
-    const Eigen::Index i = used[static_cast<std::size_t>(k)];
-    s.col(k) = source.col(i);
-    d.col(k) = target.col(i);
-    if (prior.size() != 0) p0(k) = prior(i);
+  std::vector<Eigen::Index> used;
+  Points s_used, d_used;
+  if (!all_used) {
+    used.reserve(static_cast<std::size_t>(m));
+    s_used.resize(3, m);
+    d_used.resize(3, m);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (!source.col(i).allFinite() || !target.col(i).allFinite()) continue;
+      s_used.col(static_cast<Eigen::Index>(used.size())) = source.col(i);
+      d_used.col(static_cast<Eigen::Index>(used.size())) = target.col(i);
+      used.push_back(i);
+    }
+  }
+  const Points& s = all_used ? source : s_used;
+  const Points& d = all_used ? target : d_used;
+  const auto input = [&](Eigen::Index k) {
+    return all_used ? k : used[static_cast<std::size_t>(k)];
+  };
+  // Prior of each used pair; empty (all ones) without a prior.
+  Eigen::VectorXd p0;
+  if (prior.size() != 0) {
+    p0.resize(m);
+    for (Eigen::Index k = 0; k < m; ++k) p0(k) = prior(input(k));
   }
 
-  Eigen::VectorXd w = p0;
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(m);
+  if (p0.size() != 0) w = p0;
   Eigen::Isometry3d t = fitRigid(s, d, w, params.degeneracy_ratio);
   const double target_spread = std::sqrt((d.colwise() - d.rowwise().mean()).squaredNorm() /
                                          static_cast<double>(m));
@@ -139,7 +156,8 @@ Result estimate(const Points& source, const Points& target, const Params& params
     for (int it = 0; it < params.max_iterations; ++it) {
       const Points e = residualVectors(t, s, d);
       const Eigen::Vector3d h = selectBandwidth(e, params.density, scale_floor);
-      Eigen::VectorXd f = densityWeights(e, h, params.density.leave_one_out).cwiseProduct(p0);
+      Eigen::VectorXd f = evaluateDensity(e, h, params.density);
+      if (p0.size() != 0) f.array() *= p0.array();
       const double fmax = f.maxCoeff();
       if (!(fmax > 0.0) || !std::isfinite(fmax)) {
         std::ostringstream msg;
@@ -173,15 +191,18 @@ Result estimate(const Points& source, const Points& target, const Params& params
   }
 
   result.T_target_source = t;
-  const Points e = residualVectors(t, s, d);
-  const Eigen::VectorXd r = e.colwise().norm().transpose();
+  Eigen::VectorXd r(m);
+  for (Eigen::Index k = 0; k < m; ++k) {
+    r(k) = (t.linear() * s.col(k) + t.translation() - d.col(k)).norm();
+  }
   const double sw = w.sum();
   result.rms = std::sqrt(r.squaredNorm() / static_cast<double>(m));
   result.weighted_rms = std::sqrt(w.dot(r.cwiseAbs2()) / sw);
   const double wmax = w.maxCoeff();
   if (all_used) {
-    result.weights = w / wmax;
-    result.residuals = r;
+    w /= wmax;
+    result.weights = std::move(w);
+    result.residuals = std::move(r);
   } else {
     result.weights = Eigen::VectorXd::Zero(n);
     result.residuals = Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());

@@ -30,6 +30,18 @@ enum class BandwidthRule {
 /// resp. σ_k = 1.2533 · mean |e_ik − median_k|); a scale below `scale_floor` (see
 /// selectBandwidth()) is raised to it.
 
+/// \brief How the density at the residuals is computed (fast_density.h).
+enum class DensityEvaluator {
+  /// Exact below kBinnedDensityMinResiduals (2000) residuals, binned from there on; the switch
+  /// point was measured (docs/BENCHMARKS.md). The default.
+  Auto,
+  /// Exact O(n²) sum (densityWeightsExact()).
+  Exact,
+  /// Linear binning on a grid over the bulk, separable convolution, interpolation; residuals
+  /// outside the bulk summed exactly (densityWeightsBinned()). O(n) for a fixed grid.
+  Binned,
+};
+
 /// \brief Options of the density weights.
 struct DensityParams {
   /// > 0: fixed isotropic bandwidth h in the residuals' units; 0: chosen by `rule`.
@@ -39,9 +51,19 @@ struct DensityParams {
   /// Exclude each residual's own kernel from its density. The paper includes it, so an isolated
   /// gross error keeps the weight 1/(n h³) of its self term; leaving it out gives it ~0.
   bool leave_one_out = true;
+  /// Exact or binned evaluation of the density; Auto picks by the number of residuals.
+  DensityEvaluator evaluator = DensityEvaluator::Auto;
 };
 
-/// \brief Per-axis bandwidth (h_x, h_y, h_z) for the residuals by the rule in params.
+/// \brief Residuals from which on the rules' robust scale is computed on a subsample: with
+/// n ≥ 2 · kBandwidthSample residuals, σ is taken from residuals 0, s, 2s, … (s = n /
+/// kBandwidthSample, integer division), i.e. 16384 to 32767 of them, so the spatial median and the
+/// medians cost O(1) instead of O(n) per round. Deterministic; the relative error of σ from the
+/// subsample is about 1% (1/sqrt of the sample). Scott's factor n^(−1/7) uses the full n.
+inline constexpr Eigen::Index kBandwidthSample = 16384;
+
+/// \brief Per-axis bandwidth (h_x, h_y, h_z) for the residuals by the rule in params (robust
+/// scale on a strided subsample from 2 · kBandwidthSample residuals on).
 /// \param[in] residuals   3×n residual vectors, all finite, n ≥ 1
 /// \param[in] params      if params.bandwidth > 0 it is returned on every axis
 /// \param[in] scale_floor lower bound of each axis' robust scale σ_k (≥ 0); the estimator passes

@@ -1,0 +1,97 @@
+#pragma once
+/// \file fast_density.h
+/// \brief Evaluators of the kernel density at the residuals (paper eq. 20) for large n: an exact
+/// O(n²) sum parallelised over rows, a binned O(n + G) evaluator with controlled error, and the
+/// dispatch by DensityParams::evaluator.
+///
+/// All evaluators are deterministic: the result does not depend on the number of OpenMP threads
+/// (every sum is taken in a fixed order; threads only split independent outputs).
+
+#include <Eigen/Core>
+#include <cstddef>
+
+#include "kdereg/density.h"
+
+namespace kdereg {
+
+/// \brief Residual count from which DensityEvaluator::Auto uses the binned evaluator.
+/// Measured on the 2-core development machine (docs/BENCHMARKS.md, "Density evaluators"): below
+/// it the exact sum is as fast or faster; above it the binned evaluator wins and its error stays
+/// within the 1% bound tested in tests/core/test_fast_density.cpp.
+inline constexpr Eigen::Index kBinnedDensityMinResiduals = 2000;
+
+/// \brief Options of densityWeightsBinned(); the defaults meet max |f_binned − f_exact| ≤ 1% of
+/// max f_exact on Gaussian residuals with up to 30% uniform outliers (tested at n = 10⁴).
+struct BinnedDensityOptions {
+  /// Grid nodes per bandwidth along each axis (node spacing Δ = h_k / cells_per_bandwidth).
+  double cells_per_bandwidth = 1.5;
+  /// The kernel is cut off where |e_ik − e_jk| > truncation · h_k on some axis (the Gaussian mass
+  /// beyond 4 h per axis is 6·10⁻⁵, so the relative truncation error is below 2·10⁻⁴).
+  double truncation = 4.0;
+  /// Half-width of the bulk box, in robust standard deviations per axis (1.4826 · MAD about the
+  /// median of a deterministic strided subsample): residuals inside it are binned and
+  /// interpolated, residuals outside it (gross errors) are summed exactly against all residuals
+  /// within the truncation radius, so outliers never enlarge the grid.
+  double bulk_extent = 4.0;
+  /// Upper bound on grid nodes (memory 8 bytes each); a larger bulk box is shrunk about its
+  /// centre, sending more residuals to the exact path.
+  Eigen::Index max_grid_nodes = Eigen::Index(1) << 22;
+  /// Shrink the grid kernel to h_g² = h² − Δ²/6 (and scale it by h / h_g per axis to keep its
+  /// mass) so that, with the variance Δ²/6 that linear binning adds, the effective kernel has
+  /// variance h²: removes the leading O(Δ²/h²) bias. (Cubic interpolation adds only O(Δ⁴).)
+  bool variance_matched = true;
+};
+
+/// \brief What densityWeightsBinned() did (for tests and benchmarks).
+struct BinnedDensityStats {
+  Eigen::Index grid_nodes[3] = {0, 0, 0};  ///< nodes per axis
+  Eigen::Index binned = 0;                 ///< residuals deposited on the grid
+  Eigen::Index interpolated = 0;           ///< residuals evaluated from the grid
+  Eigen::Index exact = 0;                  ///< residuals evaluated by the exact truncated sum
+};
+
+/// \brief Exact Gaussian kernel density at every residual, the same quantity as densityWeights()
+/// (eq. 20), with rows split over OpenMP threads from 2048 residuals up. O(n²).
+/// \param[in] residuals 3×n finite residuals (n ≥ 2 with leave_one_out)
+/// \param[in] h         positive per-axis bandwidth
+/// \param[in] leave_one_out exclude the self term (divide by n − 1) or include it (divide by n)
+/// \throws InvalidInput for a non-positive bandwidth or too few residuals
+Eigen::VectorXd densityWeightsExact(const Points& residuals, const Eigen::Vector3d& h,
+                                    bool leave_one_out);
+
+/// \brief Binned approximation of eq. 20 in O(n + G · taps) time for G grid nodes:
+///  1. scaled residuals u_i = e_i / h; the bulk box C = median ± bulk_extent · σ̂ per axis
+///     (subsample of at most 4096 residuals with stride ⌈n / 4096⌉), shrunk to the residuals in it;
+///  2. a grid of spacing Δ over C plus a margin of ⌈truncation / Δ⌉ nodes; every residual inside
+///     the grid is deposited by linear binning (trilinear weights);
+///  3. separable convolution with the sampled Gaussian g(kΔ) = exp(−½ (kΔ / h_g)²), |kΔ| ≤
+///     truncation;
+///  4. tricubic (Lagrange, 4 nodes per axis) interpolation at the residuals in C; the self
+///     contribution that binning and interpolation put in is removed exactly. It factorises per
+///     axis: with fractional cell position f_k, binned masses (1 − f_k, f_k) on nodes (c, c + 1),
+///     interpolation weights L_a(f_k) on nodes c + a, a = −1..2, and grid taps g_d at |d| nodes,
+///       self = Π_k Σ_a L_a(f_k) [(1 − f_k) g_|a| + f_k g_|a−1|]
+///     (with linear interpolation this is Π_k [g_0 ((1 − f_k)² + f_k²) + 2 f_k (1 − f_k) g_1]);
+///     the exact self term 1 is added back when leave_one_out is false. Linear interpolation
+///     was measured to leave an error of ~1% of the maximum at n = 10⁴ (its bias depends on f_k
+///     and does not average out); cubic brings it to ~0.3%;
+///  5. residuals outside C: exact sum over all residuals within the truncation box (cell list).
+/// Points outside the grid are more than `truncation` bandwidths from C on some axis, so they
+/// only meet C-points beyond the cut-off.
+/// \param[in] residuals 3×n finite residuals (n ≥ 2 with leave_one_out)
+/// \param[in] h         positive per-axis bandwidth
+/// \param[in] leave_one_out exclude (true) or include (false) each residual's own kernel
+/// \param[in] options   grid options
+/// \param[out] stats    optional: grid size and how many residuals took which path
+/// \throws InvalidInput for a non-positive bandwidth, too few residuals or bad options
+Eigen::VectorXd densityWeightsBinned(const Points& residuals, const Eigen::Vector3d& h,
+                                     bool leave_one_out,
+                                     const BinnedDensityOptions& options = BinnedDensityOptions(),
+                                     BinnedDensityStats* stats = nullptr);
+
+/// \brief The density of eq. 20 by the evaluator chosen in params (Auto: exact below
+/// kBinnedDensityMinResiduals residuals, binned from there on), with params.leave_one_out.
+Eigen::VectorXd evaluateDensity(const Points& residuals, const Eigen::Vector3d& h,
+                                const DensityParams& params);
+
+}  // namespace kdereg

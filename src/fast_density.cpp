@@ -1,0 +1,478 @@
+#include "kdereg/fast_density.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <sstream>
+#include <utility>
+#include <vector>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#include "kdereg/errors.h"
+
+namespace kdereg {
+namespace {
+
+constexpr double kTwoPiPow1_5 = 15.749609945722419;  // (2π)^{3/2}
+constexpr double kMadToSigma = 1.482602218505602;    // 1 / Φ⁻¹(3/4)
+constexpr Eigen::Index kSubsample = 4096;            // residuals used for the bulk box
+constexpr Eigen::Index kParallelExactRows = 2048;    // exact sum: threads from this n on
+
+void checkArgs(const Points& e, const Eigen::Vector3d& h, bool leave_one_out, const char* fn) {
+  if (!(h.array() > 0.0).all() || !h.allFinite()) {
+    std::ostringstream msg;
+    msg << "kdereg::" << fn << ": bandwidth (" << h.transpose() << ") must be positive";
+    throw InvalidInput(msg.str());
+  }
+  if (e.cols() < (leave_one_out ? 2 : 1)) {
+    throw InvalidInput("kdereg::" + std::string(fn) + ": " + std::to_string(e.cols()) +
+                       " residuals are too few");
+  }
+}
+
+double normaliser(Eigen::Index n, const Eigen::Vector3d& h, bool leave_one_out) {
+  return 1.0 / (static_cast<double>(leave_one_out ? n - 1 : n) * kTwoPiPow1_5 * h.prod());
+}
+
+double median(std::vector<double>& v) {
+  const std::size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid), v.end());
+  return v[mid];
+}
+
+// Scaled residual u_i = e_i / h, read on the fly so that no 3×n copy is made.
+struct Scaled {
+  const double* e;
+  double inv[3];
+  double operator()(Eigen::Index i, int k) const { return e[3 * i + k] * inv[k]; }
+};
+
+// Grid geometry in scaled units: node (a, b, c) sits at origin + Δ·(a, b, c); x fastest.
+struct Grid {
+  Eigen::Index n[3] = {0, 0, 0};
+  double origin[3] = {0, 0, 0};
+  double delta = 1.0;
+  double lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};  // the bulk box C
+  Eigen::Index half = 0;    // kernel half-width in nodes, ⌈truncation / Δ⌉
+  Eigen::Index margin = 0;  // nodes below lo (and above hi): half + 1 for the cubic stencil
+  Eigen::Index size() const { return n[0] * n[1] * n[2]; }
+};
+
+bool inBox(const Scaled& u, Eigen::Index i, const double* lo, const double* hi) {
+  for (int k = 0; k < 3; ++k) {
+    const double v = u(i, k);
+    if (!(v >= lo[k] && v <= hi[k])) return false;
+  }
+  return true;
+}
+
+// Cell of a scaled coordinate and fractional position; false when the 8 corners leave the grid.
+bool cell(const Grid& g, const Scaled& u, Eigen::Index i, Eigen::Index* c, double* f) {
+  for (int k = 0; k < 3; ++k) {
+    const double t = (u(i, k) - g.origin[k]) / g.delta;
+    if (!(t >= 0.0 && t < static_cast<double>(g.n[k] - 1))) return false;
+    Eigen::Index a = static_cast<Eigen::Index>(t);
+    if (a > g.n[k] - 2) a = g.n[k] - 2;
+    c[k] = a;
+    f[k] = t - static_cast<double>(a);
+  }
+  return true;
+}
+
+// Bulk box from a strided subsample: median ± extent · 1.4826 MAD per axis, at least one
+// bandwidth wide, then shrunk about its centre until the grid has at most max_nodes nodes.
+void bulkBox(const Scaled& u, Eigen::Index n, const BinnedDensityOptions& o, Grid& g) {
+  const Eigen::Index stride = std::max<Eigen::Index>(1, (n + kSubsample - 1) / kSubsample);
+  std::vector<double> v;
+  v.reserve(static_cast<std::size_t>(n / stride + 1));
+  double centre[3], half[3];
+  for (int k = 0; k < 3; ++k) {
+    v.clear();
+    for (Eigen::Index i = 0; i < n; i += stride) v.push_back(u(i, k));
+    centre[k] = median(v);
+    for (double& x : v) x = std::abs(x - centre[k]);
+    const double sigma = kMadToSigma * median(v);
+    half[k] = std::max(o.bulk_extent * sigma, 0.5);
+  }
+  const auto nodes = [&](const double* hw) {
+    double total = 1.0;
+    for (int k = 0; k < 3; ++k) {
+      total *= std::ceil(2.0 * hw[k] / g.delta) + 1.0 + 2.0 * static_cast<double>(g.margin);
+    }
+    return total;
+  };
+  for (int guard = 0; guard < 200 && nodes(half) > static_cast<double>(o.max_grid_nodes);
+       ++guard) {
+    for (double& hw : half) hw = std::max(0.9 * hw, 0.5 * g.delta);
+  }
+  for (int k = 0; k < 3; ++k) {
+    g.lo[k] = centre[k] - half[k];
+    g.hi[k] = centre[k] + half[k];
+  }
+}
+
+// Deposits the trilinear weights of every residual inside the grid. Threads own slabs of z
+// layers and each scans all residuals in index order, so every node's sum is taken in the same
+// order whatever the thread count.
+void bin(const Grid& g, const Scaled& u, Eigen::Index n, std::vector<double>& grid) {
+  const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
+#pragma omp parallel
+  {
+#ifdef _OPENMP
+    const Eigen::Index tid = omp_get_thread_num(), nt = omp_get_num_threads();
+#else
+    const Eigen::Index tid = 0, nt = 1;
+#endif
+    const Eigen::Index z0 = g.n[2] * tid / nt, z1 = g.n[2] * (tid + 1) / nt;
+    Eigen::Index c[3];
+    double f[3];
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (!cell(g, u, i, c, f)) continue;
+      if (c[2] + 1 < z0 || c[2] >= z1) continue;
+      for (int dz = 0; dz < 2; ++dz) {
+        const Eigen::Index z = c[2] + dz;
+        if (z < z0 || z >= z1) continue;
+        const double wz = dz ? f[2] : 1.0 - f[2];
+        for (int dy = 0; dy < 2; ++dy) {
+          const double wyz = wz * (dy ? f[1] : 1.0 - f[1]);
+          double* row = grid.data() + z * nxy + (c[1] + dy) * nx + c[0];
+          row[0] += wyz * (1.0 - f[0]);
+          row[1] += wyz * f[0];
+        }
+      }
+    }
+  }
+}
+
+// a[x] = Σ_{|t| ≤ m} taps[|t|] · c[x + t · stride] for x in [b, e), taps summed in a fixed order.
+void convolveAcross(const double* c, Eigen::Index stride, const std::vector<double>& taps,
+                    Eigen::Index b, Eigen::Index e, double* a) {
+  for (Eigen::Index x = b; x < e; ++x) a[x] = taps[0] * c[x];
+  for (std::size_t t = 1; t < taps.size(); ++t) {
+    const double* lo = c - static_cast<Eigen::Index>(t) * stride;
+    const double* hi = c + static_cast<Eigen::Index>(t) * stride;
+    const double w = taps[t];
+    for (Eigen::Index x = b; x < e; ++x) a[x] += w * (lo[x] + hi[x]);
+  }
+}
+
+// Separable convolution with taps[0..m] (symmetric). Outputs are only needed on the nodes the
+// interpolation reads, [margin − 1, n − margin + 1) per axis; inputs come from the whole grid.
+void convolve(const Grid& g, const std::vector<double>& taps, std::vector<double>& grid) {
+  const Eigen::Index nx = g.n[0], ny = g.n[1], nz = g.n[2], nxy = nx * ny;
+  const Eigen::Index b = g.margin - 1;
+  // The output ranges keep every tap inside the grid (b = half), so the loops need no bounds
+  // checks. x pass: every line (y, z), outputs x in [b, nx − b).
+#pragma omp parallel
+  {
+    std::vector<double> line(static_cast<std::size_t>(nx));
+    std::vector<double> acc(static_cast<std::size_t>(nx));
+#pragma omp for schedule(static)
+    for (Eigen::Index yz = 0; yz < ny * nz; ++yz) {
+      double* p = grid.data() + yz * nx;
+      std::copy(p, p + nx, line.begin());
+      double* a = acc.data();
+      convolveAcross(line.data(), 1, taps, b, nx - b, a);
+      std::copy(a + b, a + (nx - b), p + b);
+    }
+  }
+  // y pass: per z plane, outputs y in [b, ny − b), x in [b, nx − b).
+#pragma omp parallel
+  {
+    std::vector<double> plane(static_cast<std::size_t>(nxy));
+    std::vector<double> acc(static_cast<std::size_t>(nx));
+#pragma omp for schedule(static)
+    for (Eigen::Index z = 0; z < nz; ++z) {
+      double* p = grid.data() + z * nxy;
+      std::copy(p, p + nxy, plane.begin());
+      double* a = acc.data();
+      for (Eigen::Index y = b; y < ny - b; ++y) {
+        convolveAcross(plane.data() + y * nx, nx, taps, b, nx - b, a);
+        std::copy(a + b, a + (nx - b), p + y * nx + b);
+      }
+    }
+  }
+  // z pass: per y row, outputs z in [b, nz − b), x in [b, nx − b).
+#pragma omp parallel
+  {
+    std::vector<double> slab(static_cast<std::size_t>(nz * nx));
+    std::vector<double> acc(static_cast<std::size_t>(nx));
+#pragma omp for schedule(static)
+    for (Eigen::Index y = b; y < ny - b; ++y) {
+      for (Eigen::Index z = 0; z < nz; ++z) {
+        const double* p = grid.data() + z * nxy + y * nx;
+        std::copy(p + b, p + (nx - b), slab.begin() + z * nx + b);
+      }
+      double* a = acc.data();
+      for (Eigen::Index z = b; z < nz - b; ++z) {
+        convolveAcross(slab.data() + z * nx, nx, taps, b, nx - b, a);
+        std::copy(a + b, a + (nx - b), grid.data() + z * nxy + y * nx + b);
+      }
+    }
+  }
+}
+
+// Exact truncated sums for the residuals outside the bulk box, against every residual within the
+// truncation box: candidates are the residuals outside C shrunk by the cut-off, kept in a hashed
+// cell list with cells of side 2 · cut-off, so a query box meets at most 2 cells per axis (8 in
+// all). Buckets are filled in index order (counting sort) and entries carry their exact cell, so
+// the sums have a fixed order and no entry is counted twice.
+Eigen::Index exactOutside(const Grid& g, const Scaled& u, Eigen::Index n, double cut,
+                          bool leave_one_out, Eigen::VectorXd& sums) {
+  double in_lo[3], in_hi[3];
+  for (int k = 0; k < 3; ++k) {
+    in_lo[k] = g.lo[k] + cut;
+    in_hi[k] = g.hi[k] - cut;
+  }
+  const bool has_inner = in_lo[0] < in_hi[0] && in_lo[1] < in_hi[1] && in_lo[2] < in_hi[2];
+  std::vector<Eigen::Index> cand, outer;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (!inBox(u, i, g.lo, g.hi)) outer.push_back(i);
+    if (!has_inner || !inBox(u, i, in_lo, in_hi)) cand.push_back(i);
+  }
+  if (outer.empty()) return 0;
+  const double side = 2.0 * cut, inv_side = 1.0 / side;
+  struct Entry {
+    std::int64_t c[3];
+    Eigen::Index i;
+  };
+  std::size_t buckets = 1;
+  while (buckets < 2 * cand.size()) buckets <<= 1;
+  const auto hash = [buckets](std::int64_t x, std::int64_t y, std::int64_t z) {
+    const std::uint64_t h = static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull ^
+                            static_cast<std::uint64_t>(y) * 0xC2B2AE3D27D4EB4Full ^
+                            static_cast<std::uint64_t>(z) * 0x165667B19E3779F9ull;
+    return static_cast<std::size_t>((h ^ (h >> 29)) & (buckets - 1));
+  };
+  std::vector<std::uint32_t> start(buckets + 1, 0);
+  std::vector<Entry> entries(cand.size());
+  std::vector<std::size_t> key(cand.size());
+  for (std::size_t c = 0; c < cand.size(); ++c) {
+    Entry& e = entries[c];
+    e.i = cand[c];
+    for (int k = 0; k < 3; ++k) {
+      e.c[k] = static_cast<std::int64_t>(std::floor(u(e.i, k) * inv_side));
+    }
+    key[c] = hash(e.c[0], e.c[1], e.c[2]);
+    ++start[key[c] + 1];
+  }
+  for (std::size_t b = 0; b < buckets; ++b) start[b + 1] += start[b];
+  std::vector<Entry> sorted(entries.size());
+  {
+    std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+    for (std::size_t c = 0; c < entries.size(); ++c) sorted[fill[key[c]]++] = entries[c];
+  }
+  const auto m = static_cast<std::ptrdiff_t>(outer.size());
+#pragma omp parallel for schedule(dynamic, 256)
+  for (std::ptrdiff_t o = 0; o < m; ++o) {
+    const Eigen::Index i = outer[static_cast<std::size_t>(o)];
+    const double ui[3] = {u(i, 0), u(i, 1), u(i, 2)};
+    // The box [u − cut, u + cut] spans the cell of u and the neighbour on the nearer side.
+    std::int64_t c0[3], c1[3];
+    for (int k = 0; k < 3; ++k) {
+      const double t = ui[k] * inv_side;
+      const double fl = std::floor(t);
+      c0[k] = static_cast<std::int64_t>(fl);
+      c1[k] = t - fl < 0.5 ? c0[k] - 1 : c0[k] + 1;
+      if (c1[k] < c0[k]) std::swap(c0[k], c1[k]);
+    }
+    double s = 0.0;
+    for (std::int64_t z = c0[2]; z <= c1[2]; ++z) {
+      for (std::int64_t y = c0[1]; y <= c1[1]; ++y) {
+        for (std::int64_t x = c0[0]; x <= c1[0]; ++x) {
+          const std::size_t bk = hash(x, y, z);
+          for (std::uint32_t a = start[bk]; a < start[bk + 1]; ++a) {
+            const Entry& e = sorted[a];
+            if (e.c[0] != x || e.c[1] != y || e.c[2] != z) continue;
+            if (e.i == i && leave_one_out) continue;
+            const double dx = u(e.i, 0) - ui[0], dy = u(e.i, 1) - ui[1], dz = u(e.i, 2) - ui[2];
+            if (std::abs(dx) > cut || std::abs(dy) > cut || std::abs(dz) > cut) continue;
+            s += std::exp(-0.5 * (dx * dx + dy * dy + dz * dz));
+          }
+        }
+      }
+    }
+    sums(i) = s;
+  }
+  return static_cast<Eigen::Index>(outer.size());
+}
+
+}  // namespace
+
+Eigen::VectorXd densityWeightsExact(const Points& residuals, const Eigen::Vector3d& h,
+                                    bool leave_one_out) {
+  checkArgs(residuals, h, leave_one_out, "densityWeightsExact");
+  const Eigen::Index n = residuals.cols();
+  const Points u = h.cwiseInverse().asDiagonal() * residuals;
+  Eigen::VectorXd f(n);
+  const double self = leave_one_out ? 0.0 : 1.0;
+  // Kernel values of one row by Eigen's vectorised exp; squared distances beyond 1416 (where
+  // exp(−½ q) is below the smallest normal double) are set to 0 instead of taking libm's slow
+  // underflow path.
+  const auto row = [&](Eigen::Index i, Eigen::Index begin, Eigen::Index count, Eigen::ArrayXd& q) {
+    q.head(count) = (u.middleCols(begin, count).colwise() - u.col(i)).colwise().squaredNorm();
+    q.head(count) = (q.head(count) < 1416.0).select((-0.5 * q.head(count)).exp(), 0.0);
+  };
+  if (n < kParallelExactRows) {
+    // Symmetric sum: each kernel value once, added to both rows.
+    f.setConstant(self);
+    Eigen::ArrayXd q(n);
+    for (Eigen::Index i = 0; i + 1 < n; ++i) {
+      const Eigen::Index m = n - i - 1;
+      row(i, i + 1, m, q);
+      f(i) += q.head(m).sum();
+      f.tail(m).array() += q.head(m);
+    }
+  } else {
+#pragma omp parallel
+    {
+      Eigen::ArrayXd q(n);
+#pragma omp for schedule(dynamic, 32)
+      for (Eigen::Index i = 0; i < n; ++i) {
+        double s = self;
+        if (i > 0) {
+          row(i, 0, i, q);
+          s += q.head(i).sum();
+        }
+        if (i + 1 < n) {
+          row(i, i + 1, n - i - 1, q);
+          s += q.head(n - i - 1).sum();
+        }
+        f(i) = s;
+      }
+    }
+  }
+  return f * normaliser(n, h, leave_one_out);
+}
+
+Eigen::VectorXd densityWeightsBinned(const Points& residuals, const Eigen::Vector3d& h,
+                                     bool leave_one_out, const BinnedDensityOptions& options,
+                                     BinnedDensityStats* stats) {
+  checkArgs(residuals, h, leave_one_out, "densityWeightsBinned");
+  if (!(options.cells_per_bandwidth >= 0.5 && options.cells_per_bandwidth <= 16.0) ||
+      !(options.truncation >= 2.0 && options.truncation <= 10.0) ||
+      !(options.bulk_extent > 0.0) || !std::isfinite(options.bulk_extent) ||
+      options.max_grid_nodes < 64) {
+    std::ostringstream msg;
+    msg << "kdereg::densityWeightsBinned: need cells_per_bandwidth in [0.5, 16] (is "
+        << options.cells_per_bandwidth << "), truncation in [2, 10] (is " << options.truncation
+        << "), bulk_extent > 0 (is " << options.bulk_extent << ") and max_grid_nodes >= 64 (is "
+        << options.max_grid_nodes << ")";
+    throw InvalidInput(msg.str());
+  }
+  const Eigen::Index n = residuals.cols();
+  const Scaled u{residuals.data(), {1.0 / h(0), 1.0 / h(1), 1.0 / h(2)}};
+
+  Grid g;
+  g.delta = 1.0 / options.cells_per_bandwidth;
+  g.half = static_cast<Eigen::Index>(std::ceil(options.truncation / g.delta - 1e-9));
+  g.margin = g.half + 1;
+  bulkBox(u, n, options, g);
+  // Shrink C to the residuals inside it.
+  double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (!inBox(u, i, g.lo, g.hi)) continue;
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = std::min(lo[k], u(i, k));
+      hi[k] = std::max(hi[k], u(i, k));
+    }
+  }
+  Eigen::VectorXd sums = Eigen::VectorXd::Zero(n);
+  if (!(lo[0] <= hi[0])) {
+    // No residual in the bulk box (cannot happen for a box about the median; kept for safety).
+    for (int k = 0; k < 3; ++k) g.lo[k] = g.hi[k] = HUGE_VAL;
+  } else {
+    for (int k = 0; k < 3; ++k) {
+      g.lo[k] = lo[k];
+      g.hi[k] = hi[k];
+      const auto cells = static_cast<Eigen::Index>(std::max(1.0, std::ceil((hi[k] - lo[k]) / g.delta)));
+      g.n[k] = cells + 1 + 2 * g.margin;
+      g.origin[k] = lo[k] - static_cast<double>(g.margin) * g.delta;
+    }
+    std::vector<double> grid(static_cast<std::size_t>(g.size()), 0.0);
+    bin(g, u, n, grid);
+
+    const double hg2 =
+        options.variance_matched ? 1.0 - g.delta * g.delta / 6.0 : 1.0;  // scaled units
+    std::vector<double> taps(static_cast<std::size_t>(g.half + 1));
+    for (Eigen::Index t = 0; t <= g.half; ++t) {
+      const double x = static_cast<double>(t) * g.delta;
+      // Scaled by h / h_g so the shrunk kernel keeps the mass of the Gaussian of width h.
+      taps[static_cast<std::size_t>(t)] =
+          x <= options.truncation + 1e-12 ? std::exp(-0.5 * x * x / hg2) / std::sqrt(hg2) : 0.0;
+    }
+    convolve(g, taps, grid);
+    const double k0 = taps[0], k1 = taps[1], k2 = taps[2];
+    const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
+    Eigen::Index interpolated = 0;
+#pragma omp parallel for schedule(static) reduction(+ : interpolated)
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (!inBox(u, i, g.lo, g.hi)) continue;
+      Eigen::Index c[3] = {0, 0, 0};
+      double f[3] = {0.0, 0.0, 0.0};
+      cell(g, u, i, c, f);
+      // Cubic Lagrange weights on nodes c − 1 .. c + 2 per axis.
+      double w[3][4];
+      double self = 1.0;
+      for (int k = 0; k < 3; ++k) {
+        const double x = f[k];
+        w[k][0] = -x * (x - 1.0) * (x - 2.0) / 6.0;
+        w[k][1] = (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0;
+        w[k][2] = -(x + 1.0) * x * (x - 2.0) / 2.0;
+        w[k][3] = (x + 1.0) * x * (x - 1.0) / 6.0;
+        // Self contribution on this axis: binned mass (1 − f, f) on nodes (c, c + 1), kernel
+        // taps between them and the interpolation nodes.
+        const double m0 = 1.0 - x, m1 = x;
+        self *= w[k][0] * (m0 * k1 + m1 * k2) + w[k][1] * (m0 * k0 + m1 * k1) +
+                w[k][2] * (m0 * k1 + m1 * k0) + w[k][3] * (m0 * k2 + m1 * k1);
+      }
+      double v = 0.0;
+      for (int dz = 0; dz < 4; ++dz) {
+        for (int dy = 0; dy < 4; ++dy) {
+          const double* row =
+              grid.data() + (c[2] - 1 + dz) * nxy + (c[1] - 1 + dy) * nx + (c[0] - 1);
+          const double line = w[0][0] * row[0] + w[0][1] * row[1] + w[0][2] * row[2] +
+                              w[0][3] * row[3];
+          v += w[2][dz] * w[1][dy] * line;
+        }
+      }
+      sums(i) = std::max(v - self, 0.0) + (leave_one_out ? 0.0 : 1.0);
+      ++interpolated;
+    }
+    if (stats) {
+      for (int k = 0; k < 3; ++k) stats->grid_nodes[k] = g.n[k];
+      stats->binned = 0;
+      for (Eigen::Index i = 0; i < n; ++i) {
+        Eigen::Index c[3];
+        double f[3];
+        if (cell(g, u, i, c, f)) ++stats->binned;
+      }
+      stats->interpolated = interpolated;
+    }
+  }
+  const Eigen::Index exact = exactOutside(g, u, n, options.truncation, leave_one_out, sums);
+  if (stats) stats->exact = exact;
+  sums *= normaliser(n, h, leave_one_out);
+  return sums;
+}
+
+Eigen::VectorXd evaluateDensity(const Points& residuals, const Eigen::Vector3d& h,
+                                const DensityParams& params) {
+  switch (params.evaluator) {
+    case DensityEvaluator::Exact:
+      return densityWeightsExact(residuals, h, params.leave_one_out);
+    case DensityEvaluator::Binned:
+      return densityWeightsBinned(residuals, h, params.leave_one_out);
+    case DensityEvaluator::Auto:
+      break;
+  }
+  if (residuals.cols() >= kBinnedDensityMinResiduals) {
+    return densityWeightsBinned(residuals, h, params.leave_one_out);
+  }
+  return densityWeightsExact(residuals, h, params.leave_one_out);
+}
+
+}  // namespace kdereg

@@ -1,0 +1,199 @@
+// The fast density evaluators against the exact sum, and determinism across thread counts.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#include "kdereg/density.h"
+#include "kdereg/errors.h"
+#include "kdereg/estimator.h"
+#include "kdereg/fast_density.h"
+#include "test_utils.h"
+
+namespace kdereg {
+namespace {
+
+struct Pairs {
+  Points source, target;
+  Eigen::Isometry3d truth;
+  double sigma;
+};
+
+// n pairs in a 2 m cube, isotropic noise sigma, a fraction replaced by targets uniform in the
+// targets' cube (gross errors up to metres, i.e. ~100 sigma and more).
+Pairs makePairs(std::uint32_t seed, Eigen::Index n, double outlier_fraction, double sigma = 0.01) {
+  std::mt19937 rng(seed);
+  Pairs p;
+  p.sigma = sigma;
+  p.truth = test::randomTransform(rng, 2.0);
+  p.source = test::randomPoints(rng, n, 1.0);
+  p.target = test::addNoise(rng, test::transformPoints(p.truth, p.source), sigma);
+  const Points junk = test::transformPoints(p.truth, test::randomPoints(rng, n, 1.0));
+  std::uniform_real_distribution<double> coin(0.0, 1.0);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (coin(rng) < outlier_fraction) p.target.col(i) = junk.col(i);
+  }
+  return p;
+}
+
+Points residualsOf(const Eigen::Isometry3d& t, const Pairs& p) {
+  return (t.linear() * p.source).colwise() + t.translation() - p.target;
+}
+
+struct Case {
+  double outliers;
+  bool leave_one_out;
+};
+
+class BinnedVsExact : public ::testing::TestWithParam<Case> {};
+
+// The accuracy target: at n = 10⁴, max |f_binned − f_exact| ≤ 1% of max f_exact, on the
+// residuals of the least-squares start (what the first round sees) and at the truth.
+TEST_P(BinnedVsExact, WeightsWithinOnePercentOfTheMaximum) {
+  const Case c = GetParam();
+  const Pairs p = makePairs(5, 10000, c.outliers);
+  for (const Eigen::Isometry3d& t : {fitRigid(p.source, p.target), p.truth}) {
+    const Points e = residualsOf(t, p);
+    const Eigen::Vector3d h = selectBandwidth(e, DensityParams{});
+    const Eigen::VectorXd exact = densityWeights(e, h, c.leave_one_out);
+    BinnedDensityStats stats;
+    const Eigen::VectorXd binned =
+        densityWeightsBinned(e, h, c.leave_one_out, BinnedDensityOptions{}, &stats);
+    const double err = (binned - exact).cwiseAbs().maxCoeff() / exact.maxCoeff();
+    EXPECT_LE(err, 0.01) << "grid " << stats.grid_nodes[0] << "x" << stats.grid_nodes[1] << "x"
+                         << stats.grid_nodes[2] << ", exact path " << stats.exact;
+    EXPECT_EQ(stats.interpolated + stats.exact, e.cols());
+  }
+}
+
+// The resulting transforms: < 1e-5 rad and < 1e-3 of the noise scale apart, for the paper's
+// density iteration (where the weights enter the fit directly) and for the defaults.
+TEST_P(BinnedVsExact, TransformsAgree) {
+  const Case c = GetParam();
+  const Pairs p = makePairs(6, 10000, c.outliers);
+  for (Params params : {Params::paper(), Params()}) {
+    params.density.leave_one_out = c.leave_one_out;
+    params.density.evaluator = DensityEvaluator::Exact;
+    const Result exact = estimate(p.source, p.target, params);
+    params.density.evaluator = DensityEvaluator::Binned;
+    const Result binned = estimate(p.source, p.target, params);
+    EXPECT_TRUE(test::posesNear(binned.T_target_source, exact.T_target_source, 1e-5,
+                                1e-3 * p.sigma));
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    FastDensity, BinnedVsExact,
+    ::testing::Values(Case{0.0, true}, Case{0.0, false}, Case{0.3, true}, Case{0.3, false}),
+    [](const ::testing::TestParamInfo<Case>& param_info) {
+      return std::string(param_info.param.outliers > 0 ? "Outliers30" : "Clean") +
+             (param_info.param.leave_one_out ? "LeaveOneOut" : "SelfInclusive");
+    });
+
+// Gross errors far from the bulk are summed exactly and do not enlarge the grid.
+TEST(FastDensity, FarOutliersGoToTheExactPathAndKeepTheGridSmall) {
+  std::mt19937 rng(7);
+  Points e = test::addNoise(rng, Points::Zero(3, 20000), 1.0);
+  std::uniform_real_distribution<double> far(-1e4, 1e4);
+  for (Eigen::Index i = 0; i < 2000; ++i) e.col(i) = Eigen::Vector3d(far(rng), far(rng), far(rng));
+  e.col(1) = e.col(0) + Eigen::Vector3d(0.1, 0.0, 0.0);  // two outliers close to each other
+  const Eigen::Vector3d h = selectBandwidth(e, DensityParams{});
+  for (bool loo : {true, false}) {
+    BinnedDensityStats stats;
+    const Eigen::VectorXd f = densityWeightsBinned(e, h, loo, BinnedDensityOptions{}, &stats);
+    EXPECT_GE(stats.exact, 2000);
+    EXPECT_LT(stats.exact, 2100);
+    EXPECT_LT(stats.grid_nodes[0] * stats.grid_nodes[1] * stats.grid_nodes[2], 1 << 20);
+    const Eigen::VectorXd ref = densityWeights(e, h, loo);
+    EXPECT_LE((f - ref).cwiseAbs().maxCoeff(), 0.01 * ref.maxCoeff());
+    // The two close outliers see each other exactly.
+    EXPECT_NEAR(f(0), ref(0), 1e-9 * ref(0));
+    // An isolated outlier: 0 without its own kernel, exactly 1/(n (2π)^{3/2} h³) with it.
+    const double self = 1.0 / (static_cast<double>(e.cols()) * std::pow(2.0 * M_PI, 1.5) * h.prod());
+    EXPECT_NEAR(f(5), loo ? 0.0 : self, 1e-6 * self);
+  }
+}
+
+// With linear binning and linear interpolation at the same point the self contribution is
+// Π_k [(1 − f_k)² + f_k² + 2 f_k (1 − f_k) κ_k]; removing it exactly makes a lone residual in the
+// bulk box get exactly its self term (inclusive) or nothing (leave-one-out).
+TEST(FastDensity, SelfContributionIsRemovedExactly) {
+  Points e(3, 3);
+  e << 0.0, 0.37, 1000.0,  //
+      0.0, 0.61, 1000.0,   //
+      0.0, 0.13, 1000.0;
+  const Eigen::Vector3d h(0.05, 0.05, 0.05);  // the first two are 13 bandwidths apart
+  const double n3 = 3.0 * std::pow(2.0 * M_PI, 1.5) * h.prod();
+  const Eigen::VectorXd loo = densityWeightsBinned(e, h, true);
+  const Eigen::VectorXd inc = densityWeightsBinned(e, h, false);
+  for (Eigen::Index i = 0; i < 3; ++i) {
+    EXPECT_NEAR(loo(i) * 2.0 / 3.0 * n3, 0.0, 1e-12);
+    EXPECT_NEAR(inc(i) * n3, 1.0, 1e-12);
+  }
+}
+
+TEST(FastDensity, ExactEvaluatorMatchesTheReferenceSum) {
+  std::mt19937 rng(3);
+  for (Eigen::Index n : {150, 2500}) {
+    const Points e = test::randomPoints(rng, n, 1.0);
+    const Eigen::Vector3d h(0.1, 0.2, 0.15);
+    for (bool loo : {true, false}) {
+      const Eigen::VectorXd a = densityWeightsExact(e, h, loo);
+      const Eigen::VectorXd b = densityWeights(e, h, loo);
+      EXPECT_LE((a - b).cwiseAbs().maxCoeff(), 1e-12 * b.maxCoeff());
+    }
+  }
+}
+
+TEST(FastDensity, AutoSwitchesAtTheDocumentedSize) {
+  std::mt19937 rng(4);
+  const Points small = test::randomPoints(rng, kBinnedDensityMinResiduals - 1, 1.0);
+  const Points large = test::randomPoints(rng, kBinnedDensityMinResiduals, 1.0);
+  const Eigen::Vector3d h = Eigen::Vector3d::Constant(0.1);
+  DensityParams p;
+  EXPECT_EQ(evaluateDensity(small, h, p), densityWeightsExact(small, h, true));
+  EXPECT_EQ(evaluateDensity(large, h, p), densityWeightsBinned(large, h, true));
+}
+
+TEST(FastDensity, RejectsBadArguments) {
+  const Points e = Points::Zero(3, 5);
+  EXPECT_THROW(densityWeightsBinned(e, Eigen::Vector3d(0.0, 1.0, 1.0), true), InvalidInput);
+  EXPECT_THROW(densityWeightsExact(e, Eigen::Vector3d(-1.0, 1.0, 1.0), true), InvalidInput);
+  EXPECT_THROW(densityWeightsBinned(Points::Zero(3, 1), Eigen::Vector3d::Ones(), true),
+               InvalidInput);
+  BinnedDensityOptions bad;
+  bad.cells_per_bandwidth = 0.1;
+  EXPECT_THROW(densityWeightsBinned(e, Eigen::Vector3d::Ones(), true, bad), InvalidInput);
+}
+
+#ifdef _OPENMP
+// Threads only split independent outputs and every sum has a fixed order: bitwise the same
+// weights and transforms with 1 and 2 threads.
+TEST(FastDensity, DeterministicAcrossThreadCounts) {
+  const Pairs p = makePairs(8, 30000, 0.1);
+  const Points e = residualsOf(fitRigid(p.source, p.target), p);
+  const Eigen::Vector3d h = selectBandwidth(e, DensityParams{});
+  const int saved = omp_get_max_threads();
+  Eigen::VectorXd binned[2], exact[2];
+  Eigen::Matrix4d t[2];
+  for (int k = 0; k < 2; ++k) {
+    omp_set_num_threads(k + 1);
+    binned[k] = densityWeightsBinned(e, h, true);
+    exact[k] = densityWeightsExact(e.leftCols(4000), h, false);
+    Params params = Params::paper();
+    t[k] = estimate(p.source, p.target, params).T_target_source.matrix();
+  }
+  omp_set_num_threads(saved);
+  EXPECT_EQ(binned[0], binned[1]);
+  EXPECT_EQ(exact[0], exact[1]);
+  EXPECT_EQ(t[0], t[1]);
+}
+#endif
+
+}  // namespace
+}  // namespace kdereg
