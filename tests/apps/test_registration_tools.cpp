@@ -4,7 +4,10 @@
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/common/common.h>
 #include <pcl/common/transforms.h>
+#include <pcl/filters/voxel_grid.h>
 #include <pcl/io/pcd_io.h>
+#include <pcl/registration/correspondence_rejection_median_distance.h>
+#include <pcl/registration/correspondence_rejection_one_to_one.h>
 #include <pcl/registration/icp.h>
 
 #include <Eigen/Geometry>
@@ -81,6 +84,23 @@ double poseError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, double 
   return rotationAngle(a, b) * 180.0 / M_PI + test::translationError(a, b) / diagonal * 100.0;
 }
 
+// PCL's own ICP with its SVD estimator: 50 iterations, epsilon 1e-8, max distance 0.05.
+Eigen::Matrix4d pclIcp(const Cloud::Ptr& src, const Cloud::Ptr& tgt,
+                       const std::vector<pcl::registration::CorrespondenceRejector::Ptr>& rejectors,
+                       bool* converged = nullptr) {
+  pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> icp;
+  icp.setInputSource(src);
+  icp.setInputTarget(tgt);
+  icp.setMaximumIterations(50);
+  icp.setTransformationEpsilon(1e-8);
+  icp.setMaxCorrespondenceDistance(0.05);
+  for (const auto& r : rejectors) icp.addCorrespondenceRejector(r);
+  Cloud unused;
+  icp.align(unused);
+  if (converged != nullptr) *converged = icp.hasConverged();
+  return icp.getFinalTransformation().cast<double>();
+}
+
 class RegistrationTools : public test::ToolTest {};
 
 // --------------------------------------------------------------------------- bunny scans
@@ -88,16 +108,9 @@ class RegistrationTools : public test::ToolTest {};
 TEST_F(RegistrationTools, IcpWithSvdMatchesPclsOwnIcpOnTheBunnyScans) {
   const Cloud::Ptr src = loadXyz(kBun0);
   const Cloud::Ptr tgt = loadXyz(kBun4);
-  pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> icp;
-  icp.setInputSource(src);
-  icp.setInputTarget(tgt);
-  icp.setMaximumIterations(50);
-  icp.setTransformationEpsilon(1e-8);
-  icp.setMaxCorrespondenceDistance(0.05);
-  Cloud unused;
-  icp.align(unused);
-  ASSERT_TRUE(icp.hasConverged());
-  const Eigen::Matrix4d pcl_result = icp.getFinalTransformation().cast<double>();
+  bool converged = false;
+  const Eigen::Matrix4d pcl_result = pclIcp(src, tgt, {}, &converged);
+  ASSERT_TRUE(converged);
 
   const ToolRun r = run(kIcp, kBun0 + " " + kBun4 +
                                   " --estimator svd --max-iterations 50 --transformation-epsilon "
@@ -147,6 +160,39 @@ TEST_F(RegistrationTools, IcpWithSvdMatchesPclsOwnIcpOnTheBunnyScans) {
   }
   EXPECT_LT(worst_point, 1e-6);
   EXPECT_LT(worst_normal, 1e-5);
+}
+
+// --voxel-leaf and --reject are PCL's VoxelGrid and rejectors: the same pipeline built here gives
+// the same transform.
+TEST_F(RegistrationTools, IcpVoxelAndRejectorsMatchTheSamePclPipeline) {
+  const auto voxel = [](const Cloud::Ptr& in) {
+    pcl::VoxelGrid<pcl::PointXYZ> grid;
+    grid.setInputCloud(in);
+    grid.setLeafSize(0.004f, 0.004f, 0.004f);
+    auto out = pcl::make_shared<Cloud>();
+    grid.filter(*out);
+    return out;
+  };
+  const Cloud::Ptr src = voxel(loadXyz(kBun0));
+  const Cloud::Ptr tgt = voxel(loadXyz(kBun4));
+  ASSERT_LT(src->size(), 397u);
+  auto median = pcl::make_shared<pcl::registration::CorrespondenceRejectorMedianDistance>();
+  median->setMedianFactor(2.0);
+  const Eigen::Matrix4d pcl_result = pclIcp(
+      src, tgt, {pcl::make_shared<pcl::registration::CorrespondenceRejectorOneToOne>(), median});
+
+  const ToolRun r = run(kIcp, kBun0 + " " + kBun4 +
+                                  " --estimator svd --max-correspondence-distance 0.05 --voxel-leaf "
+                                  "0.004 --reject one-to-one --reject median:2 --json " + path("j.json"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  const Eigen::Matrix4d tool = lastMatrix(r.out);
+  EXPECT_LT((tool - pcl_result).cwiseAbs().maxCoeff(), 1e-6) << "tool:\n" << tool << "\nPCL:\n"
+                                                             << pcl_result;
+  const nlohmann::json j = loadJson(path("j.json"));
+  EXPECT_EQ(j["source"]["used"].get<std::size_t>(), src->size());
+  EXPECT_EQ(j["target"]["used"].get<std::size_t>(), tgt->size());
+  // The median rejector drops pairs: fewer correspondences than source points in every iteration.
+  for (const auto& e : j.at("log")) EXPECT_LT(e.at("correspondences").get<std::size_t>(), src->size());
 }
 
 TEST_F(RegistrationTools, IcpWithKdeLogsTheBandwidthOfEveryIterationAndWritesWeights) {
@@ -424,6 +470,8 @@ struct BadInput {
   const char* message;
   int code = 1;  // 2 for a usage error
 };
+
+void PrintTo(const BadInput& c, std::ostream* os) { *os << c.name; }
 
 std::string expand(std::string s, const std::string& dir) {
   for (const auto& [key, value] : {std::pair<std::string, std::string>{"{dir}", dir},
