@@ -24,3 +24,20 @@ if(KDEREG_BUILD_PCL)
   target_link_libraries(accuracy PRIVATE Threads::Threads)
   kdereg_set_warnings(accuracy)
 endif()
+
+# ---------------------------------------------------------------- speed_bench: issue 5 speed suite
+# Google Benchmark: PCL's SVD vs kdereg (least squares, 3 rounds, defaults, exact KDE), hand-eye
+# scale, density evaluators, ICP end to end on cturtle; bench/speed/run_speed.py runs it and writes
+# docs/BENCHMARKS.md and docs/figures/speed.png.
+if(KDEREG_BUILD_PCL)
+  find_package(benchmark QUIET)
+  if(benchmark_FOUND)
+    add_executable(speed_bench speed/speed_bench.cpp)
+    target_link_libraries(speed_bench PRIVATE kdereg::pcl benchmark::benchmark)
+    target_compile_definitions(speed_bench PRIVATE
+      KDEREG_SPEED_DATA_DIR="${PROJECT_SOURCE_DIR}/data/pcl")
+    kdereg_set_warnings(speed_bench)
+  else()
+    message(STATUS "Google Benchmark not found: speed_bench is not built")
+  endif()
+endif()

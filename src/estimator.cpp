@@ -41,8 +41,12 @@ void capWeights(Eigen::VectorXd& f, double c) {
   f = (f / level).cwiseMin(1.0);
 }
 
-Points residualVectors(const Eigen::Isometry3d& t, const Points& s, const Points& d) {
-  return (t.linear() * s).colwise() + t.translation() - d;
+// e_i = T s_i − d_i into a buffer the rounds reuse (one pass, no product temporary).
+void residualVectors(const Eigen::Isometry3d& t, const Points& s, const Points& d, Points& e) {
+  e.resize(3, s.cols());
+  const Eigen::Matrix3d r = t.linear();
+  const Eigen::Vector3d v = t.translation();
+  for (Eigen::Index i = 0; i < s.cols(); ++i) e.col(i) = r * s.col(i) + v - d.col(i);
 }
 
 }  // namespace
@@ -153,8 +157,9 @@ Result estimate(const Points& source, const Points& target, const Params& params
     result.converged = true;
   } else {
     result.termination = Termination::MaxIterations;
+    Points e;
     for (int it = 0; it < params.max_iterations; ++it) {
-      const Points e = residualVectors(t, s, d);
+      residualVectors(t, s, d, e);
       const Eigen::Vector3d h = selectBandwidth(e, params.density, scale_floor);
       Eigen::VectorXd f = evaluateDensity(e, h, params.density);
       if (p0.size() != 0) f.array() *= p0.array();

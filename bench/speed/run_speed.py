@@ -1,0 +1,303 @@
+#!/usr/bin/env python3
+"""Runs speed_bench (Google Benchmark) once and writes docs/BENCHMARKS.md and docs/figures/speed.png.
+
+Usage: bench/speed/run_speed.py [--build build-speed] [--repetitions 5] [--filter REGEX]
+       [--json existing.json]   (re-render from a saved run without running the benchmark)
+
+Every number in the report comes from one invocation of the benchmark binary, so the ratios
+compare timings taken under the same machine conditions. Times are medians over the repetitions.
+Needs python3 with matplotlib (Debian: apt-get install -y python3-matplotlib).
+"""
+import argparse
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+from collections import defaultdict
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def load_avg():
+    try:
+        with open("/proc/loadavg") as f:
+            return f.read().split()[:3]
+    except OSError:
+        return ["?", "?", "?"]
+
+
+def cpu_model():
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def run(build, reps, flt):
+    exe = os.path.join(ROOT, build, "bench", "speed_bench")
+    out = os.path.join(ROOT, build, "speed_bench.json")
+    cmd = [exe, f"--benchmark_repetitions={reps}", "--benchmark_report_aggregates_only=true",
+           "--benchmark_out_format=json", f"--benchmark_out={out}"]
+    if flt:
+        cmd.append(f"--benchmark_filter={flt}")
+    before = load_avg()
+    print("running:", " ".join(cmd), file=sys.stderr)
+    subprocess.run(cmd, check=True)
+    after = load_avg()
+    with open(out) as f:
+        data = json.load(f)
+    data["kdereg_load"] = {"before": before, "after": after, "command": " ".join(cmd)}
+    with open(out, "w") as f:
+        json.dump(data, f, indent=1)
+    return data, out
+
+
+def medians(data):
+    """name -> {"ms": median real time in ms, counters...}"""
+    res = {}
+    unit = {"ns": 1e-6, "us": 1e-3, "ms": 1.0, "s": 1e3}
+    for b in data["benchmarks"]:
+        if b.get("aggregate_name") != "median":
+            continue
+        name = b["run_name"]
+        entry = {"ms": b["real_time"] * unit[b["time_unit"]]}
+        for k, v in b.items():
+            if k in ("peak_B_per_pair", "err_deg", "iterations", "pairs", "grid_nodes",
+                     "exact_path"):
+                entry[k] = v
+        res[name] = entry
+    return res
+
+
+def fmt_ms(ms):
+    if ms < 0.1:
+        return f"{ms * 1000:.1f} µs"
+    if ms < 10:
+        return f"{ms:.2f} ms"
+    return f"{ms:.1f} ms"
+
+
+def slope(m, name, n0, n1):
+    a, b = m.get(f"{name}/{n0}"), m.get(f"{name}/{n1}")
+    if not a or not b:
+        return None
+    return math.log(b["ms"] / a["ms"]) / math.log(n1 / n0)
+
+
+def render(data, json_path):
+    m = medians(data)
+    load = data.get("kdereg_load", {})
+    ctx = data.get("context", {})
+    sizes = [100, 1000, 10000, 100000, 1000000]
+    methods = [
+        ("BM_PclSVD", "PCL SVD"),
+        ("BM_KdeLeastSquares", "kdereg max_iterations=0"),
+        ("BM_KdeRounds3", "kdereg 3 rounds (fast weights)"),
+        ("BM_KdeRounds3Exact", "kdereg 3 rounds (exact KDE)"),
+        ("BM_KdeDefault", "kdereg Params{} (defaults)"),
+    ]
+    L = []
+    L.append("# Benchmarks (issue 5: speed)\n")
+    L.append("Written by `bench/speed/run_speed.py` from one run of `speed_bench` (Google Benchmark, "
+             "`bench/speed/speed_bench.cpp`); every ratio below compares timings of that same run. "
+             "Times are medians of the repetitions (wall clock).\n")
+    L.append(f"- machine: {cpu_model()}, {ctx.get('num_cpus', '?')} CPUs, "
+             f"load average before/after the run: {' '.join(load.get('before', []))} / "
+             f"{' '.join(load.get('after', []))}")
+    L.append(f"- command: `{load.get('command', '?')}`; raw results: `{os.path.relpath(json_path, ROOT)}`")
+    L.append("- build: `cmake -S . -B build-speed -DCMAKE_BUILD_TYPE=Release -DKDEREG_BUILD_BENCH=ON "
+             "&& cmake --build build-speed -j2`, then `bench/speed/run_speed.py`")
+    L.append("- pairs: n `pcl::PointXYZ` (float) sources uniform in a 2 m cube, targets = T·s + N(0, 5 mm) "
+             "per axis, 10% of the targets replaced by gross errors uniform in the targets' cube; every "
+             "estimator is called as `estimateRigidTransformation(src, tgt, T)`.")
+    L.append("- `peak B/pair`: peak heap bytes allocated during one call above what was allocated "
+             "before it (malloc wrapped in the benchmark binary, all threads), divided by n. The input "
+             "clouds (32 B/pair) are not counted.")
+    L.append("- `3 rounds (fast weights)`: Params{} with the consensus start and the acceptance refit off, "
+             "i.e. the paper's iteration LSE → 3 × (residuals → bandwidth → density → weighted LSE) with "
+             "`DensityEvaluator::Auto`. `Params{}` (the defaults, also TransformationEstimationKDE's) adds the accuracy "
+             "study's consensus start and acceptance refit (robust_start.h).\n")
+
+    L.append("## Estimators against PCL's TransformationEstimationSVD\n")
+    L.append("Time (ratio to PCL SVD in the same run) · peak B/pair · rotation error (deg)\n")
+    hdr = "| n | " + " | ".join(t for _, t in methods) + " |"
+    L.append(hdr)
+    L.append("|" + "---|" * (len(methods) + 1))
+    for n in sizes:
+        base = m.get(f"BM_PclSVD/{n}")
+        row = [f"{n:.0e}".replace("+0", "")]
+        for key, _ in methods:
+            e = m.get(f"{key}/{n}")
+            if not e:
+                row.append("—")
+                continue
+            r = f" ({e['ms'] / base['ms']:.2f}×)" if base and key != "BM_PclSVD" else ""
+            row.append(f"{fmt_ms(e['ms'])}{r} · {e.get('peak_B_per_pair', float('nan')):.0f} B · "
+                       f"{e.get('err_deg', float('nan')):.3f}°")
+        L.append("| " + " | ".join(row) + " |")
+    L.append("")
+
+    L.append("## Hand-eye scale (core `kdereg::estimate`, n = 150, Matrix3Xd input)\n")
+    L.append("| setting | time |")
+    L.append("|---|---|")
+    for arg, label in ((0, "Params{} (defaults: consensus start + 3 rounds + acceptance refit)"),
+                       (1, "Params::paper()"), (2, "3 rounds, no consensus/refit")):
+        e = m.get(f"BM_HandEye150/{arg}")
+        if e:
+            L.append(f"| {label} | {fmt_ms(e['ms'])} |")
+    L.append("")
+
+    L.append("## Density evaluators (residuals at the truth, leave-one-out, bandwidth by the default rule)\n")
+    L.append("| n | exact O(n²) | binned | binned grid nodes | residuals on the exact path |")
+    L.append("|---|---|---|---|---|")
+    dn = sorted({int(k.split("/")[1]) for k in m if k.startswith("BM_Density")})
+    for n in dn:
+        ex, bi = m.get(f"BM_DensityExact/{n}"), m.get(f"BM_DensityBinned/{n}")
+        L.append(f"| {n} | {fmt_ms(ex['ms']) if ex else '—'} | {fmt_ms(bi['ms']) if bi else '—'} | "
+                 f"{bi.get('grid_nodes', 0):.0f} | {bi.get('exact_path', 0):.0f} |" if bi else
+                 f"| {n} | {fmt_ms(ex['ms']) if ex else '—'} | — | — | — |")
+    L.append("")
+    L.append("`DensityEvaluator::Auto` switches to the binned evaluator at `kBinnedDensityMinResiduals` "
+             "(fast_density.h), chosen from this table.\n")
+
+    L.append("## ICP end to end (cturtle.pcd, 167,198 points, source moved by 3° and 3 cm)\n")
+    L.append("`pcl::IterativeClosestPoint`, max correspondence distance 0.1 m, exactly the same number of "
+             "iterations for both (epsilons disabled); the target's k-d tree is built outside the timing.\n")
+    L.append("| estimator | time | ratio to SVD | iterations | rotation error |")
+    L.append("|---|---|---|---|---|")
+    svd = m.get("BM_IcpSVD")
+    for key, label in (("BM_IcpSVD", "PCL SVD"), ("BM_IcpKde", "KDE, 3 rounds (fast weights)"),
+                       ("BM_IcpKdeDefault", "KDE, Params{} (plugin default)")):
+        e = m.get(key)
+        if e:
+            L.append(f"| {label} | {fmt_ms(e['ms'])} | {e['ms'] / svd['ms']:.2f}× | "
+                     f"{e.get('iterations', 0):.0f} | {e.get('err_deg', float('nan')):.4f}° |")
+    L.append("")
+
+    L.append("## Targets of issue 5\n")
+    t = []
+
+    def ratio(a, b):
+        x, y = m.get(a), m.get(b)
+        return x["ms"] / y["ms"] if x and y else None
+
+    r3 = ratio("BM_KdeRounds3/1000000", "BM_PclSVD/1000000")
+    rd = ratio("BM_KdeDefault/1000000", "BM_PclSVD/1000000")
+    r0 = ratio("BM_KdeLeastSquares/1000000", "BM_PclSVD/1000000")
+    ok = lambda c: "met" if c else "**not met**"
+    if r3 is not None:
+        t.append(f"| n = 1e6, 3 rounds with fast weights ≤ 1.0× PCL SVD | {r3:.2f}× | {ok(r3 <= 1.0)} |")
+    if rd is not None:
+        t.append(f"| n = 1e6, Params{{}} (with consensus start + refit) ≤ 1.0× PCL SVD | {rd:.2f}× | {ok(rd <= 1.0)} |")
+    if r0 is not None:
+        t.append(f"| n = 1e6, max_iterations = 0 ≤ 0.2× PCL SVD | {r0:.2f}× | {ok(r0 <= 0.2)} |")
+    for key, label in (("BM_KdeRounds3", "3 rounds"), ("BM_KdeLeastSquares", "max_iterations = 0"),
+                       ("BM_KdeDefault", "Params{}")):
+        s = slope(m, key, 10000, 1000000)
+        if s is not None:
+            t.append(f"| log-log slope 1e4 → 1e6 ≤ 1.1 ({label}) | {s:.2f} | {ok(s <= 1.1)} |")
+    for key, label in (("BM_KdeRounds3", "3 rounds"), ("BM_KdeLeastSquares", "max_iterations = 0"),
+                       ("BM_KdeDefault", "Params{}")):
+        e = m.get(f"{key}/1000000")
+        if e:
+            p = e.get("peak_B_per_pair", float("nan"))
+            t.append(f"| peak extra memory ≤ 100 B/pair at 1e6 ({label}) | {p:.0f} B | {ok(p <= 100)} |")
+    he = m.get("BM_HandEye150/0")
+    if he:
+        t.append(f"| n = 150, full default estimate ≤ 100 µs | {he['ms'] * 1000:.0f} µs | {ok(he['ms'] <= 0.1)} |")
+    he2 = m.get("BM_HandEye150/2")
+    if he2:
+        t.append(f"| n = 150, 3 rounds without consensus/refit ≤ 100 µs | {he2['ms'] * 1000:.0f} µs | {ok(he2['ms'] <= 0.1)} |")
+    for key, label in (("BM_IcpKde", "3 rounds"), ("BM_IcpKdeDefault", "Params{}")):
+        r = ratio(key, "BM_IcpSVD")
+        if r is not None:
+            t.append(f"| ICP end to end ≤ 1.2× SVD ({label}) | {r:.2f}× | {ok(r <= 1.2)} |")
+    L.append("| target | measured | |")
+    L.append("|---|---|---|")
+    L.extend(t)
+    L.append("")
+    L.append("The accuracy target (fast vs exact weights at n = 1e4, 0% and 30% uniform outliers) is a "
+             "test, not a timing: `tests/core/test_fast_density.cpp` (`FastDensity/BinnedVsExact.*`).\n")
+    L.append("![speed](figures/speed.png)\n")
+    return "\n".join(L), m
+
+
+def plot(m, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    series = defaultdict(list)
+    for name, e in m.items():
+        if "/" not in name:
+            continue
+        key, n = name.split("/", 1)
+        if key.startswith("BM_Pcl") or key.startswith("BM_Kde"):
+            series[key].append((int(n), e["ms"]))
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+    labels = {"BM_PclSVD": "PCL SVD", "BM_KdeLeastSquares": "kdereg max_iterations=0",
+              "BM_KdeRounds3": "kdereg 3 rounds (fast weights)",
+              "BM_KdeRounds3Exact": "kdereg 3 rounds (exact KDE)",
+              "BM_KdeDefault": "kdereg Params{}"}
+    for key, pts in sorted(series.items()):
+        pts.sort()
+        ax[0].loglog([p[0] for p in pts], [p[1] for p in pts], "o-", label=labels.get(key, key))
+    ax[0].set_xlabel("pairs n")
+    ax[0].set_ylabel("time per estimate (ms, median)")
+    ax[0].grid(True, which="both", alpha=0.3)
+    ax[0].legend(fontsize=8)
+    ax[0].set_title("estimateRigidTransformation, 10% gross outliers")
+    dens = defaultdict(list)
+    for name, e in m.items():
+        if name.startswith("BM_Density"):
+            key, n = name.split("/", 1)
+            dens[key].append((int(n), e["ms"]))
+    for key, pts in sorted(dens.items()):
+        pts.sort()
+        ax[1].loglog([p[0] for p in pts], [p[1] for p in pts], "o-",
+                     label={"BM_DensityExact": "exact O(n²)", "BM_DensityBinned": "binned"}[key])
+    ax[1].set_xlabel("residuals n")
+    ax[1].set_ylabel("density evaluation (ms, median)")
+    ax[1].grid(True, which="both", alpha=0.3)
+    ax[1].legend(fontsize=8)
+    ax[1].set_title("density evaluators")
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--build", default="build-speed")
+    ap.add_argument("--repetitions", type=int, default=5)
+    ap.add_argument("--filter", default="")
+    ap.add_argument("--json", default="")
+    ap.add_argument("--out", default=os.path.join(ROOT, "docs", "BENCHMARKS.md"))
+    a = ap.parse_args()
+    if a.json:
+        with open(a.json) as f:
+            data = json.load(f)
+        json_path = a.json
+    else:
+        data, json_path = run(a.build, a.repetitions, a.filter)
+    keep = os.path.join(ROOT, "docs", "figures", "speed_bench.json")
+    os.makedirs(os.path.dirname(keep), exist_ok=True)
+    if os.path.abspath(json_path) != os.path.abspath(keep):
+        with open(keep, "w") as f:
+            json.dump(data, f, indent=1)
+    text, m = render(data, keep)
+    tmp = a.out + ".tmp"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, a.out)
+    plot(m, os.path.join(ROOT, "docs", "figures", "speed.png"))
+    print(f"wrote {a.out} and docs/figures/speed.png", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

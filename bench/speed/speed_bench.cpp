@@ -1,0 +1,319 @@
+// speed_bench: Google Benchmark suite of issue 5 (docs/BENCHMARKS.md, written by
+// bench/speed/run_speed.py).
+//
+// Pairs: n source points (pcl::PointXYZ, float) uniform in a 2 m cube, targets = T · source +
+// N(0, 5 mm) per axis, 10% of the targets replaced by gross errors uniform in the targets' cube.
+// Every estimator gets the same two clouds through estimateRigidTransformation(src, tgt, T).
+//
+// Counters: `peak_B_per_pair` is the peak of heap bytes allocated during one call above what was
+// allocated before it, divided by n (malloc is wrapped in this binary, see below; threads
+// included). `err_deg` is the rotation error of that call against the truth.
+#include <benchmark/benchmark.h>
+#include <malloc.h>
+#include <pcl/common/transforms.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/point_types.h>
+#include <pcl/registration/icp.h>
+#include <pcl/registration/transformation_estimation_kde.h>
+#include <pcl/registration/transformation_estimation_svd.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdlib>
+#include <map>
+#include <memory>
+#include <random>
+#include <string>
+
+#include "kdereg/estimator.h"
+#include "kdereg/fast_density.h"
+
+// ------------------------------------------------------------------ heap accounting
+// glibc only: every allocation of the process goes through these wrappers, which keep the bytes
+// in use (malloc_usable_size) and their running peak.
+extern "C" {
+void* __libc_malloc(size_t);
+void* __libc_calloc(size_t, size_t);
+void* __libc_realloc(void*, size_t);
+void __libc_free(void*);
+void* __libc_memalign(size_t, size_t);
+}
+
+namespace {
+std::atomic<long long> g_in_use{0};
+std::atomic<long long> g_peak{0};
+inline void noteAlloc(void* p) {
+  if (!p) return;
+  const long long now = g_in_use += static_cast<long long>(malloc_usable_size(p));
+  long long peak = g_peak.load(std::memory_order_relaxed);
+  while (now > peak && !g_peak.compare_exchange_weak(peak, now)) {
+  }
+}
+inline void noteFree(void* p) {
+  if (p) g_in_use -= static_cast<long long>(malloc_usable_size(p));
+}
+}  // namespace
+
+extern "C" {
+void* malloc(size_t n) {
+  void* p = __libc_malloc(n);
+  noteAlloc(p);
+  return p;
+}
+void* calloc(size_t a, size_t b) {
+  void* p = __libc_calloc(a, b);
+  noteAlloc(p);
+  return p;
+}
+void* realloc(void* old, size_t n) {
+  noteFree(old);
+  void* p = __libc_realloc(old, n);
+  if (p) {
+    noteAlloc(p);
+  } else if (old && n) {
+    noteAlloc(old);  // a failed realloc keeps the old block
+  }
+  return p;
+}
+void free(void* p) {
+  noteFree(p);
+  __libc_free(p);
+}
+void* memalign(size_t a, size_t n) {
+  void* p = __libc_memalign(a, n);
+  noteAlloc(p);
+  return p;
+}
+void* aligned_alloc(size_t a, size_t n) { return memalign(a, n); }
+int posix_memalign(void** out, size_t a, size_t n) {
+  *out = memalign(a, n);
+  return *out ? 0 : 12;
+}
+}
+
+namespace {
+
+using Point = pcl::PointXYZ;
+using Cloud = pcl::PointCloud<Point>;
+using SVD = pcl::registration::TransformationEstimationSVD<Point, Point, float>;
+using KDE = pcl::registration::TransformationEstimationKDE<Point, Point, float>;
+
+struct Data {
+  Cloud source, target;
+  Eigen::Matrix4f truth;
+};
+
+const Data& pairs(long n) {
+  static std::map<long, std::unique_ptr<Data>> cache;
+  auto& slot = cache[n];
+  if (slot) return *slot;
+  slot = std::make_unique<Data>();
+  Data& d = *slot;
+  std::mt19937 rng(static_cast<std::uint32_t>(n));
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::normal_distribution<float> g(0.0f, 0.005f);
+  std::uniform_real_distribution<float> coin(0.0f, 1.0f);
+  const Eigen::Affine3f t = Eigen::Translation3f(0.3f, -0.2f, 0.5f) *
+                            Eigen::AngleAxisf(0.4f, Eigen::Vector3f(1, 2, 3).normalized());
+  d.truth = t.matrix();
+  d.source.resize(static_cast<std::size_t>(n));
+  d.target.resize(static_cast<std::size_t>(n));
+  for (long i = 0; i < n; ++i) {
+    const Eigen::Vector3f s(u(rng), u(rng), u(rng));
+    Eigen::Vector3f q = t * s + Eigen::Vector3f(g(rng), g(rng), g(rng));
+    if (coin(rng) < 0.1f) q = t * Eigen::Vector3f(u(rng), u(rng), u(rng));
+    d.source[static_cast<std::size_t>(i)].getVector3fMap() = s;
+    d.target[static_cast<std::size_t>(i)].getVector3fMap() = q;
+  }
+  return d;
+}
+
+double rotationErrorDeg(const Eigen::Matrix4f& a, const Eigen::Matrix4f& b) {
+  const Eigen::Matrix3d r = (a.topLeftCorner<3, 3>() * b.topLeftCorner<3, 3>().transpose()).cast<double>();
+  return Eigen::AngleAxisd(r).angle() * 180.0 / M_PI;
+}
+
+template <typename Estimator>
+void runEstimator(benchmark::State& state, const Estimator& est) {
+  const long n = state.range(0);
+  const Data& d = pairs(n);
+  Eigen::Matrix4f t;
+  // One call outside the timing for the memory peak and the error.
+  const long long before = g_in_use.load();
+  g_peak = before;
+  est.estimateRigidTransformation(d.source, d.target, t);
+  const long long peak = g_peak.load() - before;
+  for (auto _ : state) {
+    est.estimateRigidTransformation(d.source, d.target, t);
+    benchmark::DoNotOptimize(t.data());
+  }
+  state.counters["peak_B_per_pair"] = static_cast<double>(peak) / static_cast<double>(n);
+  state.counters["err_deg"] = rotationErrorDeg(t, d.truth);
+  state.SetItemsProcessed(state.iterations() * n);
+}
+
+kdereg::Params rounds3(kdereg::DensityEvaluator ev) {
+  kdereg::Params p;  // 3 density rounds with fast weights, no consensus start, no refit
+  p.consensus.enabled = false;
+  p.acceptance.enabled = false;
+  p.density.evaluator = ev;
+  return p;
+}
+
+void BM_PclSVD(benchmark::State& state) { runEstimator(state, SVD()); }
+void BM_KdeLeastSquares(benchmark::State& state) {
+  runEstimator(state, KDE(kdereg::Params::leastSquares()));
+}
+void BM_KdeRounds3(benchmark::State& state) {
+  runEstimator(state, KDE(rounds3(kdereg::DensityEvaluator::Auto)));
+}
+void BM_KdeRounds3Exact(benchmark::State& state) {
+  runEstimator(state, KDE(rounds3(kdereg::DensityEvaluator::Exact)));
+}
+void BM_KdeDefault(benchmark::State& state) { runEstimator(state, KDE(kdereg::Params())); }
+
+void sizes(benchmark::internal::Benchmark* b, long max_n) {
+  for (long n : {100L, 1000L, 10000L, 100000L, 1000000L}) {
+    if (n <= max_n) b->Arg(n);
+  }
+  b->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+}
+
+BENCHMARK(BM_PclSVD)->Apply([](auto* b) { sizes(b, 1000000); });
+BENCHMARK(BM_KdeLeastSquares)->Apply([](auto* b) { sizes(b, 1000000); });
+BENCHMARK(BM_KdeRounds3)->Apply([](auto* b) { sizes(b, 1000000); });
+BENCHMARK(BM_KdeRounds3Exact)->Apply([](auto* b) { sizes(b, 10000); });
+BENCHMARK(BM_KdeDefault)->Apply([](auto* b) { sizes(b, 1000000); });
+
+// ------------------------------------------------------------------ hand-eye scale (core API)
+void BM_HandEye150(benchmark::State& state) {
+  const Data& d = pairs(150);
+  kdereg::Points s(3, 150), q(3, 150);
+  for (int i = 0; i < 150; ++i) {
+    s.col(i) = d.source[static_cast<std::size_t>(i)].getVector3fMap().cast<double>();
+    q.col(i) = d.target[static_cast<std::size_t>(i)].getVector3fMap().cast<double>();
+  }
+  kdereg::Params p;
+  switch (state.range(0)) {
+    case 0: break;                                   // defaults
+    case 1: p = kdereg::Params::paper(); break;      // the paper's variant
+    default: p = rounds3(kdereg::DensityEvaluator::Auto); break;
+  }
+  for (auto _ : state) {
+    kdereg::Result r = kdereg::estimate(s, q, p);
+    benchmark::DoNotOptimize(r.T_target_source.data());
+  }
+}
+BENCHMARK(BM_HandEye150)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond);
+
+// ------------------------------------------------------------------ density evaluators alone
+kdereg::Points residualsOf(long n) {
+  const Data& d = pairs(n);
+  kdereg::Points e(3, n);
+  for (long i = 0; i < n; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    e.col(i) = (d.truth.topLeftCorner<3, 3>() * d.source[k].getVector3fMap() +
+                d.truth.topRightCorner<3, 1>() - d.target[k].getVector3fMap())
+                   .cast<double>();
+  }
+  return e;
+}
+void BM_DensityExact(benchmark::State& state) {
+  const kdereg::Points e = residualsOf(state.range(0));
+  const Eigen::Vector3d h = kdereg::selectBandwidth(e, kdereg::DensityParams{});
+  for (auto _ : state) benchmark::DoNotOptimize(kdereg::densityWeightsExact(e, h, true).data());
+}
+void BM_DensityBinned(benchmark::State& state) {
+  const kdereg::Points e = residualsOf(state.range(0));
+  const Eigen::Vector3d h = kdereg::selectBandwidth(e, kdereg::DensityParams{});
+  kdereg::BinnedDensityStats stats;
+  kdereg::densityWeightsBinned(e, h, true, kdereg::BinnedDensityOptions{}, &stats);
+  for (auto _ : state) benchmark::DoNotOptimize(kdereg::densityWeightsBinned(e, h, true).data());
+  state.counters["grid_nodes"] =
+      static_cast<double>(stats.grid_nodes[0] * stats.grid_nodes[1] * stats.grid_nodes[2]);
+  state.counters["exact_path"] = static_cast<double>(stats.exact);
+}
+void densitySizes(benchmark::internal::Benchmark* b, long max_n) {
+  for (long n : {250L, 500L, 1000L, 2000L, 4000L, 8000L, 16000L, 100000L, 1000000L}) {
+    if (n <= max_n) b->Arg(n);
+  }
+  b->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+}
+BENCHMARK(BM_DensityExact)->Apply([](auto* b) { densitySizes(b, 16000); });
+BENCHMARK(BM_DensityBinned)->Apply([](auto* b) { densitySizes(b, 1000000); });
+
+// ------------------------------------------------------------------ ICP end to end on cturtle
+// Target: PCL's cturtle.pcd (x y z of 167,198 points); source: the same cloud moved by 3° and
+// 3 cm. Forced to exactly `kIcpIterations` iterations (no epsilon stop), same settings for both
+// estimators; `iterations` counts the estimator calls.
+constexpr int kIcpIterations = 10;
+
+const Cloud& turtle() {
+  static Cloud cloud;
+  if (cloud.empty()) {
+    if (pcl::io::loadPCDFile<Point>(KDEREG_SPEED_DATA_DIR "/cturtle.pcd", cloud) < 0) {
+      std::abort();
+    }
+  }
+  return cloud;
+}
+
+template <typename Base>
+class Counting : public Base {
+ public:
+  using Base::Base;
+  mutable int calls = 0;
+  void estimateRigidTransformation(const Cloud& s, const Cloud& t,
+                                   const pcl::Correspondences& c,
+                                   typename Base::Matrix4& m) const override {
+    ++calls;
+    Base::estimateRigidTransformation(s, t, c, m);
+  }
+  using Base::estimateRigidTransformation;
+};
+
+template <typename Estimator>
+void runIcp(benchmark::State& state, std::shared_ptr<Counting<Estimator>> est) {
+  const Cloud& target = turtle();
+  Cloud::Ptr src(new Cloud), tgt(new Cloud(target));
+  const Eigen::Affine3f move = Eigen::Translation3f(0.03f, -0.02f, 0.01f) *
+                               Eigen::AngleAxisf(3.0f * float(M_PI) / 180.0f,
+                                                 Eigen::Vector3f(0.2f, 1.0f, 0.1f).normalized());
+  pcl::transformPointCloud(target, *src, move);
+  pcl::IterativeClosestPoint<Point, Point> icp;
+  icp.setTransformationEstimation(est);
+  icp.setInputTarget(tgt);  // the k-d tree is built once, outside the timing
+  icp.setMaximumIterations(kIcpIterations);
+  icp.setTransformationEpsilon(0.0);
+  icp.setEuclideanFitnessEpsilon(-1.0);
+  icp.setMaxCorrespondenceDistance(0.1);
+  icp.getConvergeCriteria()->setAbsoluteMSE(-1.0);
+  Cloud out;
+  for (auto _ : state) {
+    est->calls = 0;
+    icp.setInputSource(src);
+    icp.align(out);
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.counters["iterations"] = est->calls;
+  state.counters["pairs"] = static_cast<double>(src->size());
+  const Eigen::Matrix4f truth = move.inverse().matrix();
+  state.counters["err_deg"] = rotationErrorDeg(icp.getFinalTransformation(), truth);
+}
+void BM_IcpSVD(benchmark::State& state) { runIcp(state, std::make_shared<Counting<SVD>>()); }
+void BM_IcpKde(benchmark::State& state) {
+  runIcp(state, std::make_shared<Counting<KDE>>(rounds3(kdereg::DensityEvaluator::Auto)));
+}
+void BM_IcpKdeDefault(benchmark::State& state) {
+  runIcp(state, std::make_shared<Counting<KDE>>(kdereg::Params()));
+}
+BENCHMARK(BM_IcpSVD)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_IcpKde)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_IcpKdeDefault)
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+
+}  // namespace
+
+BENCHMARK_MAIN();
