@@ -65,7 +65,7 @@ def medians(data):
     for b in data["benchmarks"]:
         if b.get("aggregate_name") != "median":
             continue
-        name = b["run_name"]
+        name = b["run_name"].replace("/process_time/real_time", "")
         entry = {"ms": b["real_time"] * unit[b["time_unit"]]}
         for k, v in b.items():
             if k in ("peak_B_per_pair", "err_deg", "iterations", "pairs", "grid_nodes",
