@@ -7,6 +7,7 @@ option(KDEREG_BUILD_PCL "Build the PCL plugin (kdereg::pcl)" ON)
 option(KDEREG_BUILD_APPS "Build the command-line tools" ON)
 option(KDEREG_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(KDEREG_BUILD_BENCH "Build the benchmarks" OFF)
+option(KDEREG_BUILD_FUZZ "Build the libFuzzer targets (clang)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -25,6 +26,7 @@ add_library(kdereg_core
   src/density.cpp
   src/fast_density.cpp
   src/estimator.cpp
+  src/robust_start.cpp
   src/table_reader.cpp
   src/pose.cpp
   src/handeye.cpp)
@@ -73,6 +75,9 @@ if(KDEREG_BUILD_TESTS)
 endif()
 if(KDEREG_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(KDEREG_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 
 # ---------------------------------------------------------------- install + package

@@ -2,7 +2,8 @@
 # Installs kdereg's Debian 12 build dependencies with apt, only those that are missing.
 set -euo pipefail
 packages=(cmake make g++ pkg-config libpcl-dev libeigen3-dev libflann-dev libboost-program-options-dev
-          nlohmann-json3-dev libyaml-cpp-dev gnuplot-nox googletest libgtest-dev libbenchmark-dev)
+          nlohmann-json3-dev libyaml-cpp-dev gnuplot-nox googletest libgtest-dev libbenchmark-dev
+          clang libclang-rt-14-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

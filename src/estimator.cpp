@@ -57,6 +57,20 @@ Params Params::paper() {
   p.early_stop = false;
   p.density.leave_one_out = false;
   p.density.rule = BandwidthRule::RobustScottIsotropic;
+  p.consensus.enabled = false;
+  p.acceptance.enabled = false;
+  return p;
+}
+
+Params Params::icp() {
+  Params p;
+  p.consensus.enabled = false;
+  return p;
+}
+
+Params Params::highBreakdown() {
+  Params p;
+  p.consensus.min_samples = p.consensus.max_samples;
   return p;
 }
 
@@ -157,10 +171,22 @@ Result estimate(const Points& source, const Points& target, const Params& params
     result.converged = true;
   } else {
     result.termination = Termination::MaxIterations;
+    DensityParams density = params.density;
+    if (params.consensus.enabled && m >= 6) {
+      const ConsensusResult start = consensusStart(s, d, p0, params.consensus, scale_floor,
+                                                   params.degeneracy_ratio);
+      t = start.T_target_source;
+      result.consensus_samples = start.samples;
+      if (density.bandwidth == 0.0 && start.accepted >= 3) {
+        // Scott's rule on the consensus scale: the median of all residuals breaks down at 50%.
+        density.bandwidth = std::sqrt(start.covariance.trace() / 3.0) *
+                            std::pow(static_cast<double>(start.accepted), -1.0 / 7.0);
+      }
+    }
     Points e;
     for (int it = 0; it < params.max_iterations; ++it) {
       residualVectors(t, s, d, e);
-      const Eigen::Vector3d h = selectBandwidth(e, params.density, scale_floor);
+      const Eigen::Vector3d h = selectBandwidth(e, density, scale_floor);
       Eigen::VectorXd f = evaluateDensity(e, h, params.density);
       if (p0.size() != 0) f.array() *= p0.array();
       const double fmax = f.maxCoeff();
@@ -195,6 +221,22 @@ Result estimate(const Points& source, const Points& target, const Params& params
     }
   }
 
+  std::vector<bool> accepted;
+  if (params.acceptance.enabled && result.iterations > 0) {
+    const AcceptanceResult a = refitAccepted(s, d, t, w, p0, params.acceptance, scale_floor,
+                                             params.degeneracy_ratio);
+    t = a.T_target_source;
+    accepted = a.accepted;
+    result.accepted_count = a.accepted_count;
+    result.residual_covariance = a.covariance;
+    for (Eigen::Index k = 0; k < m; ++k) {
+      w(k) = accepted[static_cast<std::size_t>(k)] ? (p0.size() != 0 ? p0(k) : 1.0) : 0.0;
+    }
+    if (!(w.maxCoeff() > 0.0)) {  // the rule accepted nothing with a positive prior
+      if (p0.size() != 0) w = p0; else w.setOnes();
+    }
+  }
+
   result.T_target_source = t;
   Eigen::VectorXd r(m);
   for (Eigen::Index k = 0; k < m; ++k) {
@@ -204,6 +246,12 @@ Result estimate(const Points& source, const Points& target, const Params& params
   result.rms = std::sqrt(r.squaredNorm() / static_cast<double>(m));
   result.weighted_rms = std::sqrt(w.dot(r.cwiseAbs2()) / sw);
   const double wmax = w.maxCoeff();
+  if (!accepted.empty()) {
+    result.accepted.assign(static_cast<std::size_t>(n), false);
+    for (Eigen::Index k = 0; k < m; ++k) {
+      result.accepted[static_cast<std::size_t>(input(k))] = accepted[static_cast<std::size_t>(k)];
+    }
+  }
   if (all_used) {
     w /= wmax;
     result.weights = std::move(w);

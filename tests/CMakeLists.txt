@@ -5,7 +5,8 @@ include(GoogleTest)
 set(KDEREG_TEST_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
 
 add_executable(kdereg_test_core core/test_rigid_fit.cpp core/test_density.cpp core/test_estimator.cpp
-  core/test_table_reader.cpp core/test_handeye.cpp core/test_fast_density.cpp)
+  core/test_table_reader.cpp core/test_handeye.cpp core/test_fast_density.cpp
+  core/test_robust_start.cpp)
 target_include_directories(kdereg_test_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(kdereg_test_core PRIVATE kdereg::core GTest::gtest_main)
 if(TARGET OpenMP::OpenMP_CXX)
@@ -22,21 +23,12 @@ if(KDEREG_BUILD_PCL)
   target_compile_definitions(kdereg_test_pcl PRIVATE KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}")
   target_link_libraries(kdereg_test_pcl PRIVATE kdereg::pcl GTest::gtest_main)
   gtest_discover_tests(kdereg_test_pcl DISCOVERY_TIMEOUT 60)
-endif()
 
-# kdereg_icp / kdereg_estimate run as built, on data/pcl and on broken files (issue 4).
-if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
-  find_package(nlohmann_json 3 REQUIRED)
-  add_executable(kdereg_test_registration_tools apps/test_registration_tools.cpp)
-  target_include_directories(kdereg_test_registration_tools PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  target_compile_definitions(kdereg_test_registration_tools PRIVATE
-    KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}"
-    KDEREG_ICP_EXE="$<TARGET_FILE:kdereg_icp>"
-    KDEREG_ESTIMATE_EXE="$<TARGET_FILE:kdereg_estimate>")
-  target_link_libraries(kdereg_test_registration_tools PRIVATE kdereg::pcl
-                        nlohmann_json::nlohmann_json GTest::gtest_main)
-  add_dependencies(kdereg_test_registration_tools kdereg_icp kdereg_estimate)
-  gtest_discover_tests(kdereg_test_registration_tools DISCOVERY_TIMEOUT 60)
+  # Concurrency (also built alone under ThreadSanitizer by scripts/sanitize.sh).
+  add_executable(kdereg_test_threads threads/test_threads.cpp)
+  target_include_directories(kdereg_test_threads PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(kdereg_test_threads PRIVATE kdereg::pcl GTest::gtest_main)
+  gtest_discover_tests(kdereg_test_threads DISCOVERY_TIMEOUT 60)
 endif()
 
 # kdereg_handeye / kdereg_simulate run as built, on data/ and on broken files.
@@ -53,4 +45,19 @@ if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
                         nlohmann_json::nlohmann_json GTest::gtest_main)
   add_dependencies(kdereg_test_handeye_app kdereg_handeye kdereg_simulate)
   gtest_discover_tests(kdereg_test_handeye_app DISCOVERY_TIMEOUT 60)
+endif()
+
+# kdereg_icp / kdereg_estimate run as built, on data/pcl and on broken files (issue 4).
+if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
+  find_package(nlohmann_json 3 REQUIRED)
+  add_executable(kdereg_test_registration_tools apps/test_registration_tools.cpp)
+  target_include_directories(kdereg_test_registration_tools PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(kdereg_test_registration_tools PRIVATE
+    KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}"
+    KDEREG_ICP_EXE="$<TARGET_FILE:kdereg_icp>"
+    KDEREG_ESTIMATE_EXE="$<TARGET_FILE:kdereg_estimate>")
+  target_link_libraries(kdereg_test_registration_tools PRIVATE kdereg::pcl
+                        nlohmann_json::nlohmann_json GTest::gtest_main)
+  add_dependencies(kdereg_test_registration_tools kdereg_icp kdereg_estimate)
+  gtest_discover_tests(kdereg_test_registration_tools DISCOVERY_TIMEOUT 60)
 endif()

@@ -9,6 +9,7 @@
 
 #include "kdereg/density.h"
 #include "kdereg/rigid_fit.h"
+#include "kdereg/robust_start.h"
 
 namespace kdereg {
 
@@ -29,6 +30,12 @@ struct Params {
   int min_pairs_for_density = 6;
   /// Collinearity threshold passed to fitRigid().
   double degeneracy_ratio = kDefaultDegeneracyRatio;
+  /// High-breakdown start replacing the initial least-squares fit (robust_start.h); on by default,
+  /// chosen by the accuracy study (docs/ACCURACY.md).
+  ConsensusParams consensus;
+  /// Final least-squares refit on the pairs accepted by a stated rule (robust_start.h); on by
+  /// default, chosen by the accuracy study.
+  AcceptanceParams acceptance;
   /// Weight capping c (0 = off, the default): w_i = min(1, f_i / (c · median_j f_j)) instead of
   /// f_i / max_j f_j. Every residual whose density is at least c times the median keeps full weight,
   /// so the weights only reject residuals far from the bulk instead of favouring the densest
@@ -36,11 +43,22 @@ struct Params {
   /// overall than uncapped weights (better on the cturtle scene, worse on bun0 → bun4). Must be ≥ 0.
   double weight_cap = 0.0;
 
-  /// \brief The seed paper's exact variant: self-inclusive density (eq. 20), one isotropic
-  /// bandwidth, exactly 3 rounds with no early stop.
+  /// \brief The seed paper's exact variant: least-squares start, self-inclusive density (eq. 20),
+  /// one isotropic bandwidth, exactly 3 rounds with no early stop, no consensus, no refit.
   static Params paper();
   /// \brief Plain least squares (max_iterations = 0).
   static Params leastSquares();
+  /// \brief Preset for the estimator inside ICP (the PCL plugin's default, used by kdereg_icp):
+  /// the defaults without the consensus start: least-squares start, 3 leave-one-out density rounds,
+  /// then the acceptance refit. ICP supplies its own initial guess and calls the estimator once per
+  /// iteration on thousands of correspondences, where a random-sample start costs ≥ 50 passes over
+  /// the pairs. Evidence (tests/pcl/test_pcl_icp.cpp, PCL's ICP-with-rejectors cases, seed 0):
+  /// density rounds alone 5 of 10 cases fail; with the acceptance refit 10 of 10 pass, as with
+  /// least squares.
+  static Params icp();
+  /// \brief The defaults with the consensus start always drawing its maximum of 10000 samples
+  /// (no early stop): for 80–90% outliers (docs/ACCURACY.md); ~10000 × n residuals per estimate.
+  static Params highBreakdown();
 };
 
 /// \brief Why the iteration ended.
@@ -60,8 +78,9 @@ const char* toString(Termination t);
 struct Result {
   /// Maps source points into the target frame: d ≈ T_target_source · s.
   Eigen::Isometry3d T_target_source = Eigen::Isometry3d::Identity();
-  /// Weight of each pair in the final fit, normalised so the largest is 1 (the density up to a
-  /// constant); 1 for all pairs after plain least squares; 0 for skipped non-finite pairs.
+  /// Weight of each pair in the final fit, normalised so the largest is 1: the density up to a
+  /// constant; after the acceptance refit 1 for accepted and 0 for rejected pairs (times the
+  /// prior); 1 for all pairs after plain least squares; 0 for skipped non-finite pairs.
   Eigen::VectorXd weights;
   /// ‖T_target_source · s_i − d_i‖ with the final transform; NaN for skipped pairs.
   Eigen::VectorXd residuals;
@@ -80,6 +99,15 @@ struct Result {
   std::size_t skipped_nonfinite = 0;
   /// Pairs that took part (input pairs minus skipped).
   std::size_t used_pairs = 0;
+  /// Outlier decision of Params::acceptance, per input pair (false for skipped pairs); empty when
+  /// the refit did not run. The rule: accepted iff e_iᵀ Σ⁻¹ e_i ≤ threshold², Σ below.
+  std::vector<bool> accepted;
+  /// Pairs accepted (0 when the refit did not run).
+  std::size_t accepted_count = 0;
+  /// Residual covariance Σ of the accepted pairs used by the rule (zero when it did not run).
+  Eigen::Matrix3d residual_covariance = Eigen::Matrix3d::Zero();
+  /// Minimal samples drawn by the consensus start (0 when it did not run).
+  int consensus_samples = 0;
 };
 
 /// \brief Robust rigid transform from point pairs (source_i ↔ target_i) by iterated kernel-density

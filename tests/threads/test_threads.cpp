@@ -54,7 +54,8 @@ TEST(Threads, CoreEstimatesInParallelMatchTheSerialOnes) {
   }
   for (auto& t : pool) t.join();
   for (std::size_t k = 0; k < kThreads; ++k) {
-    EXPECT_TRUE(kdereg::test::posesNear(parallel[k], serial[k], 0.0, 0.0)) << "thread " << k;
+    // Deterministic: bit for bit the serial result.
+    EXPECT_EQ(parallel[k].matrix(), serial[k].matrix()) << "thread " << k;
   }
 }
 

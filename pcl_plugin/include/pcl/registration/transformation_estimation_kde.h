@@ -25,6 +25,9 @@ namespace registration {
 /// outliers lie far from the bulk of the residuals and get small weights.
 ///
 /// All four overloads gather their pairs into double precision and call kdereg::estimate().
+/// Default options: kdereg::Params::icp() (least-squares start, 3 leave-one-out density rounds,
+/// acceptance refit, no consensus start); setParams(kdereg::Params{}) selects the point-pair
+/// (hand-eye) defaults, which add the sample-consensus start.
 /// The resulting matrix maps source points onto target points (T_target_source), as in PCL.
 ///
 /// - Non-finite pairs are skipped (count in getLastResult().skipped_nonfinite).
@@ -120,7 +123,7 @@ class TransformationEstimationKDE
   void fail(const std::string& message, Matrix4& transformation_matrix,
             bool degenerate = false) const;
 
-  kdereg::Params params_;
+  kdereg::Params params_ = kdereg::Params::icp();
   bool use_correspondence_weights_ = false;
 
   mutable std::mutex mutex_;
