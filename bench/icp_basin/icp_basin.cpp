@@ -47,7 +47,7 @@ struct Options {
   int threads = 2;
   std::vector<std::string> datasets = {"bun0_bun0", "bun0_bun4", "milk", "cturtle"};
   std::vector<std::string> conditions = {"clean", "outliers30", "overlap60"};
-  std::vector<std::string> estimators = {"svd", "welsch", "kde", "kde:cap=0.2"};
+  std::vector<std::string> estimators = {"svd", "welsch", "kde", "kde:norefit"};
   std::vector<int> rejectors = {0, 1};
 };
 
@@ -73,9 +73,10 @@ void usage() {
                "  --datasets a,b      of bun0_bun0,bun0_bun4,milk,cturtle (default all)\n"
                "  --conditions a,b    of clean,outliers30,overlap60 (default all)\n"
                "  --rejectors 0,1     without (0) / with (1) PCL's rejectors (default both)\n"
-               "  --estimators a,b    svd, welsch, kde[:key=value:...] with keys paper, peraxis,\n"
-               "                      handeye (the defaults), iters=N, loo=0|1, cap=C\n"
-               "                      (default svd,welsch,kde,kde:cap=0.2)\n");
+               "  --estimators a,b    svd, welsch, kde[:key=value:...]; kde alone is the plugin's\n"
+               "                      default Params::icp(); keys paper, peraxis, handeye (Params{}),\n"
+               "                      norefit (no acceptance refit), iters=N, loo=0|1, cap=C\n"
+               "                      (default svd,welsch,kde,kde:norefit)\n");
 }
 
 // ------------------------------------------------------------------------------------- estimators
@@ -85,7 +86,7 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
   if (spec == "welsch") return pcl::make_shared<kdereg_bench::TransformationEstimationWelsch<Point>>();
   const std::vector<std::string> parts = split(spec, ':');
   if (parts.empty() || parts[0] != "kde") throw std::invalid_argument("unknown estimator " + spec);
-  kdereg::Params p;
+  kdereg::Params p = kdereg::Params::icp();  // the plugin's default
   for (std::size_t i = 1; i < parts.size(); ++i) {
     const std::string& kv = parts[i];
     const std::size_t eq = kv.find('=');
@@ -95,6 +96,8 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
       p = kdereg::Params::paper();
     } else if (key == "handeye") {
       p = kdereg::Params{};
+    } else if (key == "norefit") {
+      p.acceptance.enabled = false;
     } else if (key == "peraxis") {
       p.density.rule = kdereg::BandwidthRule::RobustScottPerAxis;
     } else if (key == "iters") {
