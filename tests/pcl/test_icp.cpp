@@ -9,24 +9,16 @@
 
 #include <numeric>
 
+#include "pcl/pcl_test_utils.h"
 #include "test_utils.h"
 
 namespace {
 using Cloud = pcl::PointCloud<pcl::PointXYZ>;
 using kdereg::test::posesNear;
 
-Cloud::Ptr load(const std::string& name) {
-  Cloud::Ptr cloud(new Cloud);
-  const std::string path = std::string(KDEREG_TEST_DATA_DIR) + "/pcl/" + name;
-  if (pcl::io::loadPCDFile(path, *cloud) != 0) ADD_FAILURE() << "cannot load " << path;
-  return cloud;
-}
+using kdereg::test::toIsometry;
 
-Eigen::Isometry3d toIsometry(const Eigen::Matrix4f& m) {
-  Eigen::Isometry3d t;
-  t.matrix() = m.cast<double>();
-  return t;
-}
+Cloud::Ptr load(const std::string& name) { return kdereg::test::loadTestCloud<pcl::PointXYZ>(name); }
 
 Eigen::Isometry3d runIcp(const Cloud::Ptr& src, const Cloud::Ptr& tgt, bool use_kde,
                          double max_distance, bool* converged = nullptr) {

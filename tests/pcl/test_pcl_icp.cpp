@@ -17,6 +17,7 @@
 
 #include <random>
 
+#include "pcl/pcl_test_utils.h"
 #include "test_utils.h"
 
 namespace {
@@ -24,18 +25,9 @@ using Point = pcl::PointXYZ;
 using Cloud = pcl::PointCloud<Point>;
 using KDE = pcl::registration::TransformationEstimationKDE<Point, Point>;
 
-Cloud::Ptr loadBunny(const std::string& name) {
-  Cloud::Ptr cloud(new Cloud);
-  const std::string path = std::string(KDEREG_TEST_DATA_DIR) + "/pcl/" + name;
-  if (pcl::io::loadPCDFile(path, *cloud) != 0) ADD_FAILURE() << "cannot load " << path;
-  return cloud;
-}
+using kdereg::test::toIsometry;
 
-Eigen::Isometry3d toIsometry(const Eigen::Matrix4f& m) {
-  Eigen::Isometry3d t;
-  t.matrix() = m.cast<double>();
-  return t;
-}
+Cloud::Ptr loadBunny(const std::string& name) { return kdereg::test::loadTestCloud<Point>(name); }
 
 // PCL: TEST(PCL, ICP_translated). 5 points uniform in [0, 1024)³, target = source + 0.7 x, ICP with
 // PCL's defaults. With 5 pairs the estimator is least squares (fewer than min_pairs_for_density), so

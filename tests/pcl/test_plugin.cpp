@@ -8,6 +8,7 @@
 
 #include <numeric>
 
+#include "pcl/pcl_test_utils.h"
 #include "test_utils.h"
 
 namespace {
@@ -26,12 +27,7 @@ pcl::PointCloud<PointT> toCloud(const kdereg::Points& p) {
   return cloud;
 }
 
-template <typename Scalar>
-Eigen::Isometry3d toIsometry(const Eigen::Matrix<Scalar, 4, 4>& m) {
-  Eigen::Isometry3d t;
-  t.matrix() = m.template cast<double>();
-  return t;
-}
+using kdereg::test::toIsometry;
 
 struct Clouds {
   Eigen::Isometry3d truth;

@@ -8,6 +8,7 @@
 #include <pcl/registration/sample_consensus_prerejective.h>
 #include <pcl/registration/transformation_estimation_kde.h>
 
+#include "pcl/pcl_test_utils.h"
 #include "test_utils.h"
 
 namespace {
@@ -35,8 +36,7 @@ Features::Ptr fpfh(const Cloud::Ptr& cloud) {
 // bun0 (with its normals) against a copy moved by 60° and 5 cm: a pose ICP alone cannot reach.
 Scene makeScene() {
   Scene s;
-  const std::string path = std::string(KDEREG_TEST_DATA_DIR) + "/pcl/bun0.pcd";
-  if (pcl::io::loadPCDFile(path, *s.src) != 0) ADD_FAILURE() << "cannot load " << path;
+  s.src = kdereg::test::loadTestCloud<PointT>("bun0.pcd");
   s.truth.linear() = Eigen::AngleAxisd(M_PI / 3.0, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
   s.truth.translation() = Eigen::Vector3d(0.05, -0.02, 0.03);
   pcl::transformPointCloudWithNormals(*s.src, *s.tgt, s.truth.matrix().cast<float>());
@@ -45,11 +45,7 @@ Scene makeScene() {
   return s;
 }
 
-Eigen::Isometry3d toIsometry(const Eigen::Matrix4f& m) {
-  Eigen::Isometry3d t;
-  t.matrix() = m.cast<double>();
-  return t;
-}
+using kdereg::test::toIsometry;
 
 TEST(SampleConsensus, PrerejectiveWithKdeEstimatorFindsTheTransform) {
   const Scene s = makeScene();
