@@ -14,7 +14,10 @@ cmake -S . -B "$root/build-asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DKDEREG_BUIL
   -DCMAKE_CXX_FLAGS="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer" \
   -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null
 cmake --build "$root/build-asan" -j"$jobs"
-ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+# alloc_dealloc_mismatch=0: Debian's libpcl_registration itself frees with operator delete what
+# was malloc'ed (CorrespondenceRejectorMedianDistance::setSourcePoints, seen in PCL's code, not
+# ours); every other check stays on.
+ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir "$root/build-asan" --output-on-failure -j"$jobs"
 
 echo "== TSan: concurrency test (OpenMP off: libgomp is not instrumented)" >&2
