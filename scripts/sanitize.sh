@@ -24,8 +24,11 @@ echo "== TSan: concurrency test (OpenMP off: libgomp is not instrumented)" >&2
 cmake -S . -B "$root/build-tsan" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DKDEREG_BUILD_APPS=OFF \
   -DKDEREG_USE_OPENMP=OFF -DCMAKE_CXX_FLAGS="-fsanitize=thread -fno-omit-frame-pointer" \
   -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" >/dev/null
+# Set before the build: gtest_discover_tests runs the binary at build time.
+export TSAN_OPTIONS="halt_on_error=1 suppressions=$PWD/tests/threads/tsan.supp"
 cmake --build "$root/build-tsan" -j"$jobs" --target kdereg_test_threads
-TSAN_OPTIONS=halt_on_error=1 "$root/build-tsan/tests/kdereg_test_threads"
+"$root/build-tsan/tests/kdereg_test_threads"
+unset TSAN_OPTIONS
 
 echo "== libFuzzer: ${fuzz_seconds}s per target" >&2
 CC=clang CXX=clang++ cmake -S . -B "$root/build-fuzz" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
