@@ -5,7 +5,9 @@
 # Success rate of pcl::IterativeClosestPoint vs the initial offset, per estimator; see docs/ICP.md.
 if(KDEREG_BUILD_PCL)
   add_executable(icp_basin icp_basin/icp_basin.cpp)
-  target_include_directories(icp_basin PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/icp_basin)
+  # tests/ for pcl/stanford_bunny.h, the bun4 reference pose shared with the ICP tests.
+  target_include_directories(icp_basin PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/icp_basin
+                             ${PROJECT_SOURCE_DIR}/tests)
   target_link_libraries(icp_basin PRIVATE kdereg::pcl)
   find_package(Threads REQUIRED)
   target_link_libraries(icp_basin PRIVATE Threads::Threads)

@@ -30,6 +30,7 @@
 #include <thread>
 #include <vector>
 
+#include "pcl/stanford_bunny.h"
 #include "welsch_estimator.h"
 
 namespace {
@@ -139,20 +140,6 @@ double diagonalOf(const Cloud& c) {
   return static_cast<double>((hi - lo).head<3>().norm());
 }
 
-// bun0 -> bun4 truth from the Stanford 3D Scanning Repository's bun.conf line for bun045
-// (translation, quaternion x y z w = 0.00548449 -0.294635 -0.0038555 0.955586; bun000 is the
-// identity). Of the four readings (quaternion or its conjugate, transform or its inverse) only
-// T_bun4_bun0 = (R(q̄), t)⁻¹ fits the points (lower-quartile nearest-neighbour distance 2.2 mm
-// against 19-26 mm; PCL's SVD reference pose gives 2.9 mm), and trimmed ICP started there stays
-// within 0.8° / 0.8 mm of it. See data/pcl/README.md.
-Eigen::Isometry3d stanfordBun4FromBun0() {
-  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
-  t.linear() =
-      Eigen::Quaterniond(0.955586, -0.00548449, 0.294635, 0.0038555).normalized().toRotationMatrix();
-  t.translation() = Eigen::Vector3d(-0.0520211, -0.000383981, -0.0109223);
-  return t.inverse();
-}
-
 DataSet makeDataSet(const std::string& name, const std::string& dir) {
   DataSet d;
   d.name = name;
@@ -161,7 +148,7 @@ DataSet makeDataSet(const std::string& name, const std::string& dir) {
   } else if (name == "bun0_bun4") {
     d.source = load(dir + "/bun0.pcd");
     d.target = load(dir + "/bun4.pcd");
-    d.T_target_source = stanfordBun4FromBun0();
+    d.T_target_source = kdereg::test::stanfordBun4FromBun0();
     d.croppable = false;  // already a partial overlap
   } else if (name == "milk") {
     d.source = d.target = load(dir + "/milk_color.pcd");

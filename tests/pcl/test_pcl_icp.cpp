@@ -18,6 +18,7 @@
 #include <random>
 
 #include "pcl/pcl_test_utils.h"
+#include "pcl/stanford_bunny.h"
 #include "test_utils.h"
 
 namespace {
@@ -54,15 +55,6 @@ void translatedCase(int n, unsigned seed) {
 
 TEST(PclIcpWithKde, ICP_translated) { translatedCase(5, 0); }
 TEST(PclIcpWithKde, ICP_translatedWith200Points) { translatedCase(200, 1); }
-
-// Stanford's registration of bun045 to bun000 as T_bun4_bun0 (data/pcl/README.md).
-Eigen::Isometry3d stanfordBun4FromBun0() {
-  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
-  t.linear() =
-      Eigen::Quaterniond(0.955586, -0.00548449, 0.294635, 0.0038555).normalized().toRotationMatrix();
-  t.translation() = Eigen::Vector3d(-0.0520211, -0.000383981, -0.0109223);
-  return t.inverse();
-}
 
 Eigen::Matrix4f runBunnyIcp(const pcl::registration::TransformationEstimation<Point, Point>::Ptr& est,
                             std::size_t* aligned_size) {
@@ -111,7 +103,7 @@ TEST(PclIcpWithKde, IterativeClosestPoint) {
   Eigen::Isometry3d ref = toIsometry(pcl_ref);
   // Re-orthonormalise PCL's 4-digit matrix before taking its angle.
   ref.linear() = Eigen::Quaterniond(Eigen::Matrix3d(ref.linear())).normalized().toRotationMatrix();
-  const Eigen::Isometry3d truth = stanfordBun4FromBun0();
+  const Eigen::Isometry3d truth = kdereg::test::stanfordBun4FromBun0();
   std::printf("[ measured ] bun0->bun4 vs Stanford: KDE %.3f deg %.2f mm, PCL's SVD reference"
               " %.3f deg %.2f mm\n",
               kdereg::rotationAngle(kde, truth) * 180 / M_PI,
