@@ -106,10 +106,15 @@ Eigen::Vector3d selectBandwidth(const Points& residuals, const DensityParams& pa
     throw InvalidInput(msg.str());
   }
   if (params.bandwidth > 0.0) return Eigen::Vector3d::Constant(params.bandwidth);
+  if (!(params.bandwidth_scale > 0.0) || !std::isfinite(params.bandwidth_scale)) {
+    std::ostringstream msg;
+    msg << "kdereg: bandwidth_scale " << params.bandwidth_scale << " must be finite and > 0";
+    throw InvalidInput(msg.str());
+  }
   const Eigen::Index n = residuals.cols();
   if (n < 1) throw InvalidInput("kdereg: no residuals to choose a bandwidth from");
   std::vector<double> buffer;
-  const double scott = std::pow(static_cast<double>(n), -1.0 / 7.0);
+  const double scott = params.bandwidth_scale * std::pow(static_cast<double>(n), -1.0 / 7.0);
   // From 2·kBandwidthSample residuals on, the scale comes from every stride-th residual
   // (stride = n / kBandwidthSample, starting at 0): a deterministic subsample of 16384 to 32767.
   Points sample;

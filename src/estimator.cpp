@@ -65,6 +65,8 @@ Params Params::paper() {
 Params Params::icp() {
   Params p;
   p.consensus.enabled = false;
+  p.density.bandwidth_scale = 2.0;
+  p.acceptance.threshold = 3.5;
   return p;
 }
 

@@ -14,6 +14,17 @@ const char* ruleName(BandwidthRule rule) {
   return rule == BandwidthRule::RobustScottIsotropic ? "isotropic" : "per-axis";
 }
 
+const char* evaluatorName(DensityEvaluator e) {
+  switch (e) {
+    case DensityEvaluator::Exact: return "exact";
+    case DensityEvaluator::Binned: return "binned";
+    case DensityEvaluator::Auto: break;
+  }
+  return "auto";
+}
+
+const char* onOff(bool v) { return v ? "on" : "off"; }
+
 std::string number(double v) {
   std::ostringstream s;
   s << v;
@@ -25,7 +36,10 @@ std::string number(double v) {
 EstimatorOptions::EstimatorOptions(const kdereg::Params& defaults)
     : params_(defaults),
       rule_name_(ruleName(defaults.density.rule)),
-      leave_one_out_(defaults.density.leave_one_out) {}
+      leave_one_out_(defaults.density.leave_one_out),
+      consensus_(defaults.consensus.enabled),
+      acceptance_(defaults.acceptance.enabled),
+      evaluator_name_(evaluatorName(defaults.density.evaluator)) {}
 
 void EstimatorOptions::declare(po::options_description& desc) {
   desc.add_options()
@@ -41,7 +55,23 @@ void EstimatorOptions::declare(po::options_description& desc) {
        "automatic bandwidth rule: isotropic (robust Scott, rotation invariant) or per-axis")
       ("leave-one-out", po::value<bool>(&leave_one_out_)
            ->default_value(leave_one_out_, leave_one_out_ ? "on" : "off"),
-       "leave each residual's own kernel out of its density (on|off)");
+       "leave each residual's own kernel out of its density (on|off)")
+      ("bandwidth-scale", po::value<double>(&params_.density.bandwidth_scale)
+           ->default_value(params_.density.bandwidth_scale, number(params_.density.bandwidth_scale)),
+       "factor on the automatic bandwidth (> 0; larger = weights closer to least squares)")
+      ("density-evaluator", po::value<std::string>(&evaluator_name_)->default_value(evaluator_name_),
+       "kernel density evaluation: auto (exact below 2000 pairs, binned above), exact or binned")
+      ("weight-cap", po::value<double>(&params_.weight_cap)
+           ->default_value(params_.weight_cap, number(params_.weight_cap)),
+       "weight capping c: w = min(1, f / (c * median f)); 0 = off")
+      ("consensus", po::value<bool>(&consensus_)->default_value(consensus_, onOff(consensus_)),
+       "high-breakdown density-consensus start before the rounds (on|off)")
+      ("acceptance", po::value<bool>(&acceptance_)->default_value(acceptance_, onOff(acceptance_)),
+       "least-squares refit on the pairs the chi-square rule accepts, after the rounds (on|off); "
+       "off is better for partial overlap without correspondence rejectors (docs/ICP.md)")
+      ("acceptance-threshold", po::value<double>(&params_.acceptance.threshold)
+           ->default_value(params_.acceptance.threshold, number(params_.acceptance.threshold)),
+       "acceptance radius in residual standard deviations (Mahalanobis; > 0)");
 }
 
 void EstimatorOptions::finish() {
@@ -60,6 +90,28 @@ void EstimatorOptions::finish() {
     throw UsageError("--bandwidth-rule must be isotropic or per-axis, not '" + rule_name_ + "'");
   }
   params_.density.leave_one_out = leave_one_out_;
+  params_.consensus.enabled = consensus_;
+  params_.acceptance.enabled = acceptance_;
+  if (evaluator_name_ == "auto") {
+    params_.density.evaluator = DensityEvaluator::Auto;
+  } else if (evaluator_name_ == "exact") {
+    params_.density.evaluator = DensityEvaluator::Exact;
+  } else if (evaluator_name_ == "binned") {
+    params_.density.evaluator = DensityEvaluator::Binned;
+  } else {
+    throw UsageError("--density-evaluator must be auto, exact or binned, not '" + evaluator_name_ +
+                     "'");
+  }
+  if (!(params_.density.bandwidth_scale > 0.0) || !std::isfinite(params_.density.bandwidth_scale)) {
+    throw UsageError("--bandwidth-scale must be > 0, not " + number(params_.density.bandwidth_scale));
+  }
+  if (!(params_.weight_cap >= 0.0) || !std::isfinite(params_.weight_cap)) {
+    throw UsageError("--weight-cap must be >= 0, not " + number(params_.weight_cap));
+  }
+  if (!(params_.acceptance.threshold > 0.0) || !std::isfinite(params_.acceptance.threshold)) {
+    throw UsageError("--acceptance-threshold must be > 0, not " +
+                     number(params_.acceptance.threshold));
+  }
   if (params_.max_iterations < 0) {
     throw UsageError("--kde-iterations must be >= 0, not " + std::to_string(params_.max_iterations));
   }
@@ -75,6 +127,12 @@ nlohmann::json EstimatorOptions::json() const {
     j["bandwidth"] = params_.density.bandwidth;
     j["bandwidth_rule"] = ruleName(params_.density.rule);
     j["leave_one_out"] = params_.density.leave_one_out;
+    j["bandwidth_scale"] = params_.density.bandwidth_scale;
+    j["density_evaluator"] = evaluatorName(params_.density.evaluator);
+    j["weight_cap"] = params_.weight_cap;
+    j["consensus"] = params_.consensus.enabled;
+    j["acceptance"] = params_.acceptance.enabled;
+    j["acceptance_threshold"] = params_.acceptance.threshold;
   }
   return j;
 }

@@ -16,7 +16,9 @@ enum class EstimatorKind {
   Svd,  ///< plain least squares (PCL's TransformationEstimationSVD / kdereg::Params::leastSquares())
 };
 
-/// --estimator, --kde-iterations, --bandwidth, --bandwidth-rule, --leave-one-out.
+/// --estimator, --kde-iterations, --bandwidth, --bandwidth-rule, --leave-one-out,
+/// --bandwidth-scale, --density-evaluator, --weight-cap, --consensus, --acceptance,
+/// --acceptance-threshold.
 class EstimatorOptions {
  public:
   /// \param[in] defaults the KDE options a tool starts from; shown as the defaults in --help
@@ -40,6 +42,9 @@ class EstimatorOptions {
   std::string kind_name_ = "kde";
   std::string rule_name_;
   bool leave_one_out_ = true;
+  bool consensus_ = true;
+  bool acceptance_ = true;
+  std::string evaluator_name_;
 };
 
 /// --output, --matrix, --json, --weights-pcd, --verbose.

@@ -46,6 +46,7 @@ struct Options {
   int bins = 3;            // offset bins over 0–45° and 0–10 % of the diagonal
   int points = 200;        // subsample size of the milk / cturtle clouds
   int threads = 2;
+  int icp_iterations = 50;  // PCL's ICP tests use 50
   std::vector<std::string> datasets = {"bun0_bun0", "bun0_bun4", "milk", "cturtle"};
   std::vector<std::string> conditions = {"clean", "outliers30", "overlap60"};
   std::vector<std::string> estimators = {"svd", "welsch", "kde", "kde:norefit"};
@@ -71,12 +72,15 @@ void usage() {
                "  --bins K            offset bins over 0-45 deg / 0-10 %% diagonal (default 3)\n"
                "  --points N          random subset of milk/cturtle used as source and target (default 200)\n"
                "  --threads T         worker threads (default 2)\n"
+               "  --icp-iterations N  ICP's maximum iterations (default 50, as PCL's tests)\n"
                "  --datasets a,b      of bun0_bun0,bun0_bun4,milk,cturtle (default all)\n"
                "  --conditions a,b    of clean,outliers30,overlap60 (default all)\n"
                "  --rejectors 0,1     without (0) / with (1) PCL's rejectors (default both)\n"
                "  --estimators a,b    svd, welsch, kde[:key=value:...]; kde alone is the plugin's\n"
                "                      default Params::icp(); keys paper, peraxis, handeye (Params{}),\n"
-               "                      norefit (no acceptance refit), iters=N, loo=0|1, cap=C\n"
+               "                      norefit (no acceptance refit), iters=N, loo=0|1, cap=C,\n"
+               "                      rounds=N (acceptance rounds), thr=C (acceptance radius),\n"
+               "                      hscale=K (bandwidth factor)\n"
                "                      (default svd,welsch,kde,kde:norefit)\n");
 }
 
@@ -107,6 +111,12 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
       p.density.leave_one_out = value != 0.0;
     } else if (key == "cap") {
       p.weight_cap = value;
+    } else if (key == "hscale") {
+      p.density.bandwidth_scale = value;
+    } else if (key == "rounds") {
+      p.acceptance.max_rounds = static_cast<int>(value);
+    } else if (key == "thr") {
+      p.acceptance.threshold = value;
     } else {
       throw std::invalid_argument("unknown kde option " + kv + " in " + spec);
     }
@@ -266,10 +276,10 @@ Trial makeTrial(const DataSet& d, const std::string& condition, int bin, int bin
   return t;
 }
 
-bool runIcp(const Trial& t, const std::string& estimator, bool rejectors) {
+bool runIcp(const Trial& t, const std::string& estimator, bool rejectors, int iterations) {
   pcl::IterativeClosestPoint<Point, Point> icp;
   icp.setTransformationEstimation(makeEstimator(estimator));
-  icp.setMaximumIterations(50);
+  icp.setMaximumIterations(iterations);
   icp.setTransformationEpsilon(1e-8);
   // PCL's rejector test uses 0.15 on bun0 (diagonal 0.24); the same fraction elsewhere.
   icp.setMaxCorrespondenceDistance(0.62 * t.diagonal);
@@ -316,6 +326,8 @@ int main(int argc, char** argv) {
       o.bins = std::atoi(next().c_str());
     } else if (a == "--points") {
       o.points = std::atoi(next().c_str());
+    } else if (a == "--icp-iterations") {
+      o.icp_iterations = std::atoi(next().c_str());
     } else if (a == "--threads") {
       o.threads = std::max(1, std::atoi(next().c_str()));
     } else if (a == "--datasets") {
@@ -333,8 +345,9 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  if (o.starts < 1 || o.bins < 1 || o.points < 10) {
-    std::fprintf(stderr, "icp_basin: --starts, --bins must be >= 1 and --points >= 10\n");
+  if (o.starts < 1 || o.bins < 1 || o.points < 10 || o.icp_iterations < 1) {
+    std::fprintf(stderr,
+                 "icp_basin: --starts, --bins, --icp-iterations must be >= 1 and --points >= 10\n");
     return 2;
   }
   pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
@@ -367,7 +380,7 @@ int main(int argc, char** argv) {
         int ok = 0;
         for (int start = 0; start < o.starts; ++start) {
           const Trial t = makeTrial(sets[cell.set], cell.condition, cell.bin, o.bins, start, o.points);
-          ok += runIcp(t, cell.estimator, cell.rejectors != 0) ? 1 : 0;
+          ok += runIcp(t, cell.estimator, cell.rejectors != 0, o.icp_iterations) ? 1 : 0;
         }
         cell.successes = ok;
         const std::lock_guard<std::mutex> lock(print_mutex);

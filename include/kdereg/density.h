@@ -48,6 +48,9 @@ struct DensityParams {
   double bandwidth = 0.0;
   /// Rule used when bandwidth is 0.
   BandwidthRule rule = BandwidthRule::RobustScottIsotropic;
+  /// Factor k on the rule's bandwidth (k · σ · n^(−1/7)); 1 is the rule itself. Larger k flattens
+  /// the weights of the bulk towards least squares while far residuals keep ~0. Must be > 0.
+  double bandwidth_scale = 1.0;
   /// Exclude each residual's own kernel from its density. The paper includes it, so an isolated
   /// gross error keeps the weight 1/(n h³) of its self term; leaving it out gives it ~0.
   bool leave_one_out = true;

@@ -49,12 +49,16 @@ struct Params {
   /// \brief Plain least squares (max_iterations = 0).
   static Params leastSquares();
   /// \brief Preset for the estimator inside ICP (the PCL plugin's default, used by kdereg_icp):
-  /// the defaults without the consensus start: least-squares start, 3 leave-one-out density rounds,
-  /// then the acceptance refit. ICP supplies its own initial guess and calls the estimator once per
-  /// iteration on thousands of correspondences, where a random-sample start costs ≥ 50 passes over
-  /// the pairs. Evidence (tests/pcl/test_pcl_icp.cpp, PCL's ICP-with-rejectors cases, seed 0):
-  /// density rounds alone 5 of 10 cases fail; with the acceptance refit 10 of 10 pass, as with
-  /// least squares.
+  /// least-squares start (no consensus start: ICP supplies its own initial guess and calls the
+  /// estimator once per iteration on thousands of correspondences), 3 leave-one-out density rounds
+  /// with twice the rule's bandwidth (DensityParams::bandwidth_scale = 2), then the acceptance refit
+  /// with radius 3.5 (instead of 4.03, χ²₃'s 99.9% point). Chosen by the ICP convergence study
+  /// (docs/ICP.md, 40 starts per bin): of 22 data/condition/rejector cells it misses issue 8's
+  /// targets in 8, the defaults' settings in 11, density rounds alone in 14 (least squares 14).
+  /// Nearest-neighbour residuals early in ICP are structured by the misalignment: the wider kernel
+  /// keeps the weights from locking onto the densest subset, the tighter radius keeps the refit
+  /// from pulling partial-overlap fits back to least squares. PCL's ICP-with-rejectors cases
+  /// (tests/pcl/test_pcl_icp.cpp) need the refit: density rounds alone fail 5 of 10.
   static Params icp();
   /// \brief The defaults with the consensus start always drawing its maximum of 10000 samples
   /// (no early stop): for 80–90% outliers (docs/ACCURACY.md); ~10000 × n residuals per estimate.

@@ -231,6 +231,35 @@ TEST_F(RegistrationTools, IcpWithKdeLogsTheBandwidthOfEveryIterationAndWritesWei
   EXPECT_FLOAT_EQ(hi, 1.0f);
 }
 
+// The estimator options reach the estimator: with the acceptance refit (Params::icp()'s default)
+// the final weights are the refit's 0/1 decisions; with --acceptance off they are density weights.
+TEST_F(RegistrationTools, IcpEstimatorOptionsReachTheEstimatorAndTheReport) {
+  const auto fractional = [&](const std::string& file) {
+    pcl::PointCloud<pcl::PointXYZI> w;
+    EXPECT_EQ(pcl::io::loadPCDFile(path(file), w), 0);
+    std::size_t between = 0;
+    for (const auto& p : w) between += (p.intensity > 1e-6f && p.intensity < 1.0f - 1e-6f) ? 1 : 0;
+    return between;
+  };
+  const std::string common = kBun0 + " " + kBun4 + " --max-correspondence-distance 0.05";
+  const ToolRun on = run(kIcp, common + " --json " + path("on.json") + " --weights-pcd " + path("on.pcd"));
+  ASSERT_EQ(on.code, 0) << on.err;
+  const nlohmann::json jon = loadJson(path("on.json")).at("estimator");
+  EXPECT_EQ(jon.at("acceptance"), true);
+  EXPECT_EQ(jon.at("consensus"), false);
+  EXPECT_DOUBLE_EQ(jon.at("bandwidth_scale").get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(jon.at("acceptance_threshold").get<double>(), 3.5);
+  EXPECT_EQ(fractional("on.pcd"), 0u);
+  const ToolRun off = run(kIcp, common + " --acceptance off --bandwidth-scale 1 --density-evaluator exact"
+                                         " --json " + path("off.json") + " --weights-pcd " + path("off.pcd"));
+  ASSERT_EQ(off.code, 0) << off.err;
+  const nlohmann::json joff = loadJson(path("off.json")).at("estimator");
+  EXPECT_EQ(joff.at("acceptance"), false);
+  EXPECT_DOUBLE_EQ(joff.at("bandwidth_scale").get<double>(), 1.0);
+  EXPECT_EQ(joff.at("density_evaluator"), "exact");
+  EXPECT_GT(fractional("off.pcd"), 100u);
+}
+
 TEST_F(RegistrationTools, EstimateRecoversAKnownMoveOfBun0ByIndexAndFromACorrespondenceFile) {
   std::mt19937 rng(7);
   const Eigen::Isometry3d truth = test::randomTransform(rng, 0.5);
@@ -431,12 +460,19 @@ TEST_F(RegistrationTools, HelpListsTheOptionsWithTheirDefaults) {
                         "--max-correspondence-distance arg (=0)", "--transformation-epsilon arg (=1e-08)",
                         "--euclidean-fitness-epsilon arg (=0)", "--initial-guess", "--voxel-leaf arg (=0)",
                         "--reject", "--output", "--matrix", "--json", "--weights-pcd",
-                        "--kde-iterations arg (=3)", "--bandwidth arg (=0)", "--leave-one-out arg (=on)"}) {
+                        "--kde-iterations arg (=3)", "--bandwidth arg (=0)", "--leave-one-out arg (=on)",
+                        // kdereg::Params::icp()
+                        "--bandwidth-scale arg (=2)", "--consensus arg (=off)", "--acceptance arg (=on)",
+                        "--acceptance-threshold arg (=3.5)", "--density-evaluator arg (=auto)",
+                        "--weight-cap arg (=0)"}) {
     EXPECT_NE(icp.out.find(o), std::string::npos) << o;
   }
   const ToolRun est = run(kEstimate, "--help");
   ASSERT_EQ(est.code, 0);
-  for (const char* o : {"--correspondences", "--estimator arg (=kde)", "--json", "--weights-pcd"}) {
+  // kdereg::Params{}
+  for (const char* o : {"--correspondences", "--estimator arg (=kde)", "--json", "--weights-pcd",
+                        "--bandwidth-scale arg (=1)", "--consensus arg (=on)",
+                        "--acceptance-threshold arg (=4.03314)"}) {
     EXPECT_NE(est.out.find(o), std::string::npos) << o;
   }
 }
@@ -538,6 +574,13 @@ const BadInput kBadInputs[] = {
     {"IcpUnwritableOutput", "icp", "{data}bun0.pcd {data}bun4.pcd --matrix {dir}/no/such/dir/m.txt",
      "cannot write to directory"},
     {"IcpBadOption", "icp", "{data}bun0.pcd {data}bun4.pcd --reject median:x", "median:x", 2},
+    {"IcpBadBandwidthScale", "icp", "{data}bun0.pcd {data}bun4.pcd --bandwidth-scale 0",
+     "--bandwidth-scale must be > 0", 2},
+    {"IcpBadEvaluator", "icp", "{data}bun0.pcd {data}bun4.pcd --density-evaluator fast",
+     "--density-evaluator must be auto, exact or binned", 2},
+    {"IcpBadAcceptance", "icp", "{data}bun0.pcd {data}bun4.pcd --acceptance maybe", "acceptance", 2},
+    {"EstimateBadThreshold", "estimate", "{data}bun0.pcd {data}bun0.pcd --acceptance-threshold -1",
+     "--acceptance-threshold must be > 0", 2},
     {"EstimateMissing", "estimate", "{dir}/missing.pcd {data}bun0.pcd", "missing.pcd: cannot open"},
     {"EstimateGarbage", "estimate", "{data}bun0.pcd {dir}/garbage.pcd", "not a valid PCD header"},
     {"EstimateNoXyz", "estimate", "{dir}/noxyz.pcd {dir}/noxyz.pcd", "no x y z fields"},

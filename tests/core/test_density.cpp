@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "kdereg/density.h"
@@ -111,6 +112,26 @@ TEST(SelectBandwidth, ZeroMadFallsBackToMeanDeviationThenToTheFloor) {
   EXPECT_NEAR(hi(0), 0.1 / 1.5957691216057 * scott, 1e-9);
   Points all_same = Points::Zero(3, 10);
   EXPECT_NEAR(selectBandwidth(all_same, DensityParams{}, 1e-6)(0), 1e-6 * scott, 1e-18);
+}
+
+TEST(SelectBandwidth, ScaleMultipliesTheRuleOnly) {
+  std::mt19937 rng(15);
+  const Points e = test::addNoise(rng, Points::Zero(3, 300), 1.0);
+  DensityParams p;
+  const Eigen::Vector3d h1 = selectBandwidth(e, p);
+  p.bandwidth_scale = 2.0;
+  EXPECT_NEAR(selectBandwidth(e, p)(0), 2.0 * h1(0), 1e-15);
+  p.rule = BandwidthRule::RobustScottPerAxis;
+  DensityParams per_axis;
+  per_axis.rule = BandwidthRule::RobustScottPerAxis;
+  EXPECT_TRUE(selectBandwidth(e, p).isApprox(2.0 * selectBandwidth(e, per_axis), 1e-15));
+  p.bandwidth = 0.25;  // a fixed bandwidth is used as given
+  EXPECT_EQ(selectBandwidth(e, p), Eigen::Vector3d::Constant(0.25));
+  p.bandwidth = 0.0;
+  for (double bad : {0.0, -1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    p.bandwidth_scale = bad;
+    EXPECT_THROW(selectBandwidth(e, p), InvalidInput) << bad;
+  }
 }
 
 TEST(SelectBandwidth, FixedBandwidthAndInvalidValues) {

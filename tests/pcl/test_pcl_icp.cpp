@@ -89,11 +89,10 @@ TEST(PclIcpWithKde, IterativeClosestPointSvdReproducesPclReference) {
 
 // The same ICP with the KDE estimator. It does not reproduce PCL's least-squares reference (28.3°):
 // it down-weights the non-overlapping pairs and ends near the Stanford registration (34.3°).
-// Asserted: within 2° and 1 % of the diagonal (2.4 mm) of Stanford's pose (measured with the
-// plugin's default Params::icp(): 1.56°, 0.8 mm; density rounds without the acceptance refit gave
-// 1.13° but fail half of PCL's rejector cases below; the 400-point scans fix the pose only to about
-// 0.8°: trimmed ICP started at Stanford's pose drifts that far), and closer to it than PCL's
-// reference (6.6°, 3.9 mm).
+// Asserted: within 1.5° and 1 % of the diagonal (2.4 mm) of Stanford's pose (measured with the
+// plugin's default Params::icp(): 0.94°, 0.5 mm; the earlier preset with the rule's bandwidth and
+// radius 4.03 gave 1.56°, 0.8 mm; the 400-point scans fix the pose only to about 0.8°: trimmed ICP
+// started at Stanford's pose drifts that far), and closer to it than PCL's reference (6.6°, 3.9 mm).
 TEST(PclIcpWithKde, IterativeClosestPoint) {
   std::size_t size = 0;
   const Eigen::Isometry3d kde = toIsometry(runBunnyIcp(pcl::make_shared<KDE>(), &size));
@@ -110,7 +109,7 @@ TEST(PclIcpWithKde, IterativeClosestPoint) {
               1e3 * kdereg::test::translationError(kde, truth),
               kdereg::rotationAngle(ref, truth) * 180 / M_PI,
               1e3 * kdereg::test::translationError(ref, truth));
-  EXPECT_TRUE(kdereg::test::posesNear(kde, truth, 2.0 * M_PI / 180.0, 0.0024));
+  EXPECT_TRUE(kdereg::test::posesNear(kde, truth, 1.5 * M_PI / 180.0, 0.0024));
   EXPECT_LT(kdereg::rotationAngle(kde, truth), kdereg::rotationAngle(ref, truth));
 }
 
