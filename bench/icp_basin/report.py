@@ -6,7 +6,7 @@ usage: report.py results.csv [--plots docs/figures]
 Tables: one per data set and condition, rows = estimator x rejectors, columns = offset bins,
 cells = successes / runs in percent. The target check marks a KDE row that misses a target of
 issue 8 (clean: >= SVD in every bin; outliers / overlap: > SVD and > Welsch in every bin where
-SVD < 95 %). Plotting needs matplotlib (python3-matplotlib); the tables do not.
+SVD < 95 %, or 100 %, which cannot be exceeded). Plotting needs matplotlib (python3-matplotlib); the tables do not.
 """
 import csv
 import sys
@@ -42,7 +42,8 @@ def target_misses(condition, rows, est, rej, bins):
                 misses.append(b)
         elif s < 0.95:
             w = welsch[b][0] / welsch[b][1] if welsch else -1
-            if not (k > s and k > w):
+            # 100 % cannot be exceeded: a KDE row at 100 % meets the target even when Welsch ties.
+            if not (k >= 1.0 or (k > s and k > w)):
                 misses.append(b)
     return misses
 

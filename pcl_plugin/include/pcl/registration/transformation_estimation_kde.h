@@ -25,8 +25,9 @@ namespace registration {
 /// outliers lie far from the bulk of the residuals and get small weights.
 ///
 /// All four overloads gather their pairs into double precision and call kdereg::estimate().
-/// Default options: kdereg::Params::icp() (least-squares start, 3 leave-one-out density rounds,
-/// acceptance refit, no consensus start); setParams(kdereg::Params{}) selects the point-pair
+/// Default options: kdereg::Params::icp() (least-squares start, 3 leave-one-out density rounds
+/// with twice the rule's bandwidth, acceptance refit with radius 3.5, no consensus start; chosen by
+/// the ICP convergence study, docs/ICP.md); setParams(kdereg::Params{}) selects the point-pair
 /// (hand-eye) defaults, which add the sample-consensus start.
 /// The resulting matrix maps source points onto target points (T_target_source), as in PCL.
 ///
