@@ -12,6 +12,7 @@
 #endif
 
 #include "kdereg/errors.h"
+#include "parallel.h"
 
 namespace kdereg {
 namespace {
@@ -119,7 +120,7 @@ void bulkBox(const Scaled& u, Eigen::Index n, const BinnedDensityOptions& o, Gri
 // order whatever the thread count.
 void bin(const Grid& g, const Scaled& u, Eigen::Index n, std::vector<double>& grid) {
   const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
-#pragma omp parallel
+KDEREG_OMP(omp parallel)
   {
 #ifdef _OPENMP
     const Eigen::Index tid = omp_get_thread_num(), nt = omp_get_num_threads();
@@ -166,11 +167,11 @@ void convolve(const Grid& g, const std::vector<double>& taps, std::vector<double
   const Eigen::Index b = g.margin - 1;
   // The output ranges keep every tap inside the grid (b = half), so the loops need no bounds
   // checks. x pass: every line (y, z), outputs x in [b, nx − b).
-#pragma omp parallel
+KDEREG_OMP(omp parallel)
   {
     std::vector<double> line(static_cast<std::size_t>(nx));
     std::vector<double> acc(static_cast<std::size_t>(nx));
-#pragma omp for schedule(static)
+KDEREG_OMP(omp for schedule(static))
     for (Eigen::Index yz = 0; yz < ny * nz; ++yz) {
       double* p = grid.data() + yz * nx;
       std::copy(p, p + nx, line.begin());
@@ -180,11 +181,11 @@ void convolve(const Grid& g, const std::vector<double>& taps, std::vector<double
     }
   }
   // y pass: per z plane, outputs y in [b, ny − b), x in [b, nx − b).
-#pragma omp parallel
+KDEREG_OMP(omp parallel)
   {
     std::vector<double> plane(static_cast<std::size_t>(nxy));
     std::vector<double> acc(static_cast<std::size_t>(nx));
-#pragma omp for schedule(static)
+KDEREG_OMP(omp for schedule(static))
     for (Eigen::Index z = 0; z < nz; ++z) {
       double* p = grid.data() + z * nxy;
       std::copy(p, p + nxy, plane.begin());
@@ -196,11 +197,11 @@ void convolve(const Grid& g, const std::vector<double>& taps, std::vector<double
     }
   }
   // z pass: per y row, outputs z in [b, nz − b), x in [b, nx − b).
-#pragma omp parallel
+KDEREG_OMP(omp parallel)
   {
     std::vector<double> slab(static_cast<std::size_t>(nz * nx));
     std::vector<double> acc(static_cast<std::size_t>(nx));
-#pragma omp for schedule(static)
+KDEREG_OMP(omp for schedule(static))
     for (Eigen::Index y = b; y < ny - b; ++y) {
       for (Eigen::Index z = 0; z < nz; ++z) {
         const double* p = grid.data() + z * nxy + y * nx;
@@ -266,7 +267,7 @@ Eigen::Index exactOutside(const Grid& g, const Scaled& u, Eigen::Index n, double
     for (std::size_t c = 0; c < entries.size(); ++c) sorted[fill[key[c]]++] = entries[c];
   }
   const auto m = static_cast<std::ptrdiff_t>(outer.size());
-#pragma omp parallel for schedule(dynamic, 256)
+KDEREG_OMP(omp parallel for schedule(dynamic, 256))
   for (std::ptrdiff_t o = 0; o < m; ++o) {
     const Eigen::Index i = outer[static_cast<std::size_t>(o)];
     const double ui[3] = {u(i, 0), u(i, 1), u(i, 2)};
@@ -327,10 +328,10 @@ Eigen::VectorXd densityWeightsExact(const Points& residuals, const Eigen::Vector
       f.tail(m).array() += q.head(m);
     }
   } else {
-#pragma omp parallel
+KDEREG_OMP(omp parallel)
     {
       Eigen::ArrayXd q(n);
-#pragma omp for schedule(dynamic, 32)
+KDEREG_OMP(omp for schedule(dynamic, 32))
       for (Eigen::Index i = 0; i < n; ++i) {
         double s = self;
         if (i > 0) {
@@ -408,7 +409,7 @@ Eigen::VectorXd densityWeightsBinned(const Points& residuals, const Eigen::Vecto
     const double k0 = taps[0], k1 = taps[1], k2 = taps[2];
     const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
     Eigen::Index interpolated = 0;
-#pragma omp parallel for schedule(static) reduction(+ : interpolated)
+KDEREG_OMP(omp parallel for schedule(static) reduction(+ : interpolated))
     for (Eigen::Index i = 0; i < n; ++i) {
       if (!inBox(u, i, g.lo, g.hi)) continue;
       Eigen::Index c[3] = {0, 0, 0};

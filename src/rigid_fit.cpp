@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "kdereg/errors.h"
+#include "parallel.h"
 
 namespace kdereg {
 namespace {
@@ -142,7 +143,7 @@ Eigen::Isometry3d fitImpl(const Points& source, const Points& target, const Weig
     accumulate(source, target, weight, p0, q0, ref, n, total);
   } else {
     std::vector<Moments> part(static_cast<std::size_t>(blocks));
-#pragma omp parallel for schedule(static)
+KDEREG_OMP(omp parallel for schedule(static))
     for (Eigen::Index b = 0; b < blocks; ++b) {
       const Eigen::Index begin = ref + b * kBlock;
       accumulate(source, target, weight, p0, q0, begin, std::min(n, begin + kBlock),

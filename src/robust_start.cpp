@@ -67,6 +67,19 @@ std::size_t applyRule(const Points& e, const Eigen::Matrix3d& cov, double c,
   return count;
 }
 
+// Small-sample corrections of the accepted pairs' residual covariance S (m pairs): the fit's 6
+// parameters take 6 of the 3m residual degrees of freedom (factor m / (m − 2)), and S is shrunk
+// towards (tr S / 3) I with weight min(1, k / m), k = shrinkage_pairs: a 3×3 covariance from m
+// pairs has a smallest eigenvalue of about (1 − sqrt(3/m))² of the true one (0.38 at m = 20), which
+// would reject inliers along that axis.
+Eigen::Matrix3d shrink(const Eigen::Matrix3d& s, std::size_t m, const AcceptanceParams& p) {
+  if (p.shrinkage_pairs <= 0.0 || m <= 2) return s;
+  const double md = static_cast<double>(m);
+  const Eigen::Matrix3d dof = s * (md / (md - 2.0));
+  const double rho = std::min(1.0, p.shrinkage_pairs / md);
+  return (1.0 - rho) * dof + rho * (dof.trace() / 3.0) * Eigen::Matrix3d::Identity();
+}
+
 // Accept by the rule with Σ = cov0, refit on the accepted pairs, re-estimate Σ; repeat.
 Loop acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& start,
                     Eigen::Matrix3d cov, const Eigen::VectorXd& prior, const AcceptanceParams& p,
@@ -97,7 +110,7 @@ Loop acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& s
     for (Eigen::Index i = 0; i < n; ++i) {
       if (out.accepted[static_cast<std::size_t>(i)]) sum.noalias() += e.col(i) * e.col(i).transpose();
     }
-    cov = sum / (static_cast<double>(out.count) * kappa) + reg;
+    cov = shrink(sum / (static_cast<double>(out.count) * kappa), out.count, p) + reg;
     out.t = next;
     out.covariance = cov;
     out.rounds = round + 1;
@@ -112,10 +125,12 @@ Loop acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& s
 }
 
 void validate(const AcceptanceParams& p, double floor) {
-  if (!(p.threshold > 0.0) || !std::isfinite(p.threshold) || p.max_rounds < 1 || !(floor > 0.0)) {
+  if (!(p.threshold > 0.0) || !std::isfinite(p.threshold) || p.max_rounds < 1 || !(floor > 0.0) ||
+      !(p.shrinkage_pairs >= 0.0) || !std::isfinite(p.shrinkage_pairs)) {
     std::ostringstream msg;
     msg << "kdereg::refitAccepted: threshold " << p.threshold << " must be > 0, max_rounds "
-        << p.max_rounds << " >= 1 and scale_floor " << floor << " > 0";
+        << p.max_rounds << " >= 1, shrinkage_pairs " << p.shrinkage_pairs
+        << " >= 0 and scale_floor " << floor << " > 0";
     throw InvalidInput(msg.str());
   }
 }
@@ -178,7 +193,8 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
   best.score = -1.0;
   bool have_best = false;
   int needed = params.max_samples;
-  std::vector<double> r2(static_cast<std::size_t>(n));
+  std::vector<double> r2;
+  r2.reserve(static_cast<std::size_t>(n));
   Points s3(3, 3), d3(3, 3);
   const double floor2 = scale_floor * scale_floor;
   int drawn = 0;
@@ -194,10 +210,20 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
     } catch (const DegenerateInput&) {
       continue;
     }
-    const Points e = residualVectors(h, source, target);
+    // Only residuals below R = ((n − 3) / best)^(1/3) can lift the score above the best so far:
+    // for r₍ₖ₎ ≥ R, (k − 3) / r₍ₖ₎³ ≤ (n − 3) / R³ = best. So those are collected and sorted, not
+    // all n (exact: the same score whenever it can win; wrong hypotheses leave a handful).
+    const double bound2 = have_best ? std::cbrt((static_cast<double>(n) - 3.0) / best.score) *
+                                          std::cbrt((static_cast<double>(n) - 3.0) / best.score)
+                                    : std::numeric_limits<double>::infinity();
+    const Eigen::Matrix3d hr = h.linear();
+    const Eigen::Vector3d ht = h.translation();
+    r2.clear();
     for (Eigen::Index i = 0; i < n; ++i) {
-      r2[static_cast<std::size_t>(i)] = std::max(e.col(i).squaredNorm(), floor2);
+      const double q = std::max((hr * source.col(i) + ht - target.col(i)).squaredNorm(), floor2);
+      if (q < bound2) r2.push_back(q);
     }
+    if (r2.size() < kMinSupport) continue;
     std::sort(r2.begin(), r2.end());
     double score = 0.0;
     std::size_t kbest = kMinSupport;

@@ -46,6 +46,7 @@ struct Trial {
   Iso truth = Iso::Identity();
   double noise_bound = 0.0;       // GNC's privileged c̄
   double ransac_threshold = 0.0;  // from the data scale
+  Eigen::VectorXd inlier;         // 1 for the pairs that are not replaced outliers (the oracle's)
 };
 
 double spreadOf(const Points& d) {
@@ -112,8 +113,10 @@ Trial makeSweepTrial(const Cell& cell, std::uint32_t seed) {
   const int m = static_cast<int>(std::lround(cell.fraction * n));
   const Eigen::Vector3d lo = clean.rowwise().minCoeff(), hi = clean.rowwise().maxCoeff();
   const Eigen::Vector3d cluster_offset = mag(rng) * randomDirection(rng);
+  tr.inlier = Eigen::VectorXd::Ones(n);
   for (int j = 0; j < m; ++j) {
     const int i = idx[static_cast<std::size_t>(j)];
+    if (cell.kind != Kind::StudentT3 && cell.kind != Kind::Gaussian) tr.inlier(i) = 0.0;
     switch (cell.kind) {
       case Kind::Gross: tr.target.col(i) += mag(rng) * randomDirection(rng); break;
       case Kind::Clustered: tr.target.col(i) += cluster_offset; break;
@@ -163,6 +166,8 @@ Trial makePaperTrial(std::uint32_t seed) {
   tr.truth = t_base_camera;
   tr.source = cam.leftCols(110);
   tr.target = base.leftCols(110);
+  tr.inlier = Eigen::VectorXd::Ones(110);
+  tr.inlier.head(11).setZero();
   tr.test_source = cam.rightCols(40);
   tr.test_target = base.rightCols(40);
   // Max inlier residual ≈ 3.37 × the largest per-axis σ (depth + robot noise).
@@ -183,6 +188,7 @@ struct Method {
   std::string name;
   bool ours = false;  // a kdereg variant (not a competitor in the target checks)
   std::function<Iso(const Trial&)> run;
+  bool oracle = false;  // given which pairs are outliers: a bound, not a competitor
 };
 
 Iso runParams(const Trial& t, const kdereg::Params& p) {
@@ -204,6 +210,9 @@ std::vector<Method> methods() {
   using namespace kdereg;
   std::vector<Method> m;
   m.push_back({"lse", false, [](const Trial& t) { return runParams(t, Params::leastSquares()); }});
+  // Least squares on the true inliers only: what any estimator could reach at best.
+  m.push_back({"oracle", false,
+               [](const Trial& t) { return kdereg::fitRigid(t.source, t.target, t.inlier); }, true});
   m.push_back({"horn", false, [](const Trial& t) { return bench::hornQuaternion(t.source, t.target); }});
   m.push_back({"pcl_ransac", false, [](const Trial& t) {
                  return bench::pclRansac(t.source, t.target, t.ransac_threshold);
@@ -239,6 +248,22 @@ std::vector<Method> methods() {
   m.push_back({"consensus_kde", true, [](const Trial& t) {
                  Params p;
                  p.acceptance.enabled = false;
+                 return runParams(t, p);
+               }});
+  m.push_back({"default_shrink", true, [](const Trial& t) {
+                 Params p;
+                 p.acceptance.shrinkage_pairs = 12.0;
+                 return runParams(t, p);
+               }});
+  m.push_back({"default_shrink_c459", true, [](const Trial& t) {
+                 Params p;
+                 p.acceptance.shrinkage_pairs = 12.0;
+                 p.acceptance.threshold = 4.59;  // sqrt of χ²₃'s 99.99% point
+                 return runParams(t, p);
+               }});
+  m.push_back({"default_shrink30", true, [](const Trial& t) {
+                 Params p;
+                 p.acceptance.shrinkage_pairs = 30.0;
                  return runParams(t, p);
                }});
   m.push_back({"high_breakdown", true, [](const Trial& t) { return runParams(t, Params::highBreakdown()); }});
@@ -533,12 +558,19 @@ int main(int argc, char** argv) {
   }
 
   // Target checks.
-  const std::size_t idef = nm - 1, ihigh = nm - 2, ilse = 0;
+  const auto indexOf = [&](const std::string& want) {
+    for (std::size_t k = 0; k < nm; ++k) {
+      if (ms[k].name == want) return k;
+    }
+    throw std::logic_error("no method " + want);
+  };
+  const std::size_t idef = indexOf("default"), ihigh = indexOf("high_breakdown"),
+                    ilse = indexOf("lse"), ihorn = indexOf("horn"), iorc = indexOf("oracle");
   std::ostringstream checks;
   checks << "\n## Target checks (default = `" << ms[idef].name << "`)\n\n";
   checks << "Paper replica: default mean test error " << fmt(paper_mean[idef]) << " mm = "
          << fmt(paper_mean[idef] / paper_mean[ilse]) << " × LSE, "
-         << fmt(paper_mean[idef] / paper_mean[1]) << " × Horn (target ≤ 0.76): "
+         << fmt(paper_mean[idef] / paper_mean[ihorn]) << " × Horn (target ≤ 0.76): "
          << (paper_mean[idef] <= 0.76 * paper_mean[ilse] ? "met" : "NOT met") << "\n\n";
   checks << "| target | n | kind | outliers | metric | default | reference | ratio | met |\n|---|---|---|---|---|---|---|---|---|\n";
   int met = 0, total = 0;
@@ -560,7 +592,7 @@ int main(int argc, char** argv) {
         double best = 1e300;
         std::string who;
         for (std::size_t k = 0; k < nm; ++k) {
-          if (ms[k].ours) continue;
+          if (ms[k].ours || ms[k].oracle) continue;
           const double v = quantile(metricOf(r.per_method[k], m), 0.5);
           if (v < best) best = v, who = ms[k].name;
         }
@@ -577,10 +609,14 @@ int main(int argc, char** argv) {
         if (z.cell.n == r.cell.n && z.cell.kind == Kind::Gaussian) base = quantile(metricOf(z.per_method[idef], 0), 0.5);
       }
       const double ours = quantile(metricOf(r.per_method[ihigh], 0), 0.5);
+      const double floor = quantile(metricOf(r.per_method[iorc], 0), 0.5);
       const bool ok = ours <= 2.0 * base;
       met += ok, ++total;
-      checks << "| high_breakdown ≤ 2 × default's 0% | " << r.cell.n << " | uniform | " << std::lround(100 * r.cell.fraction)
-             << "% | rotation_deg | " << fmt(ours) << " | " << fmt(base) << " | " << fmt(ours / base) << " | " << (ok ? "yes" : "**no**") << " |\n";
+      // The oracle (least squares on the true inliers) bounds what is reachable: with m of n pairs
+      // inliers its error grows ~ sqrt(n / m) over the 0% value.
+      checks << "| high_breakdown ≤ 2 × default's 0% (oracle: " << fmt(floor / base) << "×) | " << r.cell.n
+             << " | uniform | " << std::lround(100 * r.cell.fraction) << "% | rotation_deg | " << fmt(ours)
+             << " | " << fmt(base) << " | " << fmt(ours / base) << " | " << (ok ? "yes" : "**no**") << " |\n";
     }
   }
   checks << "\n" << met << " of " << total << " cell checks met.\n";

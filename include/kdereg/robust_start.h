@@ -53,6 +53,11 @@ struct AcceptanceParams {
   double threshold = kChi3Quantile999Root;
   /// Accept/refit rounds at most; the rounds stop as soon as the accepted set repeats.
   int max_rounds = 10;
+  /// Small-sample correction k of Σ (0 = off): Σ is scaled by m/(m − 2) for the 6 fitted
+  /// parameters and shrunk towards (tr Σ / 3) I with weight min(1, k/m), m the accepted pairs. A
+  /// 3×3 covariance from few pairs underestimates its smallest axis (about 0.38× at m = 20), so
+  /// the rule would reject inliers along it. Must be ≥ 0.
+  double shrinkage_pairs = 0.0;
 };
 
 /// \brief What consensusStart() found.

@@ -1,0 +1,187 @@
+// Numerical stress cases of issue 7 for the whole estimator (kdereg::estimate with the point-pair
+// defaults Params{} and the ICP preset Params::icp()): every case either returns a correct result
+// within the stated tolerance or throws the documented typed error. docs/RELIABILITY.md lists them.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <vector>
+
+#include "kdereg/errors.h"
+#include "kdereg/estimator.h"
+#include "test_utils.h"
+
+namespace kdereg {
+namespace {
+
+using test::posesNear;
+
+struct Data {
+  Eigen::Isometry3d truth;
+  Points source, target;
+};
+
+// n pairs in a cube of half-size `extent` around `centre`, noise σ = 1e-3 · extent, a fraction of
+// gross errors of 30σ.
+Data makeData(std::uint32_t seed, Eigen::Index n, double extent, const Eigen::Vector3d& centre,
+              double outliers) {
+  std::mt19937 rng(seed);
+  Data d;
+  d.truth = test::randomTransform(rng, extent);
+  d.source = test::randomPoints(rng, n, extent).colwise() + centre;
+  d.target = test::addNoise(rng, test::transformPoints(d.truth, d.source), 1e-3 * extent);
+  test::addGrossErrors(rng, d.target, outliers, 30e-3 * extent);
+  return d;
+}
+
+const Params kPresets[] = {Params{}, Params::icp()};
+
+// Millimetres 1e5 from the origin stored as float (a robot base frame far from the scanner's):
+// the float spacing there is 0.0078 mm, the noise 0.5 mm, 20% gross errors.
+TEST(Stress, FloatCoordinatesOffsetBy1e5) {
+  Data d = makeData(1, 400, 500.0, Eigen::Vector3d(1e5, -1e5, 1e5), 0.2);
+  d.source = d.source.cast<float>().cast<double>();
+  d.target = d.target.cast<float>().cast<double>();
+  for (const Params& p : kPresets) {
+    const Result r = estimate(d.source, d.target, p);
+    // Least squares on the 320 inliers with σ = 0.5 mm over a 500 mm cube: ~3e-5 rad.
+    EXPECT_LT(rotationAngle(r.T_target_source, d.truth), 3e-4);
+    const Eigen::Vector3d probe = d.source.rowwise().mean();
+    EXPECT_LT((r.T_target_source * probe - d.truth * probe).norm(), 0.2);
+  }
+}
+
+// Scales 2^-20 (~1e-6) and 2^20 (~1e6): multiplying every coordinate by a power of two is exact in
+// floating point and every rule of the estimator is scale-equivariant, so the rotation must be
+// bitwise the same and the translation exactly scaled. 1e-6 and 1e6 themselves: within 1e-9.
+TEST(Stress, TinyAndHugeScalesGiveTheSameFit) {
+  const Data d = makeData(2, 200, 1.0, Eigen::Vector3d::Zero(), 0.2);
+  for (const Params& p : kPresets) {
+    const Result unit = estimate(d.source, d.target, p);
+    ASSERT_TRUE(posesNear(unit.T_target_source, d.truth, 3e-3, 3e-3));
+    for (double scale : {std::ldexp(1.0, -20), std::ldexp(1.0, 20)}) {
+      const Result r = estimate(scale * d.source, scale * d.target, p);
+      EXPECT_EQ(r.T_target_source.linear(), unit.T_target_source.linear()) << scale;
+      EXPECT_EQ(r.T_target_source.translation(), scale * unit.T_target_source.translation()) << scale;
+      EXPECT_EQ(r.accepted, unit.accepted) << scale;
+    }
+    for (double scale : {1e-6, 1e6}) {
+      const Result r = estimate(scale * d.source, scale * d.target, p);
+      EXPECT_LT(rotationAngle(r.T_target_source, unit.T_target_source), 1e-9) << scale;
+      EXPECT_LT((r.T_target_source.translation() / scale - unit.T_target_source.translation()).norm(),
+                1e-9)
+          << scale;
+    }
+  }
+}
+
+// Points on a line with 1e-9 of perpendicular jitter: rotation about the line is undetermined,
+// so the documented DegenerateInput, not a guess.
+TEST(Stress, NearCollinearSetIsRejected) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Points s(3, 100);
+  for (Eigen::Index i = 0; i < s.cols(); ++i) {
+    const double t = u(rng);
+    s.col(i) = Eigen::Vector3d(t, 2.0 * t, -t) + 1e-9 * Eigen::Vector3d(u(rng), u(rng), u(rng));
+  }
+  const Eigen::Isometry3d truth = test::randomTransform(rng);
+  const Points d = test::transformPoints(truth, s);
+  for (const Params& p : kPresets) {
+    EXPECT_THROW(estimate(s, d, p), DegenerateInput);
+  }
+}
+
+// Exactly coplanar points (z = 0) fix the rotation: a correct result, with 20% gross errors.
+TEST(Stress, CoplanarSetIsSolved) {
+  std::mt19937 rng(4);
+  Points s = test::randomPoints(rng, 200);
+  s.row(2).setZero();
+  const Eigen::Isometry3d truth = test::randomTransform(rng);
+  Points d = test::addNoise(rng, test::transformPoints(truth, s), 1e-3);
+  test::addGrossErrors(rng, d, 0.2, 0.03);
+  for (const Params& p : kPresets) {
+    EXPECT_TRUE(posesNear(estimate(s, d, p).T_target_source, truth, 3e-3, 3e-3));
+  }
+}
+
+// Every pair given twice (a common export bug): the same quality as the pairs once.
+TEST(Stress, DuplicatedPairs) {
+  const Data d = makeData(5, 150, 1.0, Eigen::Vector3d::Zero(), 0.2);
+  Points s2(3, 300), d2(3, 300);
+  s2 << d.source, d.source;
+  d2 << d.target, d.target;
+  for (const Params& p : kPresets) {
+    const Result once = estimate(d.source, d.target, p);
+    const Result twice = estimate(s2, d2, p);
+    EXPECT_TRUE(posesNear(twice.T_target_source, d.truth, 3e-3, 3e-3));
+    EXPECT_LT(rotationAngle(twice.T_target_source, once.T_target_source), 1e-3);
+  }
+}
+
+// 3, 4 and 5 noise-free pairs: below min_pairs_for_density the estimate is least squares, exact.
+TEST(Stress, ThreeToFivePairsAreExact) {
+  std::mt19937 rng(6);
+  for (Eigen::Index n = 3; n <= 5; ++n) {
+    const Points s = test::randomPoints(rng, n);
+    const Eigen::Isometry3d truth = test::randomTransform(rng);
+    for (const Params& p : kPresets) {
+      const Result r = estimate(s, test::transformPoints(truth, s), p);
+      EXPECT_TRUE(posesNear(r.T_target_source, truth, 1e-9, 1e-9)) << n;
+      EXPECT_EQ(r.termination, Termination::TooFewPairs) << n;
+    }
+  }
+}
+
+// All pairs identical: no rotation is defined, DegenerateInput.
+TEST(Stress, AllPairsIdenticalIsRejected) {
+  const Points s = Points::Constant(3, 50, 0.25);
+  const Points d = Points::Constant(3, 50, -1.5);
+  for (const Params& p : kPresets) {
+    EXPECT_THROW(estimate(s, d, p), DegenerateInput);
+  }
+}
+
+// 1e6 pairs with one NaN: the NaN pair is skipped and counted, the rest is used.
+TEST(Stress, MillionPairsWithOneNaN) {
+  Data d = makeData(7, 1000000, 1.0, Eigen::Vector3d::Zero(), 0.1);
+  d.source(1, 123456) = std::numeric_limits<double>::quiet_NaN();
+  const Result r = estimate(d.source, d.target, Params::icp());
+  EXPECT_EQ(r.skipped_nonfinite, 1u);
+  EXPECT_EQ(r.used_pairs, 999999u);
+  EXPECT_TRUE(std::isnan(r.residuals(123456)));
+  EXPECT_EQ(r.weights(123456), 0.0);
+  EXPECT_TRUE(posesNear(r.T_target_source, d.truth, 1e-4, 1e-4));
+}
+
+// The order of the pairs does not matter beyond round-off: a random permutation gives the same
+// transform (the consensus start draws by index, so it may visit other samples, but it must end
+// at the same accepted set) and the same per-pair decisions.
+TEST(Stress, OrderOfThePairsDoesNotMatter) {
+  const Data d = makeData(8, 300, 1.0, Eigen::Vector3d::Zero(), 0.3);
+  std::vector<Eigen::Index> perm(300);
+  std::iota(perm.begin(), perm.end(), 0);
+  std::shuffle(perm.begin(), perm.end(), std::mt19937(9));
+  Points s(3, 300), t(3, 300);
+  for (Eigen::Index i = 0; i < 300; ++i) {
+    s.col(i) = d.source.col(perm[static_cast<std::size_t>(i)]);
+    t.col(i) = d.target.col(perm[static_cast<std::size_t>(i)]);
+  }
+  for (const Params& p : kPresets) {
+    const Result a = estimate(d.source, d.target, p);
+    const Result b = estimate(s, t, p);
+    EXPECT_LT(rotationAngle(a.T_target_source, b.T_target_source), 1e-12);
+    EXPECT_LT((a.T_target_source.translation() - b.T_target_source.translation()).norm(), 1e-12);
+    ASSERT_EQ(b.accepted.size(), 300u);
+    for (Eigen::Index i = 0; i < 300; ++i) {
+      EXPECT_EQ(b.accepted[static_cast<std::size_t>(i)],
+                a.accepted[static_cast<std::size_t>(perm[static_cast<std::size_t>(i)])]);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace kdereg
