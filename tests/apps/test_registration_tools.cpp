@@ -10,8 +10,14 @@
 #include <pcl/registration/correspondence_rejection_one_to_one.h>
 #include <pcl/registration/icp.h>
 
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+
 #include <Eigen/Geometry>
+#include <chrono>
 #include <cmath>
+#include <thread>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <numeric>
@@ -451,6 +457,86 @@ TEST_F(RegistrationTools, DoublePrecisionCoordinatesLoad) {
   const ToolRun r = run(kEstimate, path("a.pcd") + " " + path("b.pcd"));
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_NEAR(lastMatrix(r.out)(0, 3), 100.0, 1e-9);
+}
+
+// --------------------------------------------------------------------------- faults (issue 7)
+// A failed or killed run leaves an existing output file as it was and no temporary behind.
+const std::string kCturtle = kData + "cturtle.pcd";
+
+// A tmpfs of `size` mounted on a fresh directory; `ok()` is false where mounting is not permitted
+// (not root, or no CAP_SYS_ADMIN in the container), and the test is then skipped.
+class SmallFilesystem {
+ public:
+  SmallFilesystem(const std::string& dir, const std::string& size) : dir_(dir) {
+    std::filesystem::create_directories(dir_);
+    ok_ = std::system(("mount -t tmpfs -o size=" + size + " tmpfs '" + dir_ + "' 2>/dev/null").c_str()) == 0;
+  }
+  ~SmallFilesystem() {
+    if (ok_) std::system(("umount '" + dir_ + "' 2>/dev/null").c_str());
+  }
+  bool ok() const { return ok_; }
+  bool makeReadOnly() const {
+    return std::system(("mount -o remount,ro '" + dir_ + "' 2>/dev/null").c_str()) == 0;
+  }
+  std::size_t entries() const {
+    std::size_t n = 0;
+    for (const auto& e : std::filesystem::directory_iterator(dir_)) n += e.path().empty() ? 0 : 1;
+    return n;
+  }
+
+ private:
+  std::string dir_;
+  bool ok_ = false;
+};
+
+TEST_F(RegistrationTools, DiskFullLeavesTheExistingOutputUntouched) {
+  SmallFilesystem fs(path("small"), "64k");
+  if (!fs.ok()) GTEST_SKIP() << "cannot mount a tmpfs here (needs root)";
+  const std::string out = path("small") + "/moved.pcd";
+  std::ofstream(out) << "previous result\n";
+  // cturtle moved is ~2.7 MB of binary .pcd: it cannot fit in 64 KiB.
+  const ToolRun r = run(kEstimate, kCturtle + " " + kCturtle + " --estimator svd --output " + out);
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.err.find("moved.pcd"), std::string::npos) << r.err;
+  EXPECT_EQ(r.errLines(), 1u) << r.err;
+  EXPECT_EQ(test::readWholeFile(out), "previous result\n");
+  EXPECT_EQ(fs.entries(), 1u) << "a temporary was left behind";
+}
+
+TEST_F(RegistrationTools, ReadOnlyFilesystemLeavesTheExistingOutputUntouched) {
+  SmallFilesystem fs(path("ro"), "1m");
+  if (!fs.ok()) GTEST_SKIP() << "cannot mount a tmpfs here (needs root)";
+  const std::string out = path("ro") + "/m.txt";
+  std::ofstream(out) << "previous result\n";
+  ASSERT_TRUE(fs.makeReadOnly());
+  const ToolRun r = run(kIcp, kBun0 + " " + kBun4 + " --matrix " + out);
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.err.find("m.txt"), std::string::npos) << r.err;
+  EXPECT_EQ(test::readWholeFile(out), "previous result\n");
+  EXPECT_EQ(fs.entries(), 1u);
+}
+
+TEST_F(RegistrationTools, KilledMidRunLeavesTheExistingOutputUntouched) {
+  // A long KDE ICP on the full cturtle scan from a 10° offset, killed after 0.5 s.
+  const std::string out = path("m.txt");
+  std::ofstream(out) << "previous result\n";
+  write("guess.txt", "0.9848 -0.1736 0 0\n0.1736 0.9848 0 0\n0 0 1 0\n0 0 0 1\n");
+  std::vector<std::string> args = {kIcp, kCturtle, kCturtle, "--initial-guess", path("guess.txt"),
+                                   "--max-iterations", "200", "--transformation-epsilon", "0",
+                                   "--matrix", out, "--json", path("r.json")};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  ASSERT_EQ(::posix_spawn(&pid, kIcp.c_str(), nullptr, nullptr, argv.data(), environ), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ASSERT_EQ(::kill(pid, SIGKILL), 0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before it was killed; the test needs a longer one";
+  EXPECT_EQ(test::readWholeFile(out), "previous result\n");
+  EXPECT_FALSE(std::filesystem::exists(path("r.json")));
+  EXPECT_EQ(fileCount(), 2u);  // m.txt and guess.txt: no temporaries
 }
 
 TEST_F(RegistrationTools, HelpListsTheOptionsWithTheirDefaults) {
