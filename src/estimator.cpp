@@ -67,6 +67,7 @@ Params Params::icp() {
   p.consensus.enabled = false;
   p.density.bandwidth_scale = 2.0;
   p.acceptance.threshold = 3.5;
+  p.acceptance.shrinkage_pairs = 0.0;  // as measured in the ICP study (ICP has ≥ 100s of pairs)
   return p;
 }
 
@@ -161,6 +162,8 @@ Result estimate(const Points& source, const Points& target, const Params& params
   Eigen::VectorXd w = Eigen::VectorXd::Ones(m);
   if (p0.size() != 0) w = p0;
   Eigen::Isometry3d t = fitRigid(s, d, w, params.degeneracy_ratio);
+  // Inlier residual covariance of the consensus start (zero: none), round 0 of the acceptance rule.
+  Eigen::Matrix3d start_covariance = Eigen::Matrix3d::Zero();
   const double target_spread = std::sqrt((d.colwise() - d.rowwise().mean()).squaredNorm() /
                                          static_cast<double>(m));
   const double scale_floor = 1e-9 * target_spread;
@@ -179,6 +182,7 @@ Result estimate(const Points& source, const Points& target, const Params& params
                                                    params.degeneracy_ratio);
       t = start.T_target_source;
       result.consensus_samples = start.samples;
+      if (start.accepted >= 3) start_covariance = start.covariance;
       if (density.bandwidth == 0.0 && start.accepted >= 3) {
         // Scott's rule on the consensus scale: the median of all residuals breaks down at 50%.
         density.bandwidth = std::sqrt(start.covariance.trace() / 3.0) *
@@ -226,7 +230,7 @@ Result estimate(const Points& source, const Points& target, const Params& params
   std::vector<bool> accepted;
   if (params.acceptance.enabled && result.iterations > 0) {
     const AcceptanceResult a = refitAccepted(s, d, t, w, p0, params.acceptance, scale_floor,
-                                             params.degeneracy_ratio);
+                                             params.degeneracy_ratio, start_covariance);
     t = a.T_target_source;
     accepted = a.accepted;
     result.accepted_count = a.accepted_count;

@@ -140,7 +140,8 @@ void validate(const AcceptanceParams& p, double floor) {
 AcceptanceResult refitAccepted(const Points& source, const Points& target,
                                const Eigen::Isometry3d& start, const Eigen::VectorXd& weights,
                                const Eigen::VectorXd& prior, const AcceptanceParams& params,
-                               double scale_floor, double degeneracy_ratio) {
+                               double scale_floor, double degeneracy_ratio,
+                               const Eigen::Matrix3d& start_covariance) {
   checkPairs(source, target, weights, "weights", "refitAccepted");
   checkPairs(source, target, prior, "prior weights", "refitAccepted");
   if (weights.size() != source.cols() || !(weights.array() >= 0.0).all() || !(weights.sum() > 0.0)) {
@@ -151,12 +152,14 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
   // Round 0: Σ from the pairs whose weight is at least exp(−c²/2) of the largest; for density
   // weights (≈ a Gaussian in the residual) this is the same Mahalanobis test, and it keeps the many
   // small weights of far outliers out of Σ.
-  const Points e = residualVectors(start, source, target);
-  const double cut = weights.maxCoeff() * std::exp(-0.5 * params.threshold * params.threshold);
-  const Eigen::VectorXd w0 = (weights.array() >= cut).cast<double>().matrix();
-  const double c2 = params.threshold * params.threshold;
-  const Eigen::Matrix3d cov0 =
-      e * w0.asDiagonal() * e.transpose() / (w0.sum() * chi5Cdf(c2) / chi3Cdf(c2));
+  Eigen::Matrix3d cov0 = start_covariance;
+  if (!start_covariance.allFinite() || !(start_covariance.trace() > 0.0)) {
+    const Points e = residualVectors(start, source, target);
+    const double cut = weights.maxCoeff() * std::exp(-0.5 * params.threshold * params.threshold);
+    const Eigen::VectorXd w0 = (weights.array() >= cut).cast<double>().matrix();
+    const double c2 = params.threshold * params.threshold;
+    cov0 = e * w0.asDiagonal() * e.transpose() / (w0.sum() * chi5Cdf(c2) / chi3Cdf(c2));
+  }
   Loop loop = acceptanceLoop(source, target, start, cov0, prior, params, scale_floor,
                              degeneracy_ratio);
   AcceptanceResult r;
@@ -188,7 +191,12 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
   }
   std::mt19937 rng(params.seed);
   std::uniform_int_distribution<Eigen::Index> pick(0, n - 1);
-  const AcceptanceParams lo;  // the refinement uses the default acceptance rule
+  // The refinement's rule: the 99.9% radius without the small-sample correction. A wider rule lets
+  // the accepted set of a wrong hypothesis grow over uniformly spread outliers to all pairs
+  // (measured: 70% uniform outliers, n = 150, radius 4.59 with shrinkage — a wrong start).
+  AcceptanceParams lo;
+  lo.threshold = kChi3Quantile999Root;
+  lo.shrinkage_pairs = 0.0;
   ConsensusResult best;
   best.score = -1.0;
   bool have_best = false;

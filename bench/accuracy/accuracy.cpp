@@ -250,20 +250,10 @@ std::vector<Method> methods() {
                  p.acceptance.enabled = false;
                  return runParams(t, p);
                }});
-  m.push_back({"default_shrink", true, [](const Trial& t) {
+  m.push_back({"default_4.03", true, [](const Trial& t) {  // session 1's acceptance rule
                  Params p;
-                 p.acceptance.shrinkage_pairs = 12.0;
-                 return runParams(t, p);
-               }});
-  m.push_back({"default_shrink_c459", true, [](const Trial& t) {
-                 Params p;
-                 p.acceptance.shrinkage_pairs = 12.0;
-                 p.acceptance.threshold = 4.59;  // sqrt of χ²₃'s 99.99% point
-                 return runParams(t, p);
-               }});
-  m.push_back({"default_shrink30", true, [](const Trial& t) {
-                 Params p;
-                 p.acceptance.shrinkage_pairs = 30.0;
+                 p.acceptance.threshold = kChi3Quantile999Root;
+                 p.acceptance.shrinkage_pairs = 0.0;
                  return runParams(t, p);
                }});
   m.push_back({"high_breakdown", true, [](const Trial& t) { return runParams(t, Params::highBreakdown()); }});

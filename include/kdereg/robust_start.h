@@ -18,9 +18,10 @@
 
 namespace kdereg {
 
-/// \brief sqrt of the 99.9% quantile of χ²₃ (16.2662): the default acceptance radius in units of
-/// the residual standard deviation.
+/// \brief sqrt of the 99.9% quantile of χ²₃ (16.2662), in units of the residual standard deviation.
 inline constexpr double kChi3Quantile999Root = 4.033139;
+/// \brief sqrt of the 99.99% quantile of χ²₃ (21.1075): the default acceptance radius.
+inline constexpr double kChi3Quantile9999Root = 4.594291;
 
 /// \brief Options of consensusStart().
 struct ConsensusParams {
@@ -48,16 +49,19 @@ struct AcceptanceParams {
   /// `true` for the default (it restores least squares' efficiency); off in Params::paper().
   bool enabled = true;
   /// A pair is accepted iff its residual's squared Mahalanobis distance under the accepted
-  /// pairs' residual covariance is at most threshold² (default: the 99.9% quantile of χ²₃, so an
-  /// inlier with Gaussian noise is rejected with probability 0.1%).
-  double threshold = kChi3Quantile999Root;
+  /// pairs' residual covariance is at most threshold² (default: the 99.99% quantile of χ²₃, so an
+  /// inlier with Gaussian noise is rejected with probability 0.01%; gross errors of ≥ 10σ are still
+  /// rejected). The accuracy study (docs/ACCURACY.md) chose it over the 99.9% point (4.03): with the
+  /// small-sample correction below it meets 111 of 120 sweep checks against 102.
+  double threshold = kChi3Quantile9999Root;
   /// Accept/refit rounds at most; the rounds stop as soon as the accepted set repeats.
   int max_rounds = 10;
   /// Small-sample correction k of Σ (0 = off): Σ is scaled by m/(m − 2) for the 6 fitted
   /// parameters and shrunk towards (tr Σ / 3) I with weight min(1, k/m), m the accepted pairs. A
   /// 3×3 covariance from few pairs underestimates its smallest axis (about 0.38× at m = 20), so
-  /// the rule would reject inliers along it. Must be ≥ 0.
-  double shrinkage_pairs = 0.0;
+  /// the rule would reject inliers along it. Default 12, chosen by the accuracy study (n = 20, 30%
+  /// gross errors: 1.22× → 0.99× the best competitor's rotation error). Must be ≥ 0.
+  double shrinkage_pairs = 12.0;
 };
 
 /// \brief What consensusStart() found.
@@ -86,7 +90,9 @@ struct ConsensusResult {
 /// supporting pairs, so one outlier near the origin by chance cannot win). Under the right
 /// transform the inliers crowd the origin with density ∝ m/σ³; under a wrong one the residuals
 /// spread over the workspace with density ∝ n/L³, so the margin grows as (L/σ)³ and no noise
-/// scale has to be given. Each new best hypothesis is refined by refitAccepted()'s rule from the
+/// scale has to be given. Each new best hypothesis is refined by refitAccepted()'s rule (radius
+/// kChi3Quantile999Root, no small-sample correction: a wider rule lets a wrong hypothesis' set
+/// grow over uniform outliers) from the
 /// radius 2 r₍ₖ*₎, which also gives the accepted count m for the stopping rule.
 ///
 /// \param[in] source, target 3×n pairs, n ≥ 6, finite
@@ -120,7 +126,7 @@ struct AcceptanceResult {
 ///   accept i  ⇔  e_iᵀ Σ⁻¹ e_i ≤ threshold²,  e_i = T s_i − d_i,
 ///   Σ = Σ_{accepted} e eᵀ / (Σ_{accepted} 1 · κ) + floor² I,
 /// κ = P(χ²₅ ≤ c²) / P(χ²₃ ≤ c²) the variance lost by truncating a Gaussian at c = threshold.
-/// Round 0 takes Σ from the pairs whose `weights` (the density weights of the last round) are at
+/// Round 0 takes Σ from `start_covariance` if given, else from the pairs whose `weights` (the density weights of the last round) are at
 /// least exp(−c²/2) of the largest (a Gaussian-weight version of the same test), unweighted;
 /// each round then accepts by the rule, refits by least squares on the accepted pairs (times
 /// `prior`) and re-estimates Σ, until the accepted set repeats. Mahalanobis distances make the
@@ -134,6 +140,10 @@ struct AcceptanceResult {
 /// \param[in] params         threshold and rounds
 /// \param[in] scale_floor    regularisation of Σ (length; > 0)
 /// \param[in] degeneracy_ratio collinearity threshold of the fits
+/// \param[in] start_covariance Σ of round 0 instead of the one from `weights` when it is finite
+///                             with a positive trace (the estimator passes the consensus start's
+///                             inlier covariance: density weights also favour a clustered group
+///                             of outliers, which would then widen Σ until it is accepted)
 /// \return the refit; if fewer than 3 pairs are ever accepted or the accepted set is degenerate,
 ///         `start` with every pair accepted by the rule at that point (converged = false)
 /// \throws InvalidInput bad sizes or options
@@ -141,6 +151,7 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
                                const Eigen::Isometry3d& start, const Eigen::VectorXd& weights,
                                const Eigen::VectorXd& prior, const AcceptanceParams& params,
                                double scale_floor,
-                               double degeneracy_ratio = kDefaultDegeneracyRatio);
+                               double degeneracy_ratio = kDefaultDegeneracyRatio,
+                               const Eigen::Matrix3d& start_covariance = Eigen::Matrix3d::Zero());
 
 }  // namespace kdereg

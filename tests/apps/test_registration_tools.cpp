@@ -558,7 +558,7 @@ TEST_F(RegistrationTools, HelpListsTheOptionsWithTheirDefaults) {
   // kdereg::Params{}
   for (const char* o : {"--correspondences", "--estimator arg (=kde)", "--json", "--weights-pcd",
                         "--bandwidth-scale arg (=1)", "--consensus arg (=on)",
-                        "--acceptance-threshold arg (=4.03314)"}) {
+                        "--acceptance-threshold arg (=4.59429)"}) {
     EXPECT_NE(est.out.find(o), std::string::npos) << o;
   }
 }

@@ -126,8 +126,9 @@ TEST(AccuracyRegression, DefaultMatchesLeastSquaresOnCleanDataAndBeatsThePaperWi
     const Problem o80 = makeUniformOutliers(4000 + seed, 150, 0.8);
     hb80.push_back(rotationAngle(estimate(o80.source, o80.target, Params::highBreakdown()).T_target_source, o80.truth));
   }
-  // On clean data the default is least squares unless the 99.9% rule drops a tail inlier (one seed
-  // of these 15 drops one pair); the 5% target is measured on 50 seeds per cell in docs/ACCURACY.md.
+  // On clean data the default is least squares unless the 99.99% rule drops a tail inlier (at the
+  // 99.9% rule one seed of these 15 dropped one pair); the 5% target is measured on 50 seeds per
+  // cell in docs/ACCURACY.md.
   EXPECT_LE(medianOf(def0), 1.15 * medianOf(lse0));
   EXPECT_LT(medianOf(def20), medianOf(loo20));
   EXPECT_LT(medianOf(loo20), medianOf(paper20));
