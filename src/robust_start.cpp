@@ -35,10 +35,6 @@ void checkPairs(const Points& source, const Points& target, const Eigen::VectorX
   }
 }
 
-Points residualVectors(const Eigen::Isometry3d& t, const Points& s, const Points& d) {
-  return (t.linear() * s).colwise() + t.translation() - d;
-}
-
 struct Loop {
   Eigen::Isometry3d t;
   std::vector<bool> accepted;
@@ -48,23 +44,39 @@ struct Loop {
   bool converged = false;
 };
 
-// Marks e_iᵀ Σ⁻¹ e_i ≤ c² and returns the count.
-std::size_t applyRule(const Points& e, const Eigen::Matrix3d& cov, double c,
-                      std::vector<bool>& accepted) {
+// Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i computed on the fly, and returns the count.
+std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points& d,
+                      const Eigen::Matrix3d& cov, double c, std::vector<bool>& accepted) {
   const Eigen::LLT<Eigen::Matrix3d> llt(cov);
   const Eigen::Matrix3d l_inv =
       llt.matrixL().solve(Eigen::Matrix3d::Identity());  // Σ⁻¹ = L⁻ᵀ L⁻¹
-  const Eigen::Matrix3Xd z = l_inv * e;
+  const Eigen::Matrix3d r = t.linear();
+  const Eigen::Vector3d v = t.translation();
   const double c2 = c * c;
   std::size_t count = 0;
-  accepted.assign(static_cast<std::size_t>(e.cols()), false);
-  for (Eigen::Index i = 0; i < e.cols(); ++i) {
-    if (z.col(i).squaredNorm() <= c2) {
+  accepted.assign(static_cast<std::size_t>(s.cols()), false);
+  for (Eigen::Index i = 0; i < s.cols(); ++i) {
+    const Eigen::Vector3d z = l_inv * (r * s.col(i) + v - d.col(i));
+    if (z.squaredNorm() <= c2) {
       accepted[static_cast<std::size_t>(i)] = true;
       ++count;
     }
   }
   return count;
+}
+
+// Σ_{accepted} e_i e_iᵀ with e_i = t s_i − d_i, in index order.
+Eigen::Matrix3d acceptedScatter(const Eigen::Isometry3d& t, const Points& s, const Points& d,
+                                const std::vector<bool>& accepted) {
+  const Eigen::Matrix3d r = t.linear();
+  const Eigen::Vector3d v = t.translation();
+  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+  for (Eigen::Index i = 0; i < s.cols(); ++i) {
+    if (!accepted[static_cast<std::size_t>(i)]) continue;
+    const Eigen::Vector3d e = r * s.col(i) + v - d.col(i);
+    sum.noalias() += e * e.transpose();
+  }
+  return sum;
 }
 
 // Small-sample corrections of the accepted pairs' residual covariance S (m pairs): the fit's 6
@@ -91,11 +103,11 @@ Loop acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& s
   Loop out;
   out.t = start;
   out.covariance = cov + reg;
-  out.count = applyRule(residualVectors(start, s, d), out.covariance, c, out.accepted);
+  out.count = applyRule(start, s, d, out.covariance, c, out.accepted);
   std::vector<bool> prev = out.accepted;
+  Eigen::VectorXd w(n);  // the fit's weights, reused by every round
   for (int round = 0; round < p.max_rounds; ++round) {
     if (out.count < 3) break;
-    Eigen::VectorXd w(n);
     for (Eigen::Index i = 0; i < n; ++i) {
       w(i) = out.accepted[static_cast<std::size_t>(i)] ? (prior.size() ? prior(i) : 1.0) : 0.0;
     }
@@ -105,16 +117,12 @@ Loop acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& s
     } catch (const DegenerateInput&) {
       break;
     }
-    const Points e = residualVectors(next, s, d);
-    Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
-    for (Eigen::Index i = 0; i < n; ++i) {
-      if (out.accepted[static_cast<std::size_t>(i)]) sum.noalias() += e.col(i) * e.col(i).transpose();
-    }
+    const Eigen::Matrix3d sum = acceptedScatter(next, s, d, out.accepted);
     cov = shrink(sum / (static_cast<double>(out.count) * kappa), out.count, p) + reg;
     out.t = next;
     out.covariance = cov;
     out.rounds = round + 1;
-    out.count = applyRule(e, cov, c, out.accepted);
+    out.count = applyRule(next, s, d, cov, c, out.accepted);
     if (out.accepted == prev) {
       out.converged = true;
       break;
@@ -154,11 +162,16 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
   // small weights of far outliers out of Σ.
   Eigen::Matrix3d cov0 = start_covariance;
   if (!start_covariance.allFinite() || !(start_covariance.trace() > 0.0)) {
-    const Points e = residualVectors(start, source, target);
     const double cut = weights.maxCoeff() * std::exp(-0.5 * params.threshold * params.threshold);
-    const Eigen::VectorXd w0 = (weights.array() >= cut).cast<double>().matrix();
+    std::vector<bool> selected(static_cast<std::size_t>(source.cols()));
+    std::size_t count = 0;
+    for (Eigen::Index i = 0; i < source.cols(); ++i) {
+      selected[static_cast<std::size_t>(i)] = weights(i) >= cut;
+      count += selected[static_cast<std::size_t>(i)] ? 1 : 0;
+    }
     const double c2 = params.threshold * params.threshold;
-    cov0 = e * w0.asDiagonal() * e.transpose() / (w0.sum() * chi5Cdf(c2) / chi3Cdf(c2));
+    cov0 = acceptedScatter(start, source, target, selected) /
+           (static_cast<double>(count) * chi5Cdf(c2) / chi3Cdf(c2));
   }
   Loop loop = acceptanceLoop(source, target, start, cov0, prior, params, scale_floor,
                              degeneracy_ratio);

@@ -100,7 +100,8 @@ def render(data, json_path):
         ("BM_KdeLeastSquares", "kdereg max_iterations=0"),
         ("BM_KdeRounds3", "kdereg 3 rounds (fast weights)"),
         ("BM_KdeRounds3Exact", "kdereg 3 rounds (exact KDE)"),
-        ("BM_KdeDefault", "kdereg Params{} (defaults)"),
+        ("BM_KdeDefault", "kdereg Params{} (point-pair defaults)"),
+        ("BM_KdeIcpPreset", "kdereg Params::icp() (plugin default)"),
     ]
     L = []
     L.append("# Benchmarks (issue 5: speed)\n")
@@ -121,8 +122,9 @@ def render(data, json_path):
              "clouds (32 B/pair) are not counted.")
     L.append("- `3 rounds (fast weights)`: Params{} with the consensus start and the acceptance refit off, "
              "i.e. the paper's iteration LSE → 3 × (residuals → bandwidth → density → weighted LSE) with "
-             "`DensityEvaluator::Auto`. `Params{}` (the defaults, also TransformationEstimationKDE's) adds the accuracy "
-             "study's consensus start and acceptance refit (robust_start.h).\n")
+             "`DensityEvaluator::Auto`. `Params{}` (the point-pair defaults) adds the accuracy "
+             "study's consensus start and acceptance refit (robust_start.h); `Params::icp()` "
+             "(TransformationEstimationKDE's default) has the refit but no consensus start, and a 2× bandwidth.\n")
 
     L.append("## Estimators against PCL's TransformationEstimationSVD\n")
     L.append("Time (ratio to PCL SVD in the same run) · peak B/pair · rotation error (deg)\n")
@@ -173,7 +175,8 @@ def render(data, json_path):
     L.append("|---|---|---|---|---|")
     svd = m.get("BM_IcpSVD")
     for key, label in (("BM_IcpSVD", "PCL SVD"), ("BM_IcpKde", "KDE, 3 rounds (fast weights)"),
-                       ("BM_IcpKdeDefault", "KDE, Params{} (plugin default)")):
+                       ("BM_IcpKdePlugin", "KDE, Params::icp() (plugin default)"),
+                       ("BM_IcpKdeDefault", "KDE, Params{} (point-pair defaults)")):
         e = m.get(key)
         if e:
             L.append(f"| {label} | {fmt_ms(e['ms'])} | {e['ms'] / svd['ms']:.2f}× | "
@@ -189,21 +192,24 @@ def render(data, json_path):
 
     r3 = ratio("BM_KdeRounds3/1000000", "BM_PclSVD/1000000")
     rd = ratio("BM_KdeDefault/1000000", "BM_PclSVD/1000000")
+    ri = ratio("BM_KdeIcpPreset/1000000", "BM_PclSVD/1000000")
     r0 = ratio("BM_KdeLeastSquares/1000000", "BM_PclSVD/1000000")
     ok = lambda c: "met" if c else "**not met**"
     if r3 is not None:
         t.append(f"| n = 1e6, 3 rounds with fast weights ≤ 1.0× PCL SVD | {r3:.2f}× | {ok(r3 <= 1.0)} |")
     if rd is not None:
         t.append(f"| n = 1e6, Params{{}} (with consensus start + refit) ≤ 1.0× PCL SVD | {rd:.2f}× | {ok(rd <= 1.0)} |")
+    if ri is not None:
+        t.append(f"| n = 1e6, Params::icp() (plugin default: 3 rounds + refit) ≤ 1.0× PCL SVD | {ri:.2f}× | {ok(ri <= 1.0)} |")
     if r0 is not None:
         t.append(f"| n = 1e6, max_iterations = 0 ≤ 0.2× PCL SVD | {r0:.2f}× | {ok(r0 <= 0.2)} |")
     for key, label in (("BM_KdeRounds3", "3 rounds"), ("BM_KdeLeastSquares", "max_iterations = 0"),
-                       ("BM_KdeDefault", "Params{}")):
+                       ("BM_KdeDefault", "Params{}"), ("BM_KdeIcpPreset", "Params::icp()")):
         s = slope(m, key, 10000, 1000000)
         if s is not None:
             t.append(f"| log-log slope 1e4 → 1e6 ≤ 1.1 ({label}) | {s:.2f} | {ok(s <= 1.1)} |")
     for key, label in (("BM_KdeRounds3", "3 rounds"), ("BM_KdeLeastSquares", "max_iterations = 0"),
-                       ("BM_KdeDefault", "Params{}")):
+                       ("BM_KdeDefault", "Params{}"), ("BM_KdeIcpPreset", "Params::icp()")):
         e = m.get(f"{key}/1000000")
         if e:
             p = e.get("peak_B_per_pair", float("nan"))
@@ -214,7 +220,8 @@ def render(data, json_path):
     he2 = m.get("BM_HandEye150/2")
     if he2:
         t.append(f"| n = 150, 3 rounds without consensus/refit ≤ 100 µs | {he2['ms'] * 1000:.0f} µs | {ok(he2['ms'] <= 0.1)} |")
-    for key, label in (("BM_IcpKde", "3 rounds"), ("BM_IcpKdeDefault", "Params{}")):
+    for key, label in (("BM_IcpKde", "3 rounds"), ("BM_IcpKdePlugin", "Params::icp()"),
+                       ("BM_IcpKdeDefault", "Params{}")):
         r = ratio(key, "BM_IcpSVD")
         if r is not None:
             t.append(f"| ICP end to end ≤ 1.2× SVD ({label}) | {r:.2f}× | {ok(r <= 1.2)} |")

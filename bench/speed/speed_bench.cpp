@@ -171,6 +171,8 @@ void BM_KdeRounds3Exact(benchmark::State& state) {
   runEstimator(state, KDE(rounds3(kdereg::DensityEvaluator::Exact)));
 }
 void BM_KdeDefault(benchmark::State& state) { runEstimator(state, KDE(kdereg::Params())); }
+// The plugin's default (TransformationEstimationKDE()): Params::icp().
+void BM_KdeIcpPreset(benchmark::State& state) { runEstimator(state, KDE(kdereg::Params::icp())); }
 
 void sizes(benchmark::internal::Benchmark* b, long max_n) {
   for (long n : {100L, 1000L, 10000L, 100000L, 1000000L}) {
@@ -184,6 +186,7 @@ BENCHMARK(BM_KdeLeastSquares)->Apply([](auto* b) { sizes(b, 1000000); });
 BENCHMARK(BM_KdeRounds3)->Apply([](auto* b) { sizes(b, 1000000); });
 BENCHMARK(BM_KdeRounds3Exact)->Apply([](auto* b) { sizes(b, 10000); });
 BENCHMARK(BM_KdeDefault)->Apply([](auto* b) { sizes(b, 1000000); });
+BENCHMARK(BM_KdeIcpPreset)->Apply([](auto* b) { sizes(b, 1000000); });
 
 // ------------------------------------------------------------------ hand-eye scale (core API)
 void BM_HandEye150(benchmark::State& state) {
@@ -307,7 +310,11 @@ void BM_IcpKde(benchmark::State& state) {
 void BM_IcpKdeDefault(benchmark::State& state) {
   runIcp(state, std::make_shared<Counting<KDE>>(kdereg::Params()));
 }
+void BM_IcpKdePlugin(benchmark::State& state) {
+  runIcp(state, std::make_shared<Counting<KDE>>(kdereg::Params::icp()));
+}
 BENCHMARK(BM_IcpSVD)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_IcpKdePlugin)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_IcpKde)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_IcpKdeDefault)
     ->Unit(benchmark::kMillisecond)
