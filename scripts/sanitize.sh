@@ -6,6 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install_deps.sh
 root="${KDEREG_SAN_ROOT:-.}"
+mkdir -p "$root"
 jobs="$(nproc)"
 fuzz_seconds="${KDEREG_FUZZ_SECONDS:-30}"
 

@@ -7,6 +7,7 @@
 #include <cstdarg>
 #include <cstdio>
 #include <iostream>
+#include <new>
 #include <sstream>
 #include <vector>
 
@@ -25,6 +26,10 @@ int runTool(const char* tool, const std::function<int()>& body) {
   } catch (const po::error& e) {
     std::cerr << tool << ": usage error: " << e.what() << " (see " << tool << " --help)\n";
     return 2;
+  } catch (const std::bad_alloc&) {
+    std::cerr << tool << ": error: out of memory: the input is too large for the memory this process"
+              << " may use (memory per pair: docs/RELIABILITY.md); no output was written\n";
+    return 1;
   } catch (const std::exception& e) {
     std::cerr << tool << ": error: " << e.what() << "\n";
     return 1;

@@ -229,6 +229,24 @@ def render(data, json_path):
     L.append("|---|---|---|")
     L.extend(t)
     L.append("")
+    L.append("### Where the missed targets stand (session 2, measured on this machine)\n")
+    L.append("- **n = 1e6, 3 rounds ≤ 1.0× PCL SVD**: the three binned density evaluations alone cost "
+             "3 × the `binned` time at 1e6 in the table above (≈ 3 × 89 ms = 266 ms in the session-2 run, "
+             "PCL SVD 180 ms); `perf` on `Params::icp()` at 1e6: the density evaluator (binning, "
+             "convolution, interpolation, exact path for the 10% outliers) ≈ 45% of the time, the "
+             "weighted fits ≈ 9%, page faults of per-round buffers ≈ 10%. Meeting the target needs an "
+             "evaluator at ≤ 45 ms per call (float grid, residuals sorted by cell for locality, or "
+             "subsampled kernel centres with a controlled error) — not a bound of the method, not done. "
+             "Session 2 removed the acceptance refit's n-sized temporaries (Params::icp() at 1e6: "
+             "≈ 1150 → 480 ms in a standalone probe).")
+    L.append("- **n = 150 ≤ 100 µs with exact weights**: one exact leave-one-out density of 150 residuals "
+             "costs ≈ 76 µs (the exact column scaled from n = 250 by n²), so 3 exact rounds alone are "
+             "≈ 230 µs: the target is out of reach while the weights stay exact; the consensus start "
+             "(≥ 50 minimal samples) adds ≈ 0.2 ms. The binned evaluator is faster already at n = 250 "
+             "but not exact.")
+    L.append("- **Params{} at 1e6** (12.7×): the consensus start evaluates all n residuals for each of "
+             "≥ 50 samples; a subsampled preemptive score would cut it (not done). ICP uses "
+             "Params::icp(), which has no consensus start.\n")
     L.append("The accuracy target (fast vs exact weights at n = 1e4, 0% and 30% uniform outliers) is a "
              "test, not a timing: `tests/core/test_fast_density.cpp` (`FastDensity/BinnedVsExact.*`).\n")
     L.append("![speed](figures/speed.png)\n")

@@ -539,6 +539,31 @@ TEST_F(RegistrationTools, KilledMidRunLeavesTheExistingOutputUntouched) {
   EXPECT_EQ(fileCount(), 2u);  // m.txt and guess.txt: no temporaries
 }
 
+// Out of memory is a clear error, not an abort: 2e6 pairs with the address space capped at 400 MB
+// (measured: it then fails in the estimator, after loading the clouds; 600 MB suffice). Not under
+// the sanitizers, which need terabytes of address space for their shadow memory.
+TEST_F(RegistrationTools, OutOfMemoryIsAClearErrorAndWritesNothing) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "address-space limits do not work under the sanitizers";
+#endif
+  Cloud big;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  for (int i = 0; i < 2000000; ++i) big.push_back(pcl::PointXYZ(u(rng), u(rng), u(rng)));
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path("big.pcd"), big), 0);
+  const std::string out = path("m.txt");
+  std::ofstream(out) << "previous result\n";
+  const std::string cmd = "ulimit -v 400000; '" + kEstimate + "' " + path("big.pcd") + " " +
+                          path("big.pcd") + " --matrix " + out + " >'" + path(".stdout") + "' 2>'" +
+                          path(".stderr") + "'";
+  const int status = std::system(("bash -c \"" + cmd + "\"").c_str());
+  const std::string err = test::readWholeFile(path(".stderr"));
+  ASSERT_TRUE(WIFEXITED(status)) << "killed by a signal\n" << err;
+  EXPECT_EQ(WEXITSTATUS(status), 1) << err;
+  EXPECT_NE(err.find("out of memory"), std::string::npos) << err;
+  EXPECT_EQ(test::readWholeFile(out), "previous result\n");
+}
+
 TEST_F(RegistrationTools, HelpListsTheOptionsWithTheirDefaults) {
   const ToolRun icp = run(kIcp, "--help");
   ASSERT_EQ(icp.code, 0);
