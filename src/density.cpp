@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "kdereg/errors.h"
+#include "sampling.h"
 
 namespace kdereg {
 namespace {
@@ -115,13 +116,15 @@ Eigen::Vector3d selectBandwidth(const Points& residuals, const DensityParams& pa
   if (n < 1) throw InvalidInput("kdereg: no residuals to choose a bandwidth from");
   std::vector<double> buffer;
   const double scott = params.bandwidth_scale * std::pow(static_cast<double>(n), -1.0 / 7.0);
-  // From 2·kBandwidthSample residuals on, the scale comes from every stride-th residual
-  // (stride = n / kBandwidthSample, starting at 0): a deterministic subsample of 16384 to 32767.
+  // From 2·kBandwidthSample residuals on, the scale comes from one residual per window of
+  // stride = n / kBandwidthSample (sampling.h): a deterministic subsample of 16384 to 32767.
   Points sample;
   if (n >= 2 * kBandwidthSample) {
     const Eigen::Index stride = n / kBandwidthSample;
     sample.resize(3, (n + stride - 1) / stride);
-    for (Eigen::Index j = 0; j < sample.cols(); ++j) sample.col(j) = residuals.col(j * stride);
+    for (Eigen::Index j = 0; j < sample.cols(); ++j) {
+      sample.col(j) = residuals.col(detail::jitteredIndex(j, stride, n));
+    }
   }
   const Points& e = sample.cols() > 0 ? sample : residuals;
   if (params.rule == BandwidthRule::RobustScottIsotropic) {

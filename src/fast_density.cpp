@@ -13,6 +13,7 @@
 
 #include "kdereg/errors.h"
 #include "parallel.h"
+#include "sampling.h"
 
 namespace kdereg {
 namespace {
@@ -83,8 +84,9 @@ bool cell(const Grid& g, const Scaled& u, Eigen::Index i, Eigen::Index* c, doubl
   return true;
 }
 
-// Bulk box from a strided subsample: median ± extent · 1.4826 MAD per axis, at least one
-// bandwidth wide, then shrunk about its centre until the grid has at most max_nodes nodes.
+// Bulk box from a subsample of one residual per window of `stride` (sampling.h): median ± extent ·
+// 1.4826 MAD per axis, at least one bandwidth wide, then shrunk about its centre until the grid
+// has at most max_nodes nodes.
 void bulkBox(const Scaled& u, Eigen::Index n, const BinnedDensityOptions& o, Grid& g) {
   const Eigen::Index stride = std::max<Eigen::Index>(1, (n + kSubsample - 1) / kSubsample);
   std::vector<double> v;
@@ -92,7 +94,9 @@ void bulkBox(const Scaled& u, Eigen::Index n, const BinnedDensityOptions& o, Gri
   double centre[3], half[3];
   for (int k = 0; k < 3; ++k) {
     v.clear();
-    for (Eigen::Index i = 0; i < n; i += stride) v.push_back(u(i, k));
+    for (Eigen::Index j = 0; j * stride < n; ++j) {
+      v.push_back(u(detail::jitteredIndex(j, stride, n), k));
+    }
     centre[k] = median(v);
     for (double& x : v) x = std::abs(x - centre[k]);
     const double sigma = kMadToSigma * median(v);

@@ -59,14 +59,15 @@ struct DensityParams {
 };
 
 /// \brief Residuals from which on the rules' robust scale is computed on a subsample: with
-/// n ≥ 2 · kBandwidthSample residuals, σ is taken from residuals 0, s, 2s, … (s = n /
-/// kBandwidthSample, integer division), i.e. 16384 to 32767 of them, so the spatial median and the
+/// n ≥ 2 · kBandwidthSample residuals, σ is taken from one residual per window of s = n /
+/// kBandwidthSample (integer division) at a fixed pseudo-random offset, i.e. 16384 to 32767 of them
+/// (a plain stride aliased with periodic input orders), so the spatial median and the
 /// medians cost O(1) instead of O(n) per round. Deterministic; the relative error of σ from the
 /// subsample is about 1% (1/sqrt of the sample). Scott's factor n^(−1/7) uses the full n.
 inline constexpr Eigen::Index kBandwidthSample = 16384;
 
 /// \brief Per-axis bandwidth (h_x, h_y, h_z) for the residuals by the rule in params (robust
-/// scale on a strided subsample from 2 · kBandwidthSample residuals on).
+/// scale on a subsample from 2 · kBandwidthSample residuals on).
 /// \param[in] residuals   3×n residual vectors, all finite, n ≥ 1
 /// \param[in] params      if params.bandwidth > 0 it is returned on every axis
 /// \param[in] scale_floor lower bound of each axis' robust scale σ_k (≥ 0); the estimator passes

@@ -29,7 +29,7 @@ struct BinnedDensityOptions {
   /// beyond 4 h per axis is 6·10⁻⁵, so the relative truncation error is below 2·10⁻⁴).
   double truncation = 4.0;
   /// Half-width of the bulk box, in robust standard deviations per axis (1.4826 · MAD about the
-  /// median of a deterministic strided subsample): residuals inside it are binned and
+  /// median of a deterministic subsample, one residual per window): residuals inside it are binned and
   /// interpolated, residuals outside it (gross errors) are summed exactly against all residuals
   /// within the truncation radius, so outliers never enlarge the grid.
   double bulk_extent = 4.0;

@@ -114,6 +114,21 @@ TEST(SelectBandwidth, ZeroMadFallsBackToMeanDeviationThenToTheFloor) {
   EXPECT_NEAR(selectBandwidth(all_same, DensityParams{}, 1e-6)(0), 1e-6 * scott, 1e-18);
 }
 
+// Above 2 · kBandwidthSample residuals σ comes from a subsample; a plain stride aliased with a
+// periodic input order (every 4th pair an outlier, stride 4: a sample of outliers only, a
+// bandwidth ~100× too wide; found at 2e7 pairs with every 10th an outlier).
+TEST(SelectBandwidth, SubsampleDoesNotAliasWithAPeriodicOrder) {
+  const Eigen::Index n = 4 * kBandwidthSample + 100;  // stride 4
+  std::mt19937 rng(16);
+  Points e = test::addNoise(rng, Points::Zero(3, n), 1.0);
+  std::uniform_real_distribution<double> wide(-300.0, 300.0);
+  for (Eigen::Index i = 0; i < n; i += 4) e.col(i) = Eigen::Vector3d(wide(rng), wide(rng), wide(rng));
+  const double scott = std::pow(static_cast<double>(n), -1.0 / 7.0);
+  const double sigma = selectBandwidth(e, DensityParams{})(0) / scott;
+  EXPECT_GT(sigma, 0.8);  // 25% outliers inflate the robust scale a little, not 100×
+  EXPECT_LT(sigma, 2.0);
+}
+
 TEST(SelectBandwidth, ScaleMultipliesTheRuleOnly) {
   std::mt19937 rng(15);
   const Points e = test::addNoise(rng, Points::Zero(3, 300), 1.0);
