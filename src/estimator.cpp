@@ -182,11 +182,13 @@ Result estimate(const Points& source, const Points& target, const Params& params
                                                    params.degeneracy_ratio);
       t = start.T_target_source;
       result.consensus_samples = start.samples;
-      if (start.accepted >= 3) start_covariance = start.covariance;
-      if (density.bandwidth == 0.0 && start.accepted >= 3) {
-        // Scott's rule on the consensus scale: the median of all residuals breaks down at 50%.
-        density.bandwidth = std::sqrt(start.covariance.trace() / 3.0) *
-                            std::pow(static_cast<double>(start.accepted), -1.0 / 7.0);
+      if (start.accepted >= 3) {
+        start_covariance = start.covariance;
+        if (density.bandwidth == 0.0) {
+          // Scott's rule on the consensus scale: the median of all residuals breaks down at 50%.
+          density.bandwidth = std::sqrt(start.covariance.trace() / 3.0) *
+                              std::pow(static_cast<double>(start.accepted), -1.0 / 7.0);
+        }
       }
     }
     Points e;

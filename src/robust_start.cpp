@@ -35,15 +35,6 @@ void checkPairs(const Points& source, const Points& target, const Eigen::VectorX
   }
 }
 
-struct Loop {
-  Eigen::Isometry3d t;
-  std::vector<bool> accepted;
-  std::size_t count = 0;
-  Eigen::Matrix3d covariance;
-  int rounds = 0;
-  bool converged = false;
-};
-
 // Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i computed on the fly, and returns the count.
 std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points& d,
                       const Eigen::Matrix3d& cov, double c, std::vector<bool>& accepted) {
@@ -93,21 +84,21 @@ Eigen::Matrix3d shrink(const Eigen::Matrix3d& s, std::size_t m, const Acceptance
 }
 
 // Accept by the rule with Σ = cov0, refit on the accepted pairs, re-estimate Σ; repeat.
-Loop acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& start,
-                    Eigen::Matrix3d cov, const Eigen::VectorXd& prior, const AcceptanceParams& p,
-                    double floor, double degeneracy_ratio) {
+AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& start,
+                                Eigen::Matrix3d cov, const Eigen::VectorXd& prior,
+                                const AcceptanceParams& p, double floor, double degeneracy_ratio) {
   const Eigen::Index n = s.cols();
   const double c = p.threshold;
   const double kappa = chi5Cdf(c * c) / chi3Cdf(c * c);
   const Eigen::Matrix3d reg = floor * floor * Eigen::Matrix3d::Identity();
-  Loop out;
-  out.t = start;
+  AcceptanceResult out;
+  out.T_target_source = start;
   out.covariance = cov + reg;
-  out.count = applyRule(start, s, d, out.covariance, c, out.accepted);
+  out.accepted_count = applyRule(start, s, d, out.covariance, c, out.accepted);
   std::vector<bool> prev = out.accepted;
   Eigen::VectorXd w(n);  // the fit's weights, reused by every round
   for (int round = 0; round < p.max_rounds; ++round) {
-    if (out.count < 3) break;
+    if (out.accepted_count < 3) break;
     for (Eigen::Index i = 0; i < n; ++i) {
       w(i) = out.accepted[static_cast<std::size_t>(i)] ? (prior.size() ? prior(i) : 1.0) : 0.0;
     }
@@ -118,11 +109,12 @@ Loop acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& s
       break;
     }
     const Eigen::Matrix3d sum = acceptedScatter(next, s, d, out.accepted);
-    cov = shrink(sum / (static_cast<double>(out.count) * kappa), out.count, p) + reg;
-    out.t = next;
+    const auto m = static_cast<double>(out.accepted_count);
+    cov = shrink(sum / (m * kappa), out.accepted_count, p) + reg;
+    out.T_target_source = next;
     out.covariance = cov;
     out.rounds = round + 1;
-    out.count = applyRule(next, s, d, cov, c, out.accepted);
+    out.accepted_count = applyRule(next, s, d, cov, c, out.accepted);
     if (out.accepted == prev) {
       out.converged = true;
       break;
@@ -173,16 +165,7 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
     cov0 = acceptedScatter(start, source, target, selected) /
            (static_cast<double>(count) * chi5Cdf(c2) / chi3Cdf(c2));
   }
-  Loop loop = acceptanceLoop(source, target, start, cov0, prior, params, scale_floor,
-                             degeneracy_ratio);
-  AcceptanceResult r;
-  r.T_target_source = loop.t;
-  r.accepted = std::move(loop.accepted);
-  r.accepted_count = loop.count;
-  r.covariance = loop.covariance;
-  r.rounds = loop.rounds;
-  r.converged = loop.converged;
-  return r;
+  return acceptanceLoop(source, target, start, cov0, prior, params, scale_floor, degeneracy_ratio);
 }
 
 ConsensusResult consensusStart(const Points& source, const Points& target,
@@ -257,15 +240,16 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
     const double radius = 2.0 * std::sqrt(r2[kbest - 1]);
     const Eigen::Matrix3d cov0 =
         Eigen::Matrix3d::Identity() * (radius / lo.threshold) * (radius / lo.threshold);
-    const Loop loop = acceptanceLoop(source, target, h, cov0, prior, lo, scale_floor,
+    const AcceptanceResult loop = acceptanceLoop(source, target, h, cov0, prior, lo, scale_floor,
                                      degeneracy_ratio);
     best.score = score;
-    best.T_target_source = loop.t;
-    best.accepted = loop.count;
+    best.T_target_source = loop.T_target_source;
+    best.accepted = loop.accepted_count;
     best.accepted_pairs = loop.accepted;
     best.covariance = loop.covariance;
     have_best = true;
-    const double frac = std::min(1.0, static_cast<double>(loop.count) / static_cast<double>(n));
+    const double frac =
+        std::min(1.0, static_cast<double>(loop.accepted_count) / static_cast<double>(n));
     const double p3 = frac * frac * frac;
     double want = static_cast<double>(params.max_samples);
     if (p3 >= 1.0) {
