@@ -32,10 +32,11 @@ cmake --build "$root/build-tsan" -j"$jobs" --target kdereg_test_threads
 unset TSAN_OPTIONS
 
 echo "== libFuzzer: ${fuzz_seconds}s per target" >&2
+# PCL on for fuzz_pcd (the tools' .pcd reader); only the fuzz targets are built, not the plugin.
 CC=clang CXX=clang++ cmake -S . -B "$root/build-fuzz" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DKDEREG_BUILD_PCL=OFF -DKDEREG_BUILD_APPS=OFF -DKDEREG_BUILD_TESTS=OFF -DKDEREG_BUILD_FUZZ=ON \
+  -DKDEREG_BUILD_PCL=ON -DKDEREG_BUILD_APPS=OFF -DKDEREG_BUILD_TESTS=OFF -DKDEREG_BUILD_FUZZ=ON \
   -DKDEREG_USE_OPENMP=OFF -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link,address,undefined" >/dev/null
-cmake --build "$root/build-fuzz" -j"$jobs"
+cmake --build "$root/build-fuzz" -j"$jobs" --target fuzz_table_reader fuzz_estimator fuzz_pose_file fuzz_pcd
 for target in "$root"/build-fuzz/fuzz/fuzz_*; do
   [ -x "$target" ] || continue
   name="$(basename "$target")"

@@ -55,8 +55,10 @@ if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   target_compile_definitions(kdereg_test_registration_tools PRIVATE
     KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}"
     KDEREG_ICP_EXE="$<TARGET_FILE:kdereg_icp>"
-    KDEREG_ESTIMATE_EXE="$<TARGET_FILE:kdereg_estimate>")
-  target_link_libraries(kdereg_test_registration_tools PRIVATE kdereg::pcl
+    KDEREG_ESTIMATE_EXE="$<TARGET_FILE:kdereg_estimate>"
+    KDEREG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  # kdereg_apps_cloud: the .pcd reader and writer are also tested directly (fuzz corpus, findings).
+  target_link_libraries(kdereg_test_registration_tools PRIVATE kdereg_apps_cloud
                         nlohmann_json::nlohmann_json GTest::gtest_main)
   add_dependencies(kdereg_test_registration_tools kdereg_icp kdereg_estimate)
   gtest_discover_tests(kdereg_test_registration_tools DISCOVERY_TIMEOUT 60)

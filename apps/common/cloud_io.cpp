@@ -6,6 +6,7 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -70,6 +71,36 @@ bool vectorFields(const pcl::PCLPointCloud2& blob, const char* const names[3], F
   return true;
 }
 
+// PCL's header parser does not stop at DATA: it reads on while a line starts with a keyword
+// (pcl::PCDReader::readHeader matches by prefix and skips empty and comment lines), so data bytes
+// that begin like a header line silently change the header it reads (found by fuzz_pcd). Returns
+// the keyword PCL would take the first data line for, or "" when PCL stops at it. `next` yields
+// the data bytes one at a time and -1 at the end; only a line's first token is kept, so a long
+// binary "line" costs no memory.
+template <class Next>
+std::string headerKeywordInData(Next next) {
+  static const char* const kKeywords[] = {"FIELDS", "COLUMNS", "SIZE",   "TYPE",  "COUNT",
+                                          "WIDTH",  "HEIGHT",  "VIEWPOINT", "POINTS", "DATA"};
+  const auto space = [](int c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; };
+  for (;;) {
+    int c = next();
+    if (c < 0) return "";
+    if (c == '\n') continue;  // an empty line
+    while (space(c)) c = next();
+    if (c < 0 || c == '\n') return "";  // a blank line ends PCL's header
+    std::string token;
+    while (c >= 0 && c != '\n' && !space(c) && token.size() < 9) {
+      token += static_cast<char>(c);
+      c = next();
+    }
+    for (const char* k : kKeywords) {
+      if (token.compare(0, std::strlen(k), k) == 0) return k;
+    }
+    if (token[0] != '#' && token.compare(0, 7, "VERSION") != 0) return "";
+    while (c >= 0 && c != '\n') c = next();  // a comment or VERSION line: PCL reads on
+  }
+}
+
 // PCL's reader trusts the header (it crashes on some garbage files), so the header is checked
 // first: the keywords in order up to DATA, matching field counts, and for binary data the size.
 void checkPcdHeader(const std::string& path) {
@@ -109,7 +140,9 @@ void checkPcdHeader(const std::string& path) {
     } else if (key == "TYPE") {
       types = values;
       for (const auto& v : values) {
-        if (v != "F" && v != "I" && v != "U") fail(number, "TYPE " + v + " is not F, I or U");
+        if (v != "F" && v != "I" && v != "U" && v != "B") {
+          fail(number, "TYPE " + v + " is not F, I, U or B");
+        }
       }
     } else if (key == "COUNT") {
       counts = values;
@@ -133,23 +166,79 @@ void checkPcdHeader(const std::string& path) {
           (!counts.empty() && counts.size() != fields.size())) {
         fail(number, "FIELDS, SIZE, TYPE and COUNT list different numbers of entries");
       }
+      // Only the pairs PCL has a type for (pcl::getFieldType); PCL reads any other pair, but writes
+      // it back as SIZE 0, so a tool would produce a file nothing can read (found by fuzz_pcd).
+      for (std::size_t i = 0; i < fields.size(); ++i) {
+        const std::string& t = types[i];
+        const std::string& z = sizes[i];
+        const bool known = t == "F" ? (z == "4" || z == "8") : t == "B" ? z == "1" : true;
+        if (!known) {
+          fail(number, "field " + fields[i].substr(0, 40) + " has TYPE " + t + " with SIZE " + z +
+                           " (F needs SIZE 4 or 8, B needs SIZE 1)");
+        }
+      }
       if (width < 0 || points < 0) fail(number, "WIDTH or POINTS is missing");
       if (width * height != points) {
         fail(number, "WIDTH x HEIGHT = " + std::to_string(width * height) + " but POINTS = " +
                          std::to_string(points));
       }
-      if (kind == "binary") {
-        long long point_size = 0;
-        for (std::size_t i = 0; i < fields.size(); ++i) {
-          point_size += std::stoll(sizes[i]) * (counts.empty() ? 1 : std::stoll(counts[i]));
+      // PCL sizes its buffers from the header before it reads a byte of data, so a short file
+      // announcing many points would make it allocate gigabytes (found by fuzz_pcd): the data
+      // present must be able to hold the points announced.
+      long long point_size = 0, value_count = 0;
+      for (std::size_t i = 0; i < fields.size(); ++i) {
+        const long long count = counts.empty() ? 1 : std::stoll(counts[i]);
+        point_size += std::stoll(sizes[i]) * count;
+        value_count += count;
+      }
+      const auto corrupt = [&](const std::string& what) {
+        throw InvalidInput(path + ": corrupt PCD data: " + what);
+      };
+      const std::streamoff data_start = in.tellg();
+      const std::string keyword = headerKeywordInData([&] { return in.get(); });
+      if (!keyword.empty()) {
+        corrupt("the data after DATA begins like a " + keyword +
+                " header line, which PCL's reader would take as part of the header");
+      }
+      in.clear();
+      in.seekg(0, std::ios::end);
+      const long long have = static_cast<long long>(in.tellg() - data_start);
+      const long double need_exact = static_cast<long double>(point_size) * points;
+      if (need_exact > 4e18L) {
+        corrupt(std::to_string(points) + " points of " + std::to_string(point_size) +
+                " bytes are more than any file can hold");
+      }
+      const auto need = static_cast<long long>(need_exact);  // values <= point_size: no overflow below
+      if (kind == "binary" && have < need) {
+        corrupt("binary data of " + std::to_string(points) + " points needs " +
+                std::to_string(need) + " bytes, the file has " + std::to_string(have));
+      }
+      if (kind == "ascii" && points > 0 && have < 2 * value_count * points - 1) {
+        corrupt(std::to_string(points) + " points of " + std::to_string(value_count) +
+                " values need at least " + std::to_string(2 * value_count * points - 1) +
+                " bytes of text, the file has " + std::to_string(have));
+      }
+      if (kind == "binary_compressed") {
+        // uint32 compressed size, uint32 uncompressed size, then the LZF stream, whose output is
+        // at most 88 times its size.
+        std::uint32_t sizes_le[2] = {0, 0};
+        in.clear();
+        in.seekg(data_start);
+        if (have < 8 || !in.read(reinterpret_cast<char*>(sizes_le), sizeof sizes_le)) {
+          corrupt("binary_compressed data without its 8-byte size header");
         }
-        const std::streamoff data_start = in.tellg();
-        in.seekg(0, std::ios::end);
-        const std::streamoff have = in.tellg() - data_start;
-        if (have < point_size * points) {
-          throw InvalidInput(path + ": corrupt PCD data: binary data of " + std::to_string(points) +
-                             " points needs " + std::to_string(point_size * points) +
-                             " bytes, the file has " + std::to_string(have));
+        const long long compressed = sizes_le[0], uncompressed = sizes_le[1];
+        if (compressed + 8 > have) {
+          corrupt("the compressed block announces " + std::to_string(compressed) +
+                  " bytes, the file has " + std::to_string(have - 8));
+        }
+        if (uncompressed != need) {
+          corrupt("the compressed block unpacks to " + std::to_string(uncompressed) +
+                  " bytes, " + std::to_string(points) + " points need " + std::to_string(need));
+        }
+        if (uncompressed > 88 * compressed) {
+          corrupt(std::to_string(compressed) + " compressed bytes cannot hold " +
+                  std::to_string(uncompressed) + " (LZF expands at most 88 times)");
         }
       }
       return;
@@ -260,6 +349,13 @@ void writeBinaryPcd(const std::string& path, const pcl::PCLPointCloud2& blob,
   pcl::PCDWriter writer;
   const std::string header = writer.generateHeaderBinary(blob, origin, orientation);
   if (header.empty()) throw InvalidInput(path + ": cannot describe the cloud's fields as PCD");
+  const std::uint8_t* at = blob.data.data();
+  const std::uint8_t* end = at + blob.data.size();
+  const std::string keyword = headerKeywordInData([&] { return at < end ? int{*at++} : -1; });
+  if (!keyword.empty()) {
+    throw InvalidInput(path + ": cannot be written as binary PCD: the first point's bytes begin "
+                       "like a " + keyword + " header line, which PCL's reader would misread");
+  }
   OutputFile out(path, /*binary=*/true);
   out.stream() << header << "DATA binary\n";
   out.stream().write(reinterpret_cast<const char*>(blob.data.data()),

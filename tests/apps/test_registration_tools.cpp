@@ -15,10 +15,14 @@
 #include <sys/wait.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <thread>
+#include <cstdint>
 #include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <numeric>
 #include <random>
@@ -27,6 +31,8 @@
 #include <vector>
 
 #include "apps/tool_runner.h"
+#include "cloud_io.h"
+#include "kdereg/errors.h"
 #include "test_utils.h"
 
 namespace kdereg {
@@ -40,6 +46,7 @@ const std::string kEstimate = KDEREG_ESTIMATE_EXE;
 const std::string kData = std::string(KDEREG_TEST_DATA_DIR) + "/pcl/";
 const std::string kBun0 = kData + "bun0.pcd";
 const std::string kBun4 = kData + "bun4.pcd";
+const std::string kFuzz = std::string(KDEREG_SOURCE_DIR) + "/fuzz/";
 
 // The last four lines of stdout as a 4×4.
 Eigen::Matrix4d lastMatrix(const std::string& out) {
@@ -642,6 +649,9 @@ class BadInputs : public test::ToolTest, public ::testing::WithParamInterface<Ba
     write("fewer.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
                        "WIDTH 5\nHEIGHT 1\nPOINTS 5\nDATA ascii\n0 0 0\n1 0 0\nnan 0 0\n0 1 0\n"
                        "0 0 nan\n");
+    // Found by fuzz_pcd: PCL reads a 2-byte F field, then writes it back as SIZE 0.
+    write("half_float.pcd", "VERSION 0.7\nFIELDS x y z w\nSIZE 4 4 4 2\nTYPE F F F F\nCOUNT 1 1 1 1\n"
+                            "WIDTH 3\nHEIGHT 1\nPOINTS 3\nDATA ascii\n0 0 0 1\n1 0 0 1\n0 1 0 1\n");
     write("ascii_short.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
                              "WIDTH 5\nHEIGHT 1\nPOINTS 5\nDATA ascii\n0 0 0\n1 0 0\n");
     // A binary cloud cut short in its data.
@@ -650,6 +660,21 @@ class BadInputs : public test::ToolTest, public ::testing::WithParamInterface<Ba
     pcl::io::savePCDFileBinary(path("bin.pcd"), bun4);
     const std::string bin = test::readWholeFile(path("bin.pcd"));
     write("truncated.pcd", bin.substr(0, bin.size() / 2));
+    // Found by fuzz_pcd: a few hundred bytes announcing 1.3 GB made PCL allocate it.
+    pcl::io::savePCDFileBinaryCompressed(path("packed.pcd"), bun4);
+    std::string packed = test::readWholeFile(path("packed.pcd"));
+    const std::size_t sizes_at = packed.find("DATA binary_compressed\n") + 23;
+    const std::uint32_t huge = 0x50000000u;
+    std::memcpy(&packed[sizes_at + 4], &huge, sizeof huge);
+    write("packed_huge.pcd", packed);
+    write("packed_short.pcd", packed.substr(0, sizes_at + 300));
+    std::filesystem::remove(path("packed.pcd"));
+    write("ascii_huge.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                            "WIDTH 100000000000\nHEIGHT 1\nPOINTS 100000000000\nDATA ascii\n0 0 0\n");
+    // Found by fuzz_pcd: binary data whose first line PCL's header parser takes for a header line.
+    write("data_like_header.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
+                                  "COUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA binary\n"
+                                  "WIDTH 9\n" + std::string(4, '\0'));
     write("out_of_range.txt", "0 0\n1 1\n397 2\n");
     write("two_pairs.txt", "0 0\n1 1\n");
     write("nan_pairs.txt", "0 0\n1 1\n2 2\n4 4\n");
@@ -678,6 +703,16 @@ const BadInput kBadInputs[] = {
     {"IcpGarbage", "icp", "{dir}/garbage.pcd {data}bun4.pcd", "garbage.pcd:1: not a valid PCD header"},
     {"IcpTruncatedBinary", "icp", "{data}bun0.pcd {dir}/truncated.pcd", "truncated.pcd: corrupt PCD data"},
     {"IcpTruncatedAscii", "icp", "{dir}/ascii_short.pcd {data}bun4.pcd", "ascii_short.pcd: corrupt PCD data"},
+    {"IcpHalfFloatField", "icp", "{dir}/half_float.pcd {data}bun4.pcd",
+     "half_float.pcd:9: not a valid PCD header: field w has TYPE F with SIZE 2"},
+    {"IcpCompressedSizeLie", "icp", "{dir}/packed_huge.pcd {data}bun4.pcd",
+     "packed_huge.pcd: corrupt PCD data: the compressed block unpacks to 1342177280 bytes"},
+    {"IcpCompressedShort", "icp", "{dir}/packed_short.pcd {data}bun4.pcd",
+     "packed_short.pcd: corrupt PCD data: the compressed block announces"},
+    {"IcpAsciiPointsLie", "icp", "{dir}/ascii_huge.pcd {data}bun4.pcd",
+     "ascii_huge.pcd: corrupt PCD data: 100000000000 points of 3 values need at least"},
+    {"IcpDataLikeHeader", "icp", "{dir}/data_like_header.pcd {data}bun4.pcd",
+     "data_like_header.pcd: corrupt PCD data: the data after DATA begins like a WIDTH header line"},
     {"IcpNoXyz", "icp", "{dir}/noxyz.pcd {data}bun4.pcd", "noxyz.pcd: no x y z fields (the file has: a b c)"},
     {"IcpEmptyAfterNaN", "icp", "{data}bun0.pcd {dir}/allnan.pcd", "allnan.pcd: no finite points"},
     {"IcpNoCorrespondences", "icp", "{data}bun0.pcd {data}bun4.pcd --max-correspondence-distance 1e-9",
@@ -714,6 +749,79 @@ INSTANTIATE_TEST_SUITE_P(Tools, BadInputs, ::testing::ValuesIn(kBadInputs),
                          [](const ::testing::TestParamInfo<BadInput>& info) {
                            return std::string(info.param.name);
                          });
+
+// ---------------------------------------------------------------- .pcd reading (apps/common)
+// Every seed of fuzz_pcd loads and survives the tools' write-then-read round trip unchanged; every
+// input fuzz_pcd found a fault with is refused with InvalidInput (the fixes are in cloud_io.cpp).
+std::vector<std::filesystem::path> filesIn(const std::string& dir) {
+  std::vector<std::filesystem::path> files;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+TEST_F(RegistrationTools, FuzzSeedsLoadAndRoundTrip) {
+  const auto seeds = filesIn(kFuzz + "corpus/pcd");
+  ASSERT_GE(seeds.size(), 5u);
+  for (const auto& f : seeds) {
+    SCOPED_TRACE(f.string());
+    const apps::LoadedCloud cloud = apps::loadCloud(f.string());
+    apps::saveTransformedCloud(path("back.pcd"), cloud, Eigen::Isometry3d::Identity());
+    const apps::LoadedCloud back = apps::loadCloud(path("back.pcd"));
+    EXPECT_EQ(back.blob.width, cloud.blob.width);
+    EXPECT_EQ(back.blob.height, cloud.blob.height);
+    EXPECT_EQ(back.blob.fields.size(), cloud.blob.fields.size());
+    ASSERT_EQ(back.finite, cloud.finite);
+    for (std::size_t i = 0; i < cloud.size(); ++i) {
+      if (cloud.isFinite(i)) {
+        EXPECT_EQ(back.points.col(static_cast<Eigen::Index>(i)),
+                  cloud.points.col(static_cast<Eigen::Index>(i)));
+      }
+    }
+  }
+}
+
+TEST_F(RegistrationTools, FuzzFindingsAreRefused) {
+  const auto found = filesIn(kFuzz + "regressions/pcd");
+  ASSERT_GE(found.size(), 3u);
+  for (const auto& f : found) {
+    SCOPED_TRACE(f.string());
+    try {
+      apps::loadCloud(f.string());
+      ADD_FAILURE() << "loaded";
+    } catch (const InvalidInput& e) {
+      const std::string what = e.what();
+      EXPECT_TRUE(what.find("corrupt PCD data") != std::string::npos ||
+                  what.find("not a valid PCD header") != std::string::npos)
+          << what;
+    }
+  }
+}
+
+// A float whose bytes spell "SIZE" (x = 3492.58...) as the first coordinate: PCL's reader would take
+// the binary data for a SIZE line, so the writer refuses instead of writing a file PCL misreads.
+TEST_F(RegistrationTools, WriterRefusesDataPclWouldReadAsHeader) {
+  Cloud cloud;
+  cloud.push_back(pcl::PointXYZ(0, 0, 0));
+  const std::uint32_t bits = 0x455A4953u;  // "SIZE" little-endian
+  std::memcpy(&cloud[0].x, &bits, sizeof bits);
+  cloud.push_back(pcl::PointXYZ(1, 2, 3));
+  pcl::PCLPointCloud2 blob;
+  pcl::toPCLPointCloud2(cloud, blob);
+  try {
+    apps::writeBinaryPcd(path("refused.pcd"), blob);
+    ADD_FAILURE() << "written";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("begin like a SIZE header line"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(fileCount(), 0u);
+  // An ordinary first point is written.
+  std::swap(cloud[0], cloud[1]);
+  pcl::toPCLPointCloud2(cloud, blob);
+  apps::writeBinaryPcd(path("ok.pcd"), blob);
+  EXPECT_EQ(apps::loadCloud(path("ok.pcd")).size(), 2u);
+}
 
 }  // namespace
 }  // namespace kdereg
