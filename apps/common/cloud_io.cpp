@@ -123,10 +123,16 @@ void checkPcdHeader(const std::string& path) {
   while (std::getline(in, line)) {
     ++number;
     if (number > 1000) break;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;  // PCL skips empty lines ...
+    if (line.back() == '\r') line.pop_back();
     std::istringstream words(line);
     std::string key;
-    if (!(words >> key) || key[0] == '#') continue;
+    if (!(words >> key)) {
+      // ... but ends the header at a blank one ("\r", spaces), then crashed on what it had read
+      // (a SEGV in PCDReader::read, found by fuzz_pcd).
+      fail(number, "a blank line before DATA (PCL's reader would end the header there)");
+    }
+    if (key[0] == '#') continue;
     std::vector<std::string> values;
     for (std::string w; words >> w;) values.push_back(w);
     if (key == "VERSION" || key == "VIEWPOINT") continue;

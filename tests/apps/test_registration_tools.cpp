@@ -675,6 +675,10 @@ class BadInputs : public test::ToolTest, public ::testing::WithParamInterface<Ba
     write("data_like_header.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
                                   "COUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA binary\n"
                                   "WIDTH 9\n" + std::string(4, '\0'));
+    // Found by fuzz_pcd: PCL's header parser stops at a blank line, reports success with no
+    // fields, and PCDReader::read then crashes (SEGV).
+    write("blank_line.pcd", "VERSION 0.7\r\n\r\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                            "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n");
     write("out_of_range.txt", "0 0\n1 1\n397 2\n");
     write("two_pairs.txt", "0 0\n1 1\n");
     write("nan_pairs.txt", "0 0\n1 1\n2 2\n4 4\n");
@@ -713,6 +717,8 @@ const BadInput kBadInputs[] = {
      "ascii_huge.pcd: corrupt PCD data: 100000000000 points of 3 values need at least"},
     {"IcpDataLikeHeader", "icp", "{dir}/data_like_header.pcd {data}bun4.pcd",
      "data_like_header.pcd: corrupt PCD data: the data after DATA begins like a WIDTH header line"},
+    {"IcpBlankHeaderLine", "icp", "{dir}/blank_line.pcd {data}bun4.pcd",
+     "blank_line.pcd:2: not a valid PCD header: a blank line before DATA"},
     {"IcpNoXyz", "icp", "{dir}/noxyz.pcd {data}bun4.pcd", "noxyz.pcd: no x y z fields (the file has: a b c)"},
     {"IcpEmptyAfterNaN", "icp", "{data}bun0.pcd {dir}/allnan.pcd", "allnan.pcd: no finite points"},
     {"IcpNoCorrespondences", "icp", "{data}bun0.pcd {data}bun4.pcd --max-correspondence-distance 1e-9",
@@ -783,7 +789,7 @@ TEST_F(RegistrationTools, FuzzSeedsLoadAndRoundTrip) {
 
 TEST_F(RegistrationTools, FuzzFindingsAreRefused) {
   const auto found = filesIn(kFuzz + "regressions/pcd");
-  ASSERT_GE(found.size(), 3u);
+  ASSERT_GE(found.size(), 4u);
   for (const auto& f : found) {
     SCOPED_TRACE(f.string());
     try {
