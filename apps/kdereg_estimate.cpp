@@ -161,6 +161,9 @@ int run(int argc, char** argv) {
     doc["converged"] = result.converged;
     doc["termination"] = kdereg::toString(result.termination);
     doc["iterations"] = result.iterations;
+    doc["accepted_pairs"] = result.accepted_count;
+    doc["final_loss"] = kdereg::toString(result.final_loss);
+    doc["final_loss_constant"] = result.final_loss_k;
     doc["fitness"] = result.rms * result.rms;
     doc["rms"] = result.rms;
     doc["weighted_rms"] = result.weighted_rms;

@@ -68,6 +68,7 @@ Params Params::icp() {
   p.density.bandwidth_scale = 2.0;
   p.acceptance.threshold = 3.5;
   p.acceptance.shrinkage_pairs = 0.0;  // as measured in the ICP study (ICP has ≥ 100s of pairs)
+  p.acceptance.adaptive_loss = false;  // the ICP study measured least squares on the accepted pairs
   return p;
 }
 
@@ -237,8 +238,14 @@ Result estimate(const Points& source, const Points& target, const Params& params
     accepted = a.accepted;
     result.accepted_count = a.accepted_count;
     result.residual_covariance = a.covariance;
-    for (Eigen::Index k = 0; k < m; ++k) {
-      w(k) = accepted[static_cast<std::size_t>(k)] ? (p0.size() != 0 ? p0(k) : 1.0) : 0.0;
+    result.final_loss = a.loss;
+    result.final_loss_k = a.loss_k;
+    if (a.weights.size() == m) {
+      w = a.weights;
+    } else {
+      for (Eigen::Index k = 0; k < m; ++k) {
+        w(k) = accepted[static_cast<std::size_t>(k)] ? (p0.size() != 0 ? p0(k) : 1.0) : 0.0;
+      }
     }
     if (!(w.maxCoeff() > 0.0)) {  // the rule accepted nothing with a positive prior
       if (p0.size() != 0) w = p0; else w.setOnes();

@@ -124,6 +124,117 @@ AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::I
   return out;
 }
 
+// Median of the χ distribution with 3 degrees of freedom, sqrt(χ²₃ median 2.365974).
+constexpr double kChi3Median = 1.538172;
+// Candidate losses of the adaptive final fit: Huber's (k) and Tukey's biweight (c), on the
+// whitened residual norm u. weight = ψ(u)/u, slope = (2 ψ/u + ψ′(u)) / 3.
+struct Loss {
+  bool tukey;
+  double k;
+  double weight(double u) const {
+    if (tukey) {
+      if (u >= k) return 0.0;
+      const double a = 1.0 - (u / k) * (u / k);
+      return a * a;
+    }
+    return u <= k ? 1.0 : k / u;
+  }
+  double slope(double u) const {
+    if (tukey) {
+      if (u >= k) return 0.0;
+      const double q = (u / k) * (u / k);
+      return (2.0 * (1.0 - q) * (1.0 - q) + (1.0 - q) * (1.0 - 5.0 * q)) / 3.0;
+    }
+    return u <= k ? 1.0 : 2.0 * k / (3.0 * u);
+  }
+};
+constexpr Loss kLossCandidates[] = {{false, 1.345}, {false, 2.0}, {false, 3.0}, {true, 4.685}};
+
+// The final fit on the accepted pairs by the loss of smallest estimated asymptotic variance
+// (AcceptanceParams::adaptive_loss). For a loss ρ(u) of the whitened norm with isotropic noise
+// the estimate's covariance is ∝ (E ψ² / 3) / (E (2 ψ/u + ψ′) / 3)²; least squares gives E u² / 3.
+void adaptiveLossFit(const Points& s, const Points& d, const Eigen::VectorXd& prior, double floor,
+                     double degeneracy_ratio, AcceptanceResult& out) {
+  const Eigen::Index n = s.cols();
+  const Eigen::LLT<Eigen::Matrix3d> llt(out.covariance);
+  const Eigen::Matrix3d l_inv = llt.matrixL().solve(Eigen::Matrix3d::Identity());
+  const auto distances = [&](const Eigen::Isometry3d& t, std::vector<double>& dist) {
+    const Eigen::Matrix3d r = t.linear();
+    const Eigen::Vector3d v = t.translation();
+    dist.assign(static_cast<std::size_t>(n), 0.0);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (out.accepted[static_cast<std::size_t>(i)]) {
+        dist[static_cast<std::size_t>(i)] = (l_inv * (r * s.col(i) + v - d.col(i))).norm();
+      }
+    }
+  };
+  std::vector<double> dist;
+  distances(out.T_target_source, dist);
+  std::vector<double> acc;
+  acc.reserve(out.accepted_count);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (out.accepted[static_cast<std::size_t>(i)]) acc.push_back(dist[static_cast<std::size_t>(i)]);
+  }
+  const auto mid = acc.begin() + static_cast<std::ptrdiff_t>(acc.size() / 2);
+  std::nth_element(acc.begin(), mid, acc.end());
+  // Not below the scale floor (in whitened units): round-off residuals of noise-free pairs have
+  // no distribution to adapt to, and keep least squares' uniform weights.
+  const double scale =
+      std::max(*mid / kChi3Median, floor / std::sqrt(out.covariance.trace() / 3.0));
+  if (!(scale > 0.0) || !std::isfinite(scale)) return;
+  // Estimated variance factor of least squares and of each candidate (common scale omitted).
+  const double m = static_cast<double>(acc.size());
+  double best_v = 0.0;
+  for (double x : acc) best_v += (x / scale) * (x / scale);
+  best_v /= 3.0 * m;
+  const Loss* best = nullptr;
+  for (const Loss& loss : kLossCandidates) {
+    double psi2 = 0.0, slope = 0.0;
+    for (double x : acc) {
+      const double u = x / scale, psi = u * loss.weight(u);
+      psi2 += psi * psi;
+      slope += loss.slope(u);
+    }
+    const double v = (psi2 / (3.0 * m)) / ((slope / m) * (slope / m));
+    if (slope > 0.0 && v < best_v) {
+      best_v = v;
+      best = &loss;
+    }
+  }
+  out.weights.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    out.weights(i) = out.accepted[static_cast<std::size_t>(i)] ? (prior.size() ? prior(i) : 1.0) : 0.0;
+  }
+  if (best == nullptr) return;
+  // The chosen loss by reweighting, Σ, ŝ and the accepted set fixed.
+  Eigen::Isometry3d t = out.T_target_source;
+  Eigen::VectorXd w(n);
+  for (int it = 0; it < 20; ++it) {
+    for (Eigen::Index i = 0; i < n; ++i) {
+      w(i) = out.weights(i) * best->weight(dist[static_cast<std::size_t>(i)] / scale);
+    }
+    Eigen::Isometry3d next;
+    try {
+      next = fitRigid(s, d, w, degeneracy_ratio);
+    } catch (const DegenerateInput&) {
+      return;  // keep least squares on the accepted pairs
+    }
+    const double change = rotationAngle(next, t) + (next.translation() - t.translation()).norm() /
+                                                       std::sqrt(out.covariance.trace());
+    t = next;
+    distances(t, dist);
+    if (change < 1e-10) break;
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    w(i) = out.weights(i) * best->weight(dist[static_cast<std::size_t>(i)] / scale);
+  }
+  if (!(w.maxCoeff() > 0.0)) return;
+  out.weights = w;
+  out.T_target_source = t;
+  out.loss = best->tukey ? FinalLoss::Tukey : FinalLoss::Huber;
+  out.loss_k = best->k;
+}
+
 void validate(const AcceptanceParams& p, double floor) {
   if (!(p.threshold > 0.0) || !std::isfinite(p.threshold) || p.max_rounds < 1 || !(floor > 0.0) ||
       !(p.shrinkage_pairs >= 0.0) || !std::isfinite(p.shrinkage_pairs)) {
@@ -136,6 +247,15 @@ void validate(const AcceptanceParams& p, double floor) {
 }
 
 }  // namespace
+
+const char* toString(FinalLoss loss) {
+  switch (loss) {
+    case FinalLoss::LeastSquares: return "least_squares";
+    case FinalLoss::Huber: return "huber";
+    case FinalLoss::Tukey: return "tukey";
+  }
+  return "?";
+}
 
 AcceptanceResult refitAccepted(const Points& source, const Points& target,
                                const Eigen::Isometry3d& start, const Eigen::VectorXd& weights,
@@ -165,7 +285,12 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
     cov0 = acceptedScatter(start, source, target, selected) /
            (static_cast<double>(count) * chi5Cdf(c2) / chi3Cdf(c2));
   }
-  return acceptanceLoop(source, target, start, cov0, prior, params, scale_floor, degeneracy_ratio);
+  AcceptanceResult out =
+      acceptanceLoop(source, target, start, cov0, prior, params, scale_floor, degeneracy_ratio);
+  if (params.adaptive_loss && out.rounds > 0 && out.accepted_count >= 6) {
+    adaptiveLossFit(source, target, prior, scale_floor, degeneracy_ratio, out);
+  }
+  return out;
 }
 
 ConsensusResult consensusStart(const Points& source, const Points& target,
@@ -193,6 +318,7 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
   AcceptanceParams lo;
   lo.threshold = kChi3Quantile999Root;
   lo.shrinkage_pairs = 0.0;
+  lo.adaptive_loss = false;
   ConsensusResult best;
   best.score = -1.0;
   bool have_best = false;

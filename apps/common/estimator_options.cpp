@@ -39,6 +39,7 @@ EstimatorOptions::EstimatorOptions(const kdereg::Params& defaults)
       leave_one_out_(defaults.density.leave_one_out),
       consensus_(defaults.consensus.enabled),
       acceptance_(defaults.acceptance.enabled),
+      adaptive_loss_(defaults.acceptance.adaptive_loss),
       evaluator_name_(evaluatorName(defaults.density.evaluator)) {}
 
 void EstimatorOptions::declare(po::options_description& desc) {
@@ -71,7 +72,11 @@ void EstimatorOptions::declare(po::options_description& desc) {
        "off is better for partial overlap without correspondence rejectors (docs/ICP.md)")
       ("acceptance-threshold", po::value<double>(&params_.acceptance.threshold)
            ->default_value(params_.acceptance.threshold, number(params_.acceptance.threshold)),
-       "acceptance radius in residual standard deviations (Mahalanobis; > 0)");
+       "acceptance radius in residual standard deviations (Mahalanobis; > 0)")
+      ("adaptive-loss", po::value<bool>(&adaptive_loss_)
+           ->default_value(adaptive_loss_, onOff(adaptive_loss_)),
+       "fit the accepted pairs by the loss of smallest estimated variance: least squares, Huber or "
+       "Tukey (on|off; off = least squares)");
 }
 
 void EstimatorOptions::finish() {
@@ -92,6 +97,7 @@ void EstimatorOptions::finish() {
   params_.density.leave_one_out = leave_one_out_;
   params_.consensus.enabled = consensus_;
   params_.acceptance.enabled = acceptance_;
+  params_.acceptance.adaptive_loss = adaptive_loss_;
   if (evaluator_name_ == "auto") {
     params_.density.evaluator = DensityEvaluator::Auto;
   } else if (evaluator_name_ == "exact") {
@@ -133,6 +139,7 @@ nlohmann::json EstimatorOptions::json() const {
     j["consensus"] = params_.consensus.enabled;
     j["acceptance"] = params_.acceptance.enabled;
     j["acceptance_threshold"] = params_.acceptance.threshold;
+    j["adaptive_loss"] = params_.acceptance.adaptive_loss;
   }
   return j;
 }

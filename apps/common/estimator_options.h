@@ -18,7 +18,7 @@ enum class EstimatorKind {
 
 /// --estimator, --kde-iterations, --bandwidth, --bandwidth-rule, --leave-one-out,
 /// --bandwidth-scale, --density-evaluator, --weight-cap, --consensus, --acceptance,
-/// --acceptance-threshold.
+/// --acceptance-threshold, --adaptive-loss.
 class EstimatorOptions {
  public:
   /// \param[in] defaults the KDE options a tool starts from; shown as the defaults in --help
@@ -44,6 +44,7 @@ class EstimatorOptions {
   bool leave_one_out_ = true;
   bool consensus_ = true;
   bool acceptance_ = true;
+  bool adaptive_loss_ = true;
   std::string evaluator_name_;
 };
 

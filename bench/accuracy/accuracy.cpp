@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iomanip>
@@ -256,6 +257,11 @@ std::vector<Method> methods() {
                  p.acceptance.shrinkage_pairs = 0.0;
                  return runParams(t, p);
                }});
+  m.push_back({"default_ls", true, [](const Trial& t) {  // the default without the adaptive loss
+                 Params p;
+                 p.acceptance.adaptive_loss = false;
+                 return runParams(t, p);
+               }});
   m.push_back({"high_breakdown", true, [](const Trial& t) { return runParams(t, Params::highBreakdown()); }});
   m.push_back({"default", true, [](const Trial& t) { return runParams(t, Params{}); }});
   return m;
@@ -358,6 +364,14 @@ int main(int argc, char** argv) {
     }
   }
   if (opt.quick) opt.seeds = 5, opt.seeds_1000 = 0, opt.paper_seeds = 20;
+  // The output directory is created (or refused) before minutes of work, not after.
+  std::error_code ec;
+  std::filesystem::create_directories(opt.out, ec);
+  if (ec || !std::ofstream(opt.out + "/.write_test")) {
+    std::cerr << "accuracy: cannot write to " << opt.out << (ec ? ": " + ec.message() : "") << "\n";
+    return 1;
+  }
+  std::filesystem::remove(opt.out + "/.write_test");
   const auto t_start = std::chrono::steady_clock::now();
   const std::vector<Method> ms = methods();
   const std::size_t nm = ms.size();

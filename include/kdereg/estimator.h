@@ -83,8 +83,8 @@ struct Result {
   /// Maps source points into the target frame: d ≈ T_target_source · s.
   Eigen::Isometry3d T_target_source = Eigen::Isometry3d::Identity();
   /// Weight of each pair in the final fit, normalised so the largest is 1: the density up to a
-  /// constant; after the acceptance refit 1 for accepted and 0 for rejected pairs (times the
-  /// prior); 1 for all pairs after plain least squares; 0 for skipped non-finite pairs.
+  /// constant; after the acceptance refit 0 for rejected pairs and 1 (least squares) or the final
+  /// loss' weight (AcceptanceParams::adaptive_loss) for accepted ones, times the prior; 1 for all pairs after plain least squares; 0 for skipped non-finite pairs.
   Eigen::VectorXd weights;
   /// ‖T_target_source · s_i − d_i‖ with the final transform; NaN for skipped pairs.
   Eigen::VectorXd residuals;
@@ -110,6 +110,10 @@ struct Result {
   std::size_t accepted_count = 0;
   /// Residual covariance Σ of the accepted pairs used by the rule (zero when it did not run).
   Eigen::Matrix3d residual_covariance = Eigen::Matrix3d::Zero();
+  /// Loss of the final fit on the accepted pairs (AcceptanceParams::adaptive_loss) and its
+  /// constant (Huber's k or Tukey's c on the whitened residual norm; 0 for least squares).
+  FinalLoss final_loss = FinalLoss::LeastSquares;
+  double final_loss_k = 0.0;
   /// Minimal samples drawn by the consensus start (0 when it did not run).
   int consensus_samples = 0;
 };

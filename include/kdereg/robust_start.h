@@ -62,6 +62,17 @@ struct AcceptanceParams {
   /// the rule would reject inliers along it. Default 12, chosen by the accuracy study (n = 20, 30%
   /// gross errors: 1.22× → 0.99× the best competitor's rotation error). Must be ≥ 0.
   double shrinkage_pairs = 12.0;
+  /// Adaptive final loss: once the accepted set is fixed, fit it by the loss whose estimated
+  /// asymptotic variance is smallest among least squares, Huber's with k = 1.345, 2 and 3, and
+  /// Tukey's biweight with c = 4.685, all on the whitened residual norm u_i = ‖L⁻¹ e_i‖ / ŝ
+  /// (Σ = L Lᵀ the rule's covariance, ŝ = median u / 1.538, the median of χ₃):
+  ///   V(ψ) = (E ψ(u)² / 3) / (E (2 ψ(u)/u + ψ′(u)) / 3)²,
+  /// estimated from the accepted pairs' residuals (asymptotically, Gaussian noise: 1 for least
+  /// squares, 1.03 for Huber k = 2, 1.1 for Tukey; Student-t₃ noise: 3.0 against 1.7–1.8). The
+  /// chosen loss is fitted by reweighting, the accepted set and Σ unchanged: the outlier decision
+  /// is not affected. Chosen by the accuracy study (docs/ACCURACY.md); off in Params::icp() and in
+  /// the consensus start's refinement.
+  bool adaptive_loss = true;
 };
 
 /// \brief What consensusStart() found.
@@ -108,6 +119,11 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
                                double scale_floor,
                                double degeneracy_ratio = kDefaultDegeneracyRatio);
 
+/// \brief Loss of the final fit on the accepted pairs (AcceptanceParams::adaptive_loss).
+enum class FinalLoss { LeastSquares, Huber, Tukey };
+/// \brief "least_squares", "huber" or "tukey".
+const char* toString(FinalLoss loss);
+
 /// \brief What refitAccepted() found.
 struct AcceptanceResult {
   Eigen::Isometry3d T_target_source = Eigen::Isometry3d::Identity();
@@ -120,6 +136,14 @@ struct AcceptanceResult {
   int rounds = 0;
   /// True when the accepted set repeated (a fixed point of the rule) within max_rounds.
   bool converged = false;
+  /// Loss of the final fit (AcceptanceParams::adaptive_loss) and its tuning constant (Huber's k or
+  /// Tukey's c; 0 for least squares).
+  FinalLoss loss = FinalLoss::LeastSquares;
+  double loss_k = 0.0;
+  /// Weights of the final fit per pair, prior included: 0 for rejected pairs, the loss' weight
+  /// ψ(u_i)/u_i times the prior for accepted ones (the prior alone under least squares). Empty when
+  /// the adaptive loss did not run.
+  Eigen::VectorXd weights;
 };
 
 /// \brief Final step: least squares on the accepted pairs, with the stated rule

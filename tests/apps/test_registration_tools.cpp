@@ -262,6 +262,7 @@ TEST_F(RegistrationTools, IcpEstimatorOptionsReachTheEstimatorAndTheReport) {
   EXPECT_EQ(jon.at("consensus"), false);
   EXPECT_DOUBLE_EQ(jon.at("bandwidth_scale").get<double>(), 2.0);
   EXPECT_DOUBLE_EQ(jon.at("acceptance_threshold").get<double>(), 3.5);
+  EXPECT_EQ(jon.at("adaptive_loss"), false);  // Params::icp()
   EXPECT_EQ(fractional("on.pcd"), 0u);
   const ToolRun off = run(kIcp, common + " --acceptance off --bandwidth-scale 1 --density-evaluator exact"
                                          " --json " + path("off.json") + " --weights-pcd " + path("off.pcd"));
@@ -271,6 +272,37 @@ TEST_F(RegistrationTools, IcpEstimatorOptionsReachTheEstimatorAndTheReport) {
   EXPECT_DOUBLE_EQ(joff.at("bandwidth_scale").get<double>(), 1.0);
   EXPECT_EQ(joff.at("density_evaluator"), "exact");
   EXPECT_GT(fractional("off.pcd"), 100u);
+}
+
+// kdereg_estimate reports the final loss; --adaptive-loss off keeps least squares on the accepted
+// pairs. Heavy-tailed (Student-t3) noise on a moved bun0 makes the adaptive loss leave least squares.
+TEST_F(RegistrationTools, EstimateReportsTheAdaptiveFinalLoss) {
+  std::mt19937 rng(11);
+  const Eigen::Isometry3d truth = test::randomTransform(rng, 0.5);
+  Cloud bun0, moved;
+  ASSERT_EQ(pcl::io::loadPCDFile(kBun0, bun0), 0);
+  pcl::transformPointCloud(bun0, moved, truth.matrix().cast<float>());
+  std::student_t_distribution<float> t3(3.0f);
+  for (auto& p : moved) {
+    p.x += 2e-4f * t3(rng);
+    p.y += 2e-4f * t3(rng);
+    p.z += 2e-4f * t3(rng);
+  }
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path("moved.pcd"), moved), 0);
+  const ToolRun on = run(kEstimate, kBun0 + " " + path("moved.pcd") + " --json " + path("on.json"));
+  ASSERT_EQ(on.code, 0) << on.err;
+  const nlohmann::json jon = loadJson(path("on.json"));
+  EXPECT_EQ(jon.at("estimator").at("adaptive_loss"), true);
+  EXPECT_NE(jon.at("final_loss"), "least_squares");
+  EXPECT_GT(jon.at("final_loss_constant").get<double>(), 1.0);
+  EXPECT_GT(jon.at("accepted_pairs").get<std::size_t>(), 300u);
+  const ToolRun off = run(kEstimate, kBun0 + " " + path("moved.pcd") + " --adaptive-loss off --json " +
+                                         path("off.json"));
+  ASSERT_EQ(off.code, 0) << off.err;
+  const nlohmann::json joff = loadJson(path("off.json"));
+  EXPECT_EQ(joff.at("estimator").at("adaptive_loss"), false);
+  EXPECT_EQ(joff.at("final_loss"), "least_squares");
+  EXPECT_EQ(joff.at("final_loss_constant").get<double>(), 0.0);
 }
 
 TEST_F(RegistrationTools, EstimateRecoversAKnownMoveOfBun0ByIndexAndFromACorrespondenceFile) {

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <random>
 #include <vector>
 
 #include "kdereg/errors.h"
@@ -134,6 +135,48 @@ TEST(AccuracyRegression, DefaultMatchesLeastSquaresOnCleanDataAndBeatsThePaperWi
   EXPECT_LT(medianOf(loo20), medianOf(paper20));
   EXPECT_LT(medianOf(def70), 3.0 * medianOf(def0));
   EXPECT_LT(medianOf(hb80), 3.0 * medianOf(def0));
+}
+
+// Student-t₃ noise on every coordinate (no outliers), n = 150: the adaptive final loss picks a
+// robust loss and beats least squares on the accepted pairs; on Gaussian noise it mostly stays
+// least squares and costs nothing measurable. (The 1.1× target is measured on 50 seeds per cell in
+// docs/ACCURACY.md.)
+TEST(AccuracyRegression, AdaptiveLossHelpsHeavyTailsAndKeepsGaussianEfficiency) {
+  Params ls;
+  ls.acceptance.adaptive_loss = false;
+  std::vector<double> t3_ls, t3_ad, g_ls, g_ad;
+  int t3_robust = 0, g_robust = 0;
+  for (unsigned seed = 0; seed < 15; ++seed) {
+    std::mt19937 rng(5000 + seed);
+    const Eigen::Isometry3d truth = test::randomTransform(rng, 500.0);
+    const Points source = test::randomPoints(rng, 150, 100.0);
+    Points heavy = test::transformPoints(truth, source);
+    std::student_t_distribution<double> t3(3.0);
+    for (Eigen::Index i = 0; i < heavy.size(); ++i) heavy.data()[i] += t3(rng);
+    const Points gauss = test::addNoise(rng, test::transformPoints(truth, source), 1.0);
+    const Result a = estimate(source, heavy), b = estimate(source, heavy, ls);
+    t3_ad.push_back(rotationAngle(a.T_target_source, truth));
+    t3_ls.push_back(rotationAngle(b.T_target_source, truth));
+    t3_robust += a.final_loss != FinalLoss::LeastSquares ? 1 : 0;
+    // Weights: 0 for rejected pairs, in (0, 1] for accepted ones.
+    for (Eigen::Index i = 0; i < 150; ++i) {
+      if (a.accepted[static_cast<std::size_t>(i)]) {
+        EXPECT_GT(a.weights(i), 0.0);
+        EXPECT_LE(a.weights(i), 1.0);
+      } else {
+        EXPECT_EQ(a.weights(i), 0.0);
+      }
+    }
+    const Result c = estimate(source, gauss), e = estimate(source, gauss, ls);
+    g_ad.push_back(rotationAngle(c.T_target_source, truth));
+    g_ls.push_back(rotationAngle(e.T_target_source, truth));
+    g_robust += c.final_loss != FinalLoss::LeastSquares ? 1 : 0;
+    EXPECT_EQ(c.accepted, e.accepted) << "the outlier decision does not depend on the loss";
+  }
+  EXPECT_GE(t3_robust, 13);
+  EXPECT_LT(medianOf(t3_ad), 0.85 * medianOf(t3_ls));
+  EXPECT_LE(g_robust, 7);
+  EXPECT_LT(medianOf(g_ad), 1.05 * medianOf(g_ls));
 }
 
 TEST(Estimate, ReportsTheOutlierDecision) {
