@@ -1,5 +1,6 @@
 # libFuzzer targets (clang only): cmake -DCMAKE_CXX_COMPILER=clang++ -DKDEREG_BUILD_FUZZ=ON
-# Run: build/fuzz/fuzz_table_reader -max_total_time=60 fuzz/corpus/table (see docs/RELIABILITY.md).
+# Run: build/fuzz/fuzz_table_reader -max_total_time=60 fuzz/corpus/table_reader (docs/RELIABILITY.md);
+# scripts/sanitize.sh builds and runs every target for a bounded time in CI.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "KDEREG_BUILD_FUZZ needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
 endif()
