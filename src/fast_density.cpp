@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <sstream>
 #include <utility>
 #include <vector>
@@ -56,7 +57,7 @@ struct Scaled {
 struct Grid {
   Eigen::Index n[3] = {0, 0, 0};
   double origin[3] = {0, 0, 0};
-  double delta = 1.0;
+  double delta = 1.0, inv_delta = 1.0;
   double lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};  // the bulk box C
   Eigen::Index half = 0;    // kernel half-width in nodes, ⌈truncation / Δ⌉
   Eigen::Index margin = 0;  // nodes below lo (and above hi): half + 1 for the cubic stencil
@@ -74,7 +75,7 @@ bool inBox(const Scaled& u, Eigen::Index i, const double* lo, const double* hi) 
 // Cell of a scaled coordinate and fractional position; false when the 8 corners leave the grid.
 bool cell(const Grid& g, const Scaled& u, Eigen::Index i, Eigen::Index* c, double* f) {
   for (int k = 0; k < 3; ++k) {
-    const double t = (u(i, k) - g.origin[k]) / g.delta;
+    const double t = (u(i, k) - g.origin[k]) * g.inv_delta;
     if (!(t >= 0.0 && t < static_cast<double>(g.n[k] - 1))) return false;
     Eigen::Index a = static_cast<Eigen::Index>(t);
     if (a > g.n[k] - 2) a = g.n[k] - 2;
@@ -119,36 +120,151 @@ void bulkBox(const Scaled& u, Eigen::Index n, const BinnedDensityOptions& o, Gri
   }
 }
 
-// Deposits the trilinear weights of every residual inside the grid. Threads own slabs of z
-// layers and each scans all residuals in index order, so every node's sum is taken in the same
-// order whatever the thread count.
-void bin(const Grid& g, const Scaled& u, Eigen::Index n, std::vector<double>& grid) {
-  const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
-KDEREG_OMP(omp parallel)
+// ⌊x⌋ as an integer without libm's floor (a call without SSE4.1), clamped to ±2³⁰ so that cell
+// coordinates fit an int32 with room for ±1: residuals that far out (in cut-off cells) can only
+// meet each other, and every candidate is checked by its distance, so the clamp loses nothing.
+std::int32_t floorToInt(double x) {
+  constexpr double kLimit = 1073741824.0;  // 2³⁰
+  if (!(x > -kLimit)) return -static_cast<std::int32_t>(kLimit);
+  if (!(x < kLimit)) return static_cast<std::int32_t>(kLimit);
+  const auto t = static_cast<std::int32_t>(x);
+  return static_cast<double>(t) > x ? t - 1 : t;
+}
+
+// A residual of the exact path's cell list: its cell of side 2 · cut-off and its index.
+struct Candidate {
+  std::int32_t c[3];
+  Eigen::Index i;
+};
+
+// Per-residual classification, computed once in parallel (1 byte per residual): inside the bulk
+// box C (interpolated), a candidate of the exact path (outside C shrunk by the cut-off), inside the
+// grid (binned). The candidates are also collected with their cells, in index order (each thread
+// takes one contiguous range and the ranges are joined in order).
+enum : std::uint8_t { kInC = 1, kCandidate = 2, kInGrid = 4 };
+
+struct Classified {
+  std::vector<std::uint8_t> flags;
+  std::vector<std::vector<Candidate>> candidates;  // per thread range, in range order
+  std::size_t outer = 0;                           // residuals outside C
+};
+
+Classified classify(const Grid& g, const Scaled& u, Eigen::Index n, double cut, bool has_grid) {
+  double in_lo[3], in_hi[3];
+  for (int k = 0; k < 3; ++k) {
+    in_lo[k] = g.lo[k] + cut;
+    in_hi[k] = g.hi[k] - cut;
+  }
+  const bool has_inner = in_lo[0] < in_hi[0] && in_lo[1] < in_hi[1] && in_lo[2] < in_hi[2];
+  const double inv_side = 1.0 / (2.0 * cut);
+  Classified out;
+  out.flags.resize(static_cast<std::size_t>(n));
+  std::vector<std::vector<Candidate>>& parts = out.candidates;
+  std::size_t outer = 0;
+KDEREG_OMP(omp parallel reduction(+ : outer))
   {
 #ifdef _OPENMP
-    const Eigen::Index tid = omp_get_thread_num(), nt = omp_get_num_threads();
+    const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
 #else
-    const Eigen::Index tid = 0, nt = 1;
+    const int tid = 0, nt = 1;
 #endif
-    const Eigen::Index z0 = g.n[2] * tid / nt, z1 = g.n[2] * (tid + 1) / nt;
-    Eigen::Index c[3];
-    double f[3];
-    for (Eigen::Index i = 0; i < n; ++i) {
-      if (!cell(g, u, i, c, f)) continue;
-      if (c[2] + 1 < z0 || c[2] >= z1) continue;
+KDEREG_OMP(omp single)
+    parts.resize(static_cast<std::size_t>(nt));
+    const Eigen::Index b = n * tid / nt, e = n * (tid + 1) / nt;
+    std::vector<Candidate>& mine = parts[static_cast<std::size_t>(tid)];
+    mine.reserve(static_cast<std::size_t>((e - b) / 8));  // grows beyond if needed
+    for (Eigen::Index i = b; i < e; ++i) {
+      std::uint8_t f = 0;
+      if (has_grid && inBox(u, i, g.lo, g.hi)) f |= kInC;
+      if (!has_inner || !inBox(u, i, in_lo, in_hi)) {
+        f |= kCandidate;
+        Candidate c;
+        for (int k = 0; k < 3; ++k) c.c[k] = floorToInt(u(i, k) * inv_side);
+        c.i = i;
+        mine.push_back(c);
+      }
+      if (has_grid) {
+        Eigen::Index c[3];
+        double frac[3];
+        if (cell(g, u, i, c, frac)) f |= kInGrid;
+      }
+      if (!(f & kInC)) ++outer;
+      out.flags[static_cast<std::size_t>(i)] = f;
+    }
+  }
+  out.outer = outer;
+  return out;
+}
+
+// Deposits the trilinear weights of every residual inside the grid, in fixed point (integer
+// multiples of 2^−shift, shift = 52 for a handful of residuals down to 41 at 10⁶): integer sums do
+// not depend on their order, so the residuals are split
+// into one contiguous index range per thread, each thread deposits its range into its own grid
+// (thread 0 into `grid` itself, its doubles used as int64 storage), and the grids are added: the
+// result is the same for any thread count, and every residual is read by one thread only. The
+// rounding of each weight to 2^−shift is far below the evaluator's error (2^−41 ≈ 5·10⁻¹³ at
+// 10⁶). With fewer residuals than 2 · nodes one thread deposits all (an extra grid would cost more
+// than it saves).
+void bin(const Grid& g, const Scaled& u, Eigen::Index n, const std::vector<std::uint8_t>& flags,
+         std::vector<double>& grid) {
+  const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
+  const auto nodes = static_cast<std::size_t>(g.size());
+  // Each deposit is at most 1, so a node sums to at most n · 2^shift < 4·10¹⁸ < 2⁶³.
+  int shift = 52;
+  while (shift > 8 && static_cast<double>(n) * std::ldexp(1.0, shift) >= 4e18) --shift;
+  const double unit = std::ldexp(1.0, shift);
+  int threads = 1;
+#ifdef _OPENMP
+  if (static_cast<std::size_t>(n) >= 2 * nodes) threads = omp_get_max_threads();
+#endif
+  std::vector<std::vector<std::int64_t>> extra(static_cast<std::size_t>(threads - 1));
+  const auto deposit = [](double* cell, std::int64_t q, std::int64_t* alt) {
+    if (alt != nullptr) {
+      *alt += q;
+      return;
+    }
+    std::int64_t v;
+    std::memcpy(&v, cell, sizeof v);
+    v += q;
+    std::memcpy(cell, &v, sizeof v);
+  };
+  const auto quantize = [unit](double w) { return static_cast<std::int64_t>(w * unit + 0.5); };
+KDEREG_OMP(omp parallel num_threads(threads))
+  {
+#ifdef _OPENMP
+    const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
+#else
+    const int tid = 0, nt = 1;
+#endif
+    std::int64_t* alt = nullptr;
+    if (tid > 0) {
+      extra[static_cast<std::size_t>(tid - 1)].assign(nodes, 0);
+      alt = extra[static_cast<std::size_t>(tid - 1)].data();
+    }
+    const Eigen::Index b = n * tid / nt, e = n * (tid + 1) / nt;
+    Eigen::Index c[3] = {0, 0, 0};
+    double f[3] = {0.0, 0.0, 0.0};
+    for (Eigen::Index i = b; i < e; ++i) {
+      if (!(flags[static_cast<std::size_t>(i)] & kInGrid)) continue;
+      cell(g, u, i, c, f);
       for (int dz = 0; dz < 2; ++dz) {
-        const Eigen::Index z = c[2] + dz;
-        if (z < z0 || z >= z1) continue;
         const double wz = dz ? f[2] : 1.0 - f[2];
         for (int dy = 0; dy < 2; ++dy) {
           const double wyz = wz * (dy ? f[1] : 1.0 - f[1]);
-          double* row = grid.data() + z * nxy + (c[1] + dy) * nx + c[0];
-          row[0] += wyz * (1.0 - f[0]);
-          row[1] += wyz * f[0];
+          const Eigen::Index at = (c[2] + dz) * nxy + (c[1] + dy) * nx + c[0];
+          deposit(grid.data() + at, quantize(wyz * (1.0 - f[0])), alt ? alt + at : nullptr);
+          deposit(grid.data() + at + 1, quantize(wyz * f[0]), alt ? alt + at + 1 : nullptr);
         }
       }
     }
+  }
+  const double inv_unit = 1.0 / unit;
+KDEREG_OMP(omp parallel for schedule(static))
+  for (std::size_t j = 0; j < nodes; ++j) {
+    std::int64_t v;
+    std::memcpy(&v, grid.data() + j, sizeof v);
+    for (const auto& x : extra) v += x[j];
+    grid[j] = static_cast<double>(v) * inv_unit;
   }
 }
 
@@ -225,63 +341,47 @@ KDEREG_OMP(omp for schedule(static))
 // cell list with cells of side 2 · cut-off, so a query box meets at most 2 cells per axis (8 in
 // all). Buckets are filled in index order (counting sort) and entries carry their exact cell, so
 // the sums have a fixed order and no entry is counted twice.
-Eigen::Index exactOutside(const Grid& g, const Scaled& u, Eigen::Index n, double cut,
+Eigen::Index exactOutside(const Scaled& u, Eigen::Index n, double cut, const Classified& cls,
                           bool leave_one_out, Eigen::VectorXd& sums) {
-  double in_lo[3], in_hi[3];
-  for (int k = 0; k < 3; ++k) {
-    in_lo[k] = g.lo[k] + cut;
-    in_hi[k] = g.hi[k] - cut;
-  }
-  const bool has_inner = in_lo[0] < in_hi[0] && in_lo[1] < in_hi[1] && in_lo[2] < in_hi[2];
-  std::vector<Eigen::Index> cand, outer;
-  for (Eigen::Index i = 0; i < n; ++i) {
-    if (!inBox(u, i, g.lo, g.hi)) outer.push_back(i);
-    if (!has_inner || !inBox(u, i, in_lo, in_hi)) cand.push_back(i);
-  }
-  if (outer.empty()) return 0;
-  const double side = 2.0 * cut, inv_side = 1.0 / side;
-  struct Entry {
-    std::int64_t c[3];
-    Eigen::Index i;
-  };
+  if (cls.outer == 0) return 0;
+  std::size_t count = 0;
+  for (const auto& part : cls.candidates) count += part.size();
+  const double inv_side = 1.0 / (2.0 * cut);
   std::size_t buckets = 1;
-  while (buckets < 2 * cand.size()) buckets <<= 1;
+  while (buckets < count) buckets <<= 1;
   const auto hash = [buckets](std::int64_t x, std::int64_t y, std::int64_t z) {
     const std::uint64_t h = static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull ^
                             static_cast<std::uint64_t>(y) * 0xC2B2AE3D27D4EB4Full ^
                             static_cast<std::uint64_t>(z) * 0x165667B19E3779F9ull;
     return static_cast<std::size_t>((h ^ (h >> 29)) & (buckets - 1));
   };
-  std::vector<std::uint32_t> start(buckets + 1, 0);
-  std::vector<Entry> entries(cand.size());
-  std::vector<std::size_t> key(cand.size());
-  for (std::size_t c = 0; c < cand.size(); ++c) {
-    Entry& e = entries[c];
-    e.i = cand[c];
-    for (int k = 0; k < 3; ++k) {
-      e.c[k] = static_cast<std::int64_t>(std::floor(u(e.i, k) * inv_side));
-    }
-    key[c] = hash(e.c[0], e.c[1], e.c[2]);
-    ++start[key[c] + 1];
+  // Counting sort of the candidates by bucket, keeping index order within a bucket: after the
+  // fill, bucket b is sorted[end[b − 1] .. end[b]) (from 0 for b = 0).
+  std::vector<std::uint32_t> end(buckets, 0);
+  for (const auto& part : cls.candidates) {
+    for (const Candidate& c : part) ++end[hash(c.c[0], c.c[1], c.c[2])];
   }
-  for (std::size_t b = 0; b < buckets; ++b) start[b + 1] += start[b];
-  std::vector<Entry> sorted(entries.size());
-  {
-    std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
-    for (std::size_t c = 0; c < entries.size(); ++c) sorted[fill[key[c]]++] = entries[c];
+  std::uint32_t running = 0;
+  for (std::uint32_t& e : end) {
+    const std::uint32_t count = e;
+    e = running;
+    running += count;
   }
-  const auto m = static_cast<std::ptrdiff_t>(outer.size());
-KDEREG_OMP(omp parallel for schedule(dynamic, 256))
-  for (std::ptrdiff_t o = 0; o < m; ++o) {
-    const Eigen::Index i = outer[static_cast<std::size_t>(o)];
+  std::vector<Candidate> sorted(count);
+  for (const auto& part : cls.candidates) {
+    for (const Candidate& c : part) sorted[end[hash(c.c[0], c.c[1], c.c[2])]++] = c;
+  }
+  const std::vector<std::uint8_t>& flags = cls.flags;
+KDEREG_OMP(omp parallel for schedule(dynamic, 4096))
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (flags[static_cast<std::size_t>(i)] & kInC) continue;
     const double ui[3] = {u(i, 0), u(i, 1), u(i, 2)};
     // The box [u − cut, u + cut] spans the cell of u and the neighbour on the nearer side.
     std::int64_t c0[3], c1[3];
     for (int k = 0; k < 3; ++k) {
       const double t = ui[k] * inv_side;
-      const double fl = std::floor(t);
-      c0[k] = static_cast<std::int64_t>(fl);
-      c1[k] = t - fl < 0.5 ? c0[k] - 1 : c0[k] + 1;
+      c0[k] = floorToInt(t);
+      c1[k] = t - static_cast<double>(c0[k]) < 0.5 ? c0[k] - 1 : c0[k] + 1;
       if (c1[k] < c0[k]) std::swap(c0[k], c1[k]);
     }
     double s = 0.0;
@@ -289,8 +389,8 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 256))
       for (std::int64_t y = c0[1]; y <= c1[1]; ++y) {
         for (std::int64_t x = c0[0]; x <= c1[0]; ++x) {
           const std::size_t bk = hash(x, y, z);
-          for (std::uint32_t a = start[bk]; a < start[bk + 1]; ++a) {
-            const Entry& e = sorted[a];
+          for (std::uint32_t a = bk == 0 ? 0 : end[bk - 1]; a < end[bk]; ++a) {
+            const Candidate& e = sorted[a];
             if (e.c[0] != x || e.c[1] != y || e.c[2] != z) continue;
             if (e.i == i && leave_one_out) continue;
             const double dx = u(e.i, 0) - ui[0], dy = u(e.i, 1) - ui[1], dz = u(e.i, 2) - ui[2];
@@ -302,7 +402,7 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 256))
     }
     sums(i) = s;
   }
-  return static_cast<Eigen::Index>(outer.size());
+  return static_cast<Eigen::Index>(cls.outer);
 }
 
 }  // namespace
@@ -373,22 +473,28 @@ Eigen::VectorXd densityWeightsBinned(const Points& residuals, const Eigen::Vecto
 
   Grid g;
   g.delta = 1.0 / options.cells_per_bandwidth;
+  g.inv_delta = options.cells_per_bandwidth;
   g.half = static_cast<Eigen::Index>(std::ceil(options.truncation / g.delta - 1e-9));
   g.margin = g.half + 1;
   bulkBox(u, n, options, g);
-  // Shrink C to the residuals inside it.
-  double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+  // Shrink C to the residuals inside it (min and max are exact: any split over threads gives the
+  // same box).
+  double lo0 = HUGE_VAL, lo1 = HUGE_VAL, lo2 = HUGE_VAL, hi0 = -HUGE_VAL, hi1 = -HUGE_VAL,
+         hi2 = -HUGE_VAL;
+KDEREG_OMP(omp parallel for schedule(static) reduction(min : lo0, lo1, lo2) reduction(max : hi0, hi1, hi2))
   for (Eigen::Index i = 0; i < n; ++i) {
     if (!inBox(u, i, g.lo, g.hi)) continue;
-    for (int k = 0; k < 3; ++k) {
-      lo[k] = std::min(lo[k], u(i, k));
-      hi[k] = std::max(hi[k], u(i, k));
-    }
+    const double x = u(i, 0), y = u(i, 1), z = u(i, 2);
+    lo0 = std::min(lo0, x), lo1 = std::min(lo1, y), lo2 = std::min(lo2, z);
+    hi0 = std::max(hi0, x), hi1 = std::max(hi1, y), hi2 = std::max(hi2, z);
   }
+  const double lo[3] = {lo0, lo1, lo2}, hi[3] = {hi0, hi1, hi2};
   Eigen::VectorXd sums = Eigen::VectorXd::Zero(n);
+  Classified cls;
   if (!(lo[0] <= hi[0])) {
     // No residual in the bulk box (cannot happen for a box about the median; kept for safety).
     for (int k = 0; k < 3; ++k) g.lo[k] = g.hi[k] = HUGE_VAL;
+    cls = classify(g, u, n, options.truncation, false);
   } else {
     for (int k = 0; k < 3; ++k) {
       g.lo[k] = lo[k];
@@ -397,8 +503,10 @@ Eigen::VectorXd densityWeightsBinned(const Points& residuals, const Eigen::Vecto
       g.n[k] = cells + 1 + 2 * g.margin;
       g.origin[k] = lo[k] - static_cast<double>(g.margin) * g.delta;
     }
+    cls = classify(g, u, n, options.truncation, true);
+    const std::vector<std::uint8_t>& flags = cls.flags;
     std::vector<double> grid(static_cast<std::size_t>(g.size()), 0.0);
-    bin(g, u, n, grid);
+    bin(g, u, n, flags, grid);
 
     const double hg2 =
         options.variance_matched ? 1.0 - g.delta * g.delta / 6.0 : 1.0;  // scaled units
@@ -415,7 +523,7 @@ Eigen::VectorXd densityWeightsBinned(const Points& residuals, const Eigen::Vecto
     Eigen::Index interpolated = 0;
 KDEREG_OMP(omp parallel for schedule(static) reduction(+ : interpolated))
     for (Eigen::Index i = 0; i < n; ++i) {
-      if (!inBox(u, i, g.lo, g.hi)) continue;
+      if (!(flags[static_cast<std::size_t>(i)] & kInC)) continue;
       Eigen::Index c[3] = {0, 0, 0};
       double f[3] = {0.0, 0.0, 0.0};
       cell(g, u, i, c, f);
@@ -450,15 +558,11 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(+ : interpolated))
     if (stats) {
       for (int k = 0; k < 3; ++k) stats->grid_nodes[k] = g.n[k];
       stats->binned = 0;
-      for (Eigen::Index i = 0; i < n; ++i) {
-        Eigen::Index c[3];
-        double f[3];
-        if (cell(g, u, i, c, f)) ++stats->binned;
-      }
+      for (const std::uint8_t f : flags) stats->binned += (f & kInGrid) ? 1 : 0;
       stats->interpolated = interpolated;
     }
   }
-  const Eigen::Index exact = exactOutside(g, u, n, options.truncation, leave_one_out, sums);
+  const Eigen::Index exact = exactOutside(u, n, options.truncation, cls, leave_one_out, sums);
   if (stats) stats->exact = exact;
   sums *= normaliser(n, h, leave_one_out);
   return sums;

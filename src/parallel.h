@@ -3,7 +3,7 @@
 // (KDEREG_USE_OPENMP and a compiler that has it) and to nothing otherwise, so a build without
 // OpenMP has no -Wunknown-pragmas warnings. Private to src/.
 #ifdef _OPENMP
-#define KDEREG_OMP(directive) _Pragma(#directive)
+#define KDEREG_OMP(...) _Pragma(#__VA_ARGS__)
 #else
-#define KDEREG_OMP(directive)
+#define KDEREG_OMP(...)
 #endif
