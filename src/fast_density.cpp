@@ -134,7 +134,7 @@ std::int32_t floorToInt(double x) {
 // A residual of the exact path's cell list: its cell of side 2 · cut-off and its index.
 struct Candidate {
   std::int32_t c[3];
-  Eigen::Index i;
+  std::uint32_t i;  // densityWeightsBinned() takes at most 2³² − 1 residuals
 };
 
 // Per-residual classification, computed once in parallel (1 byte per residual): inside the bulk
@@ -172,7 +172,7 @@ KDEREG_OMP(omp single)
     parts.resize(static_cast<std::size_t>(nt));
     const Eigen::Index b = n * tid / nt, e = n * (tid + 1) / nt;
     std::vector<Candidate>& mine = parts[static_cast<std::size_t>(tid)];
-    mine.reserve(static_cast<std::size_t>((e - b) / 8));  // grows beyond if needed
+    mine.reserve(static_cast<std::size_t>((e - b) / 16));  // grows beyond if needed
     for (Eigen::Index i = b; i < e; ++i) {
       std::uint8_t f = 0;
       if (has_grid && inBox(u, i, g.lo, g.hi)) f |= kInC;
@@ -180,7 +180,7 @@ KDEREG_OMP(omp single)
         f |= kCandidate;
         Candidate c;
         for (int k = 0; k < 3; ++k) c.c[k] = floorToInt(u(i, k) * inv_side);
-        c.i = i;
+        c.i = static_cast<std::uint32_t>(i);
         mine.push_back(c);
       }
       if (has_grid) {
@@ -363,9 +363,9 @@ Eigen::Index exactOutside(const Scaled& u, Eigen::Index n, double cut, const Cla
   }
   std::uint32_t running = 0;
   for (std::uint32_t& e : end) {
-    const std::uint32_t count = e;
+    const std::uint32_t in_bucket = e;
     e = running;
-    running += count;
+    running += in_bucket;
   }
   std::vector<Candidate> sorted(count);
   for (const auto& part : cls.candidates) {
@@ -392,7 +392,7 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 4096))
           for (std::uint32_t a = bk == 0 ? 0 : end[bk - 1]; a < end[bk]; ++a) {
             const Candidate& e = sorted[a];
             if (e.c[0] != x || e.c[1] != y || e.c[2] != z) continue;
-            if (e.i == i && leave_one_out) continue;
+            if (static_cast<Eigen::Index>(e.i) == i && leave_one_out) continue;
             const double dx = u(e.i, 0) - ui[0], dy = u(e.i, 1) - ui[1], dz = u(e.i, 2) - ui[2];
             if (std::abs(dx) > cut || std::abs(dy) > cut || std::abs(dz) > cut) continue;
             s += std::exp(-0.5 * (dx * dx + dy * dy + dz * dz));
@@ -469,6 +469,10 @@ Eigen::VectorXd densityWeightsBinned(const Points& residuals, const Eigen::Vecto
     throw InvalidInput(msg.str());
   }
   const Eigen::Index n = residuals.cols();
+  if (n > static_cast<Eigen::Index>(UINT32_MAX)) {
+    throw InvalidInput("kdereg::densityWeightsBinned: " + std::to_string(n) +
+                       " residuals are more than 2^32 - 1");
+  }
   const Scaled u{residuals.data(), {1.0 / h(0), 1.0 / h(1), 1.0 / h(2)}};
 
   Grid g;
@@ -490,11 +494,10 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(min : lo0, lo1, lo2) redu
   }
   const double lo[3] = {lo0, lo1, lo2}, hi[3] = {hi0, hi1, hi2};
   Eigen::VectorXd sums = Eigen::VectorXd::Zero(n);
-  Classified cls;
-  if (!(lo[0] <= hi[0])) {
+  const bool has_grid = lo[0] <= hi[0];
+  if (!has_grid) {
     // No residual in the bulk box (cannot happen for a box about the median; kept for safety).
     for (int k = 0; k < 3; ++k) g.lo[k] = g.hi[k] = HUGE_VAL;
-    cls = classify(g, u, n, options.truncation, false);
   } else {
     for (int k = 0; k < 3; ++k) {
       g.lo[k] = lo[k];
@@ -503,7 +506,14 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(min : lo0, lo1, lo2) redu
       g.n[k] = cells + 1 + 2 * g.margin;
       g.origin[k] = lo[k] - static_cast<double>(g.margin) * g.delta;
     }
-    cls = classify(g, u, n, options.truncation, true);
+  }
+  Classified cls = classify(g, u, n, options.truncation, has_grid);
+  // The exact path first: it needs only the candidates, which are freed before the grid is made
+  // (the two never take memory at the same time).
+  const Eigen::Index exact = exactOutside(u, n, options.truncation, cls, leave_one_out, sums);
+  if (stats) stats->exact = exact;
+  std::vector<std::vector<Candidate>>().swap(cls.candidates);
+  if (has_grid) {
     const std::vector<std::uint8_t>& flags = cls.flags;
     std::vector<double> grid(static_cast<std::size_t>(g.size()), 0.0);
     bin(g, u, n, flags, grid);
@@ -562,8 +572,6 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(+ : interpolated))
       stats->interpolated = interpolated;
     }
   }
-  const Eigen::Index exact = exactOutside(u, n, options.truncation, cls, leave_one_out, sums);
-  if (stats) stats->exact = exact;
   sums *= normaliser(n, h, leave_one_out);
   return sums;
 }
