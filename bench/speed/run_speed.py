@@ -229,24 +229,33 @@ def render(data, json_path):
     L.append("|---|---|---|")
     L.extend(t)
     L.append("")
-    L.append("### Where the missed targets stand (session 2, measured on this machine)\n")
-    L.append("- **n = 1e6, 3 rounds ≤ 1.0× PCL SVD**: the three binned density evaluations alone cost "
-             "3 × the `binned` time at 1e6 in the table above (≈ 3 × 89 ms = 266 ms in the session-2 run, "
-             "PCL SVD 180 ms); `perf` on `Params::icp()` at 1e6: the density evaluator (binning, "
-             "convolution, interpolation, exact path for the 10% outliers) ≈ 45% of the time, the "
-             "weighted fits ≈ 9%, page faults of per-round buffers ≈ 10%. Meeting the target needs an "
-             "evaluator at ≤ 45 ms per call (float grid, residuals sorted by cell for locality, or "
-             "subsampled kernel centres with a controlled error) — not a bound of the method, not done. "
-             "Session 2 removed the acceptance refit's n-sized temporaries (Params::icp() at 1e6: "
-             "≈ 1150 → 480 ms in a standalone probe).")
+    L.append("### Where the missed targets stand (session 3, measured on this machine)\n")
+    L.append("- **n = 1e6, 3 rounds / Params::icp() ≤ 1.0× PCL SVD**: session 3 reworked the binned "
+             "evaluator (src/fast_density.cpp): one parallel classification pass (a flag byte per "
+             "residual and the exact path's candidates with their cells), binning in fixed point with "
+             "one index range per thread (integer sums, so the grid is the same for any thread count "
+             "and each residual is read once; before, every thread scanned all residuals for its z "
+             "slab), a parallel bulk-box shrink, no libm floor, and an exact-path cell list of 16 "
+             "instead of 88 bytes per candidate, run before the grid exists. Measured in the same "
+             "process against the session-2 library (bench data: 1e6 residuals, 10% uniform "
+             "outliers, 21 calls each, medians): bandwidth ×2 (Params::icp()) 61–75 → 45–59 ms, "
+             "bandwidth ×1 64–70 → 59–61 ms. End to end at 1e6: 3 rounds 2.16× → 1.31×, "
+             "Params::icp() 2.37× → 1.33× PCL SVD (this run). What is left, per density call at "
+             "bandwidth ×1: interpolation ≈ 21 ms (64 grid reads per residual), binning ≈ 16 ms (one "
+             "thread: below 2 residuals per grid node a second grid costs more than it saves), exact "
+             "path ≈ 11 ms for the 1e5 outliers. This VM's page faults cost ≈ 14 µs each (8 MB of "
+             "fresh zeroed memory: 22–30 ms; reused heap: 0.15 ms), so timings swing by 30% with "
+             "glibc's heap reuse between calls: PCL SVD itself measured 168 ms in session 2 and 231 ms "
+             "here. Next: a float grid and cubic weights from a table (interpolation), and reuse of "
+             "per-call buffers across the rounds of one estimate.")
     L.append("- **n = 150 ≤ 100 µs with exact weights**: one exact leave-one-out density of 150 residuals "
-             "costs ≈ 76 µs (the exact column scaled from n = 250 by n²), so 3 exact rounds alone are "
-             "≈ 230 µs: the target is out of reach while the weights stay exact; the consensus start "
-             "(≥ 50 minimal samples) adds ≈ 0.2 ms. The binned evaluator is faster already at n = 250 "
-             "but not exact.")
-    L.append("- **Params{} at 1e6** (12.7×): the consensus start evaluates all n residuals for each of "
+             "costs ≈ 50–76 µs (the exact column scaled from n = 250 by n²), so 3 exact rounds alone are "
+             "≈ 150–230 µs: the target is out of reach while the weights stay exact; the consensus "
+             "start (≥ 50 minimal samples) adds ≈ 0.2 ms. The binned evaluator is faster already at "
+             "n = 250 but not exact.")
+    L.append("- **Params{} at 1e6** (≈ 10×): the consensus start evaluates all n residuals for each of "
              "≥ 50 samples; a subsampled preemptive score would cut it (not done). ICP uses "
-             "Params::icp(), which has no consensus start.\n")
+             "Params::icp(), which has no consensus start; Params{} inside ICP is not a target.\n")
     L.append("The accuracy target (fast vs exact weights at n = 1e4, 0% and 30% uniform outliers) is a "
              "test, not a timing: `tests/core/test_fast_density.cpp` (`FastDensity/BinnedVsExact.*`).\n")
     L.append("![speed](figures/speed.png)\n")
