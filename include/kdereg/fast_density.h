@@ -5,7 +5,9 @@
 /// dispatch by DensityParams::evaluator.
 ///
 /// All evaluators are deterministic: the result does not depend on the number of OpenMP threads
-/// (every sum is taken in a fixed order; threads only split independent outputs).
+/// (every floating-point sum is taken in a fixed order and threads only split independent outputs;
+/// the binned evaluator's grid is accumulated in fixed point, whose integer sums are exact in any
+/// order).
 
 #include <Eigen/Core>
 #include <cstddef>
