@@ -198,13 +198,14 @@ KDEREG_OMP(omp single)
 
 // Deposits the trilinear weights of every residual inside the grid, in fixed point (integer
 // multiples of 2^−shift, shift = 52 for a handful of residuals down to 41 at 10⁶): integer sums do
-// not depend on their order, so the residuals are split
-// into one contiguous index range per thread, each thread deposits its range into its own grid
-// (thread 0 into `grid` itself, its doubles used as int64 storage), and the grids are added: the
-// result is the same for any thread count, and every residual is read by one thread only. The
-// rounding of each weight to 2^−shift is far below the evaluator's error (2^−41 ≈ 5·10⁻¹³ at
-// 10⁶). With fewer residuals than 2 · nodes one thread deposits all (an extra grid would cost more
-// than it saves).
+// not depend on their order, so the residuals are split into one contiguous index range per
+// thread, each thread deposits its range into its own grid (thread 0 into `grid` itself, its
+// doubles used as int64 storage), and the grids are added: the result is the same for any thread
+// count, and every residual is read by one thread only. The rounding of each weight to 2^−shift is
+// far below the evaluator's error (2^−41 ≈ 5·10⁻¹³ at 10⁶). With fewer residuals than 2 · nodes
+// one thread deposits all (an extra grid would cost more than it saves). The region may get fewer
+// threads than asked (nested inside a caller's parallel region): the ranges follow the threads it
+// got, and the grids of threads that did not run stay empty.
 void bin(const Grid& g, const Scaled& u, Eigen::Index n, const std::vector<std::uint8_t>& flags,
          std::vector<double>& grid) {
   const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
@@ -263,7 +264,7 @@ KDEREG_OMP(omp parallel for schedule(static))
   for (std::size_t j = 0; j < nodes; ++j) {
     std::int64_t v;
     std::memcpy(&v, grid.data() + j, sizeof v);
-    for (const auto& x : extra) v += x[j];
+    for (const auto& x : extra) v += x.empty() ? 0 : x[j];
     grid[j] = static_cast<double>(v) * inv_unit;
   }
 }

@@ -193,6 +193,35 @@ TEST(FastDensity, DeterministicAcrossThreadCounts) {
   EXPECT_EQ(exact[0], exact[1]);
   EXPECT_EQ(t[0], t[1]);
 }
+
+// With at least 2 residuals per grid node the grid is binned by several threads in fixed point:
+// bitwise the same with 1 and 2 threads, and when called from inside a caller's parallel region
+// (where the nested region gets one thread).
+TEST(FastDensity, ParallelFixedPointBinningIsDeterministic) {
+  const Pairs p = makePairs(9, 60000, 0.1);
+  const Points e = residualsOf(fitRigid(p.source, p.target), p);
+  const Eigen::Vector3d h = 6.0 * selectBandwidth(e, DensityParams{});
+  BinnedDensityStats stats;
+  const Eigen::VectorXd reference = densityWeightsBinned(e, h, true, {}, &stats);
+  ASSERT_GE(stats.binned, 2 * stats.grid_nodes[0] * stats.grid_nodes[1] * stats.grid_nodes[2]);
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  EXPECT_EQ(densityWeightsBinned(e, h, true), reference);
+  omp_set_num_threads(2);
+  EXPECT_EQ(densityWeightsBinned(e, h, true), reference);
+  omp_set_num_threads(saved);
+  Eigen::VectorXd nested[2];
+#pragma omp parallel num_threads(2)
+  {
+    const int t = omp_get_thread_num();
+    if (t < 2) nested[t] = densityWeightsBinned(e, h, true);
+  }
+  for (const Eigen::VectorXd& v : nested) {
+    if (v.size() != 0) {
+      EXPECT_EQ(v, reference);
+    }
+  }
+}
 #endif
 
 }  // namespace
