@@ -240,13 +240,7 @@ Result estimate(const Points& source, const Points& target, const Params& params
     result.residual_covariance = a.covariance;
     result.final_loss = a.loss;
     result.final_loss_k = a.loss_k;
-    if (a.weights.size() == m) {
-      w = a.weights;
-    } else {
-      for (Eigen::Index k = 0; k < m; ++k) {
-        w(k) = accepted[static_cast<std::size_t>(k)] ? (p0.size() != 0 ? p0(k) : 1.0) : 0.0;
-      }
-    }
+    w = a.weights;
     if (!(w.maxCoeff() > 0.0)) {  // the rule accepted nothing with a positive prior
       if (p0.size() != 0) w = p0; else w.setOnes();
     }

@@ -35,12 +35,16 @@ void checkPairs(const Points& source, const Points& target, const Eigen::VectorX
   }
 }
 
+// L⁻¹ for Σ = L Lᵀ (Σ⁻¹ = L⁻ᵀ L⁻¹): ‖L⁻¹ e‖ is the Mahalanobis norm of e.
+Eigen::Matrix3d whitening(const Eigen::Matrix3d& cov) {
+  const Eigen::LLT<Eigen::Matrix3d> llt(cov);
+  return llt.matrixL().solve(Eigen::Matrix3d::Identity());
+}
+
 // Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i computed on the fly, and returns the count.
 std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points& d,
                       const Eigen::Matrix3d& cov, double c, std::vector<bool>& accepted) {
-  const Eigen::LLT<Eigen::Matrix3d> llt(cov);
-  const Eigen::Matrix3d l_inv =
-      llt.matrixL().solve(Eigen::Matrix3d::Identity());  // Σ⁻¹ = L⁻ᵀ L⁻¹
+  const Eigen::Matrix3d l_inv = whitening(cov);
   const Eigen::Matrix3d r = t.linear();
   const Eigen::Vector3d v = t.translation();
   const double c2 = c * c;
@@ -83,6 +87,15 @@ Eigen::Matrix3d shrink(const Eigen::Matrix3d& s, std::size_t m, const Acceptance
   return (1.0 - rho) * dof + rho * (dof.trace() / 3.0) * Eigen::Matrix3d::Identity();
 }
 
+// w_i = prior_i (1 without a prior) for accepted pairs, 0 for rejected ones.
+void acceptedWeights(const std::vector<bool>& accepted, const Eigen::VectorXd& prior,
+                     Eigen::VectorXd& w) {
+  w.resize(static_cast<Eigen::Index>(accepted.size()));
+  for (Eigen::Index i = 0; i < w.size(); ++i) {
+    w(i) = accepted[static_cast<std::size_t>(i)] ? (prior.size() ? prior(i) : 1.0) : 0.0;
+  }
+}
+
 // Accept by the rule with Σ = cov0, refit on the accepted pairs, re-estimate Σ; repeat.
 AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& start,
                                 Eigen::Matrix3d cov, const Eigen::VectorXd& prior,
@@ -99,9 +112,7 @@ AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::I
   Eigen::VectorXd w(n);  // the fit's weights, reused by every round
   for (int round = 0; round < p.max_rounds; ++round) {
     if (out.accepted_count < 3) break;
-    for (Eigen::Index i = 0; i < n; ++i) {
-      w(i) = out.accepted[static_cast<std::size_t>(i)] ? (prior.size() ? prior(i) : 1.0) : 0.0;
-    }
+    acceptedWeights(out.accepted, prior, w);
     Eigen::Isometry3d next;
     try {
       next = fitRigid(s, d, w, degeneracy_ratio);
@@ -153,11 +164,11 @@ constexpr Loss kLossCandidates[] = {{false, 1.345}, {false, 2.0}, {false, 3.0}, 
 // The final fit on the accepted pairs by the loss of smallest estimated asymptotic variance
 // (AcceptanceParams::adaptive_loss). For a loss ρ(u) of the whitened norm with isotropic noise
 // the estimate's covariance is ∝ (E ψ² / 3) / (E (2 ψ/u + ψ′) / 3)²; least squares gives E u² / 3.
-void adaptiveLossFit(const Points& s, const Points& d, const Eigen::VectorXd& prior, double floor,
-                     double degeneracy_ratio, AcceptanceResult& out) {
+// `out.weights` holds the accepted pairs' least-squares weights on entry.
+void adaptiveLossFit(const Points& s, const Points& d, double floor, double degeneracy_ratio,
+                     AcceptanceResult& out) {
   const Eigen::Index n = s.cols();
-  const Eigen::LLT<Eigen::Matrix3d> llt(out.covariance);
-  const Eigen::Matrix3d l_inv = llt.matrixL().solve(Eigen::Matrix3d::Identity());
+  const Eigen::Matrix3d l_inv = whitening(out.covariance);
   const auto distances = [&](const Eigen::Isometry3d& t, std::vector<double>& dist) {
     const Eigen::Matrix3d r = t.linear();
     const Eigen::Vector3d v = t.translation();
@@ -201,18 +212,17 @@ void adaptiveLossFit(const Points& s, const Points& d, const Eigen::VectorXd& pr
       best = &loss;
     }
   }
-  out.weights.resize(n);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    out.weights(i) = out.accepted[static_cast<std::size_t>(i)] ? (prior.size() ? prior(i) : 1.0) : 0.0;
-  }
   if (best == nullptr) return;
   // The chosen loss by reweighting, Σ, ŝ and the accepted set fixed.
   Eigen::Isometry3d t = out.T_target_source;
   Eigen::VectorXd w(n);
-  for (int it = 0; it < 20; ++it) {
+  const auto reweight = [&] {
     for (Eigen::Index i = 0; i < n; ++i) {
       w(i) = out.weights(i) * best->weight(dist[static_cast<std::size_t>(i)] / scale);
     }
+  };
+  for (int it = 0; it < 20; ++it) {
+    reweight();
     Eigen::Isometry3d next;
     try {
       next = fitRigid(s, d, w, degeneracy_ratio);
@@ -225,9 +235,7 @@ void adaptiveLossFit(const Points& s, const Points& d, const Eigen::VectorXd& pr
     distances(t, dist);
     if (change < 1e-10) break;
   }
-  for (Eigen::Index i = 0; i < n; ++i) {
-    w(i) = out.weights(i) * best->weight(dist[static_cast<std::size_t>(i)] / scale);
-  }
+  reweight();
   if (!(w.maxCoeff() > 0.0)) return;
   out.weights = w;
   out.T_target_source = t;
@@ -287,8 +295,9 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
   }
   AcceptanceResult out =
       acceptanceLoop(source, target, start, cov0, prior, params, scale_floor, degeneracy_ratio);
+  acceptedWeights(out.accepted, prior, out.weights);
   if (params.adaptive_loss && out.rounds > 0 && out.accepted_count >= 6) {
-    adaptiveLossFit(source, target, prior, scale_floor, degeneracy_ratio, out);
+    adaptiveLossFit(source, target, scale_floor, degeneracy_ratio, out);
   }
   return out;
 }

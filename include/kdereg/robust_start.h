@@ -141,8 +141,7 @@ struct AcceptanceResult {
   FinalLoss loss = FinalLoss::LeastSquares;
   double loss_k = 0.0;
   /// Weights of the final fit per pair, prior included: 0 for rejected pairs, the loss' weight
-  /// ψ(u_i)/u_i times the prior for accepted ones (the prior alone under least squares). Empty when
-  /// the adaptive loss did not run.
+  /// ψ(u_i)/u_i times the prior for accepted ones (the prior alone under least squares).
   Eigen::VectorXd weights;
 };
 
