@@ -10,6 +10,7 @@
 #include <pcl/common/transforms.h>
 #include <pcl/console/print.h>
 #include <pcl/io/pcd_io.h>
+#include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/registration/correspondence_rejection_median_distance.h>
 #include <pcl/registration/correspondence_rejection_sample_consensus.h>
 #include <pcl/registration/icp.h>
@@ -17,6 +18,7 @@
 #include <pcl/registration/transformation_estimation_svd.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -31,6 +33,7 @@
 #include <vector>
 
 #include "pcl/stanford_bunny.h"
+#include "oracle_estimator.h"
 #include "welsch_estimator.h"
 
 namespace {
@@ -51,6 +54,7 @@ struct Options {
   std::vector<std::string> conditions = {"clean", "outliers30", "overlap60"};
   std::vector<std::string> estimators = {"svd", "welsch", "kde", "kde:norefit"};
   std::vector<int> rejectors = {0, 1};
+  std::string diagnose;  // file for the per-cell share of true inlier / outlier pairs KDE keeps
 };
 
 std::vector<std::string> split(const std::string& s, char sep = ',') {
@@ -76,22 +80,77 @@ void usage() {
                "  --datasets a,b      of bun0_bun0,bun0_bun4,milk,cturtle (default all)\n"
                "  --conditions a,b    of clean,outliers30,overlap60 (default all)\n"
                "  --rejectors 0,1     without (0) / with (1) PCL's rejectors (default both)\n"
+               "  --diagnose FILE     write (Markdown) per KDE cell the share of the ICP calls'\n"
+               "                      correspondences between true counterparts (inliers) and\n"
+               "                      of the others (outliers) that keep weight > 0.5\n"
                "  --estimators a,b    svd, welsch, kde[:key=value:...]; kde alone is the plugin's\n"
                "                      default Params::icp(); keys paper, peraxis, handeye (Params{}),\n"
                "                      norefit (no acceptance refit), iters=N, loo=0|1, cap=C,\n"
                "                      rounds=N (acceptance rounds), thr=C (acceptance radius),\n"
-               "                      hscale=K (bandwidth factor)\n"
+               "                      hscale=K (bandwidth factor), mult=P (prior weight\n"
+               "                      1/m^P, m = correspondences sharing the target point);\n"
+               "                      oracle: least squares on the correspondences between\n"
+               "                      points with a true counterpart (ground-truth outlier\n"
+               "                      mask; a reference, not an estimator)\n"
                "                      (default svd,welsch,kde,kde:norefit)\n");
 }
 
 // ------------------------------------------------------------------------------------- estimators
-// Builds the estimator named `spec`; throws std::invalid_argument for an unknown name.
+using Mask = std::shared_ptr<const std::vector<char>>;
+
+// The plugin's estimator with the study's two extras on the correspondence overload (the one ICP
+// calls): an optional prior 1/m^P from the target point's multiplicity m, and, with inlier masks
+// set, counts of how many true-inlier / outlier correspondences keep weight > 0.5.
+class StudyKDE : public KDE {
+ public:
+  StudyKDE(const kdereg::Params& p, double multiplicity_power) : KDE(p), power_(multiplicity_power) {
+    if (power_ > 0.0) setUseCorrespondenceWeights(true);
+  }
+  void setMasks(Mask source_inlier, Mask target_inlier) {
+    source_inlier_ = std::move(source_inlier);
+    target_inlier_ = std::move(target_inlier);
+  }
+  void estimateRigidTransformation(const Cloud& src, const Cloud& tgt, const pcl::Correspondences& c,
+                                   Matrix4& m) const override {
+    if (power_ > 0.0) {
+      std::vector<int> count(tgt.size(), 0);
+      for (const auto& x : c) ++count[static_cast<std::size_t>(x.index_match)];
+      pcl::Correspondences weighted = c;
+      for (auto& x : weighted) {
+        x.weight = static_cast<float>(std::pow(count[static_cast<std::size_t>(x.index_match)], -power_));
+      }
+      KDE::estimateRigidTransformation(src, tgt, weighted, m);
+    } else {
+      KDE::estimateRigidTransformation(src, tgt, c, m);
+    }
+    if (!source_inlier_) return;
+    const Eigen::VectorXd w = getWeights();
+    for (std::size_t k = 0; k < c.size() && static_cast<Eigen::Index>(k) < w.size(); ++k) {
+      const bool in = (*source_inlier_)[static_cast<std::size_t>(c[k].index_query)] &&
+                      (*target_inlier_)[static_cast<std::size_t>(c[k].index_match)];
+      const bool kept = w(static_cast<Eigen::Index>(k)) > 0.5;
+      (in ? inliers_ : outliers_) += 1;
+      (in ? inliers_kept_ : outliers_kept_) += kept ? 1 : 0;
+    }
+  }
+  // {inlier pairs, kept, outlier pairs, kept} over all calls so far.
+  std::array<long, 4> counts() const { return {inliers_, inliers_kept_, outliers_, outliers_kept_}; }
+
+ private:
+  double power_;
+  Mask source_inlier_, target_inlier_;
+  mutable long inliers_ = 0, inliers_kept_ = 0, outliers_ = 0, outliers_kept_ = 0;
+};
+
+// Builds the estimator named `spec`; throws std::invalid_argument for an unknown name. "oracle"
+// needs the trial's masks and is built in runIcp().
 Estimation::Ptr makeEstimator(const std::string& spec) {
   if (spec == "svd") return pcl::make_shared<pcl::registration::TransformationEstimationSVD<Point, Point>>();
   if (spec == "welsch") return pcl::make_shared<kdereg_bench::TransformationEstimationWelsch<Point>>();
   const std::vector<std::string> parts = split(spec, ':');
   if (parts.empty() || parts[0] != "kde") throw std::invalid_argument("unknown estimator " + spec);
   kdereg::Params p = kdereg::Params::icp();  // the plugin's default
+  double multiplicity_power = 0.0;
   for (std::size_t i = 1; i < parts.size(); ++i) {
     const std::string& kv = parts[i];
     const std::size_t eq = kv.find('=');
@@ -115,13 +174,15 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
       p.density.bandwidth_scale = value;
     } else if (key == "rounds") {
       p.acceptance.max_rounds = static_cast<int>(value);
+    } else if (key == "mult") {
+      multiplicity_power = value;
     } else if (key == "thr") {
       p.acceptance.threshold = value;
     } else {
       throw std::invalid_argument("unknown kde option " + kv + " in " + spec);
     }
   }
-  return pcl::make_shared<KDE>(p);
+  return pcl::make_shared<StudyKDE>(p, multiplicity_power);
 }
 
 // ------------------------------------------------------------------------------------- data
@@ -132,6 +193,10 @@ struct DataSet {
   bool resample = false;            // draw a random subset of `points` per start
   bool croppable = true;            // the 60 % overlap condition applies
   double diagonal = 0.0;
+  // Distance within which a point's true image counts as having a counterpart in the other cloud
+  // (the oracle's and --diagnose's masks): round-off for a cloud paired with its own copy, twice the
+  // target's median point spacing for bun0 -> bun4 (two scans; see docs/ICP.md for its caveat).
+  double counterpart_tol = 0.0;
 };
 
 Cloud::Ptr load(const std::string& path) {
@@ -170,6 +235,21 @@ DataSet makeDataSet(const std::string& name, const std::string& dir) {
     throw std::invalid_argument("unknown data set " + name);
   }
   d.diagonal = diagonalOf(*d.source);
+  if (d.source == d.target) {
+    d.counterpart_tol = 1e-4 * d.diagonal;
+  } else {
+    pcl::KdTreeFLANN<Point> tree;
+    tree.setInputCloud(d.target);
+    std::vector<float> spacing;
+    pcl::Indices k(2);
+    std::vector<float> d2(2);
+    for (const auto& p : *d.target) {
+      if (tree.nearestKSearch(p, 2, k, d2) == 2) spacing.push_back(std::sqrt(d2[1]));
+    }
+    const auto mid = spacing.begin() + static_cast<std::ptrdiff_t>(spacing.size() / 2);
+    std::nth_element(spacing.begin(), mid, spacing.end());
+    d.counterpart_tol = 2.0 * static_cast<double>(*mid);
+  }
   return d;
 }
 
@@ -222,7 +302,24 @@ struct Trial {
   Eigen::Isometry3d truth;  // T_target_source
   Eigen::Isometry3d guess;  // truth perturbed by the offset
   double diagonal;
+  // Which points have a true counterpart in the other cloud (oracle, --diagnose).
+  Mask source_inlier, target_inlier;
 };
+
+// mask[i] = the point a_i, moved by `motion`, lies within `tol` of a point of b.
+Mask counterpartMask(const Cloud& a, const Cloud::Ptr& b, const Eigen::Isometry3d& motion, double tol) {
+  pcl::KdTreeFLANN<Point> tree;
+  tree.setInputCloud(b);
+  Cloud moved;
+  pcl::transformPointCloud(a, moved, motion.matrix().cast<float>());
+  auto mask = std::make_shared<std::vector<char>>(a.size(), 0);
+  pcl::Indices k(1);
+  std::vector<float> d2(1);
+  for (std::size_t i = 0; i < moved.size(); ++i) {
+    (*mask)[i] = tree.nearestKSearch(moved[i], 1, k, d2) == 1 && std::sqrt(d2[0]) <= tol;
+  }
+  return mask;
+}
 
 // Deterministic in (data set, condition, bin, start): every estimator and rejector setting sees
 // the same clouds and the same start.
@@ -273,12 +370,25 @@ Trial makeTrial(const DataSet& d, const std::string& condition, int bin, int bin
   offset.linear() = Eigen::AngleAxisd(angle, axis).toRotationMatrix();
   offset.translation() = c - offset.linear() * c + shift * dir;
   t.guess = t.truth * offset;
+  t.source_inlier = counterpartMask(*t.source, t.target, t.truth, d.counterpart_tol);
+  t.target_inlier = counterpartMask(*t.target, t.source, t.truth.inverse(), d.counterpart_tol);
   return t;
 }
 
-bool runIcp(const Trial& t, const std::string& estimator, bool rejectors, int iterations) {
+// Runs ICP once; with `counts` (KDE rows under --diagnose) adds the kept-pair counts to it.
+bool runIcp(const Trial& t, const std::string& estimator, bool rejectors, int iterations,
+            std::array<long, 4>* counts) {
   pcl::IterativeClosestPoint<Point, Point> icp;
-  icp.setTransformationEstimation(makeEstimator(estimator));
+  std::shared_ptr<StudyKDE> kde;
+  if (estimator == "oracle") {
+    icp.setTransformationEstimation(pcl::make_shared<kdereg_bench::TransformationEstimationOracle<Point>>(
+        t.source_inlier, t.target_inlier));
+  } else {
+    const Estimation::Ptr e = makeEstimator(estimator);
+    kde = std::dynamic_pointer_cast<StudyKDE>(e);
+    if (kde && counts) kde->setMasks(t.source_inlier, t.target_inlier);
+    icp.setTransformationEstimation(e);
+  }
   icp.setMaximumIterations(iterations);
   icp.setTransformationEpsilon(1e-8);
   // PCL's rejector test uses 0.15 on bun0 (diagonal 0.24); the same fraction elsewhere.
@@ -299,6 +409,10 @@ bool runIcp(const Trial& t, const std::string& estimator, bool rejectors, int it
   result.matrix() = icp.getFinalTransformation().cast<double>();
   const double rot = kdereg::rotationAngle(result, t.truth) * 180.0 / M_PI;
   const double trans = (result.translation() - t.truth.translation()).norm() / t.diagonal;
+  if (kde && counts) {
+    const std::array<long, 4> c = kde->counts();
+    for (std::size_t k = 0; k < 4; ++k) (*counts)[k] += c[k];
+  }
   return rot < 1.0 && trans < 0.01;
 }
 
@@ -336,6 +450,8 @@ int main(int argc, char** argv) {
       o.conditions = split(next());
     } else if (a == "--estimators") {
       o.estimators = split(next());
+    } else if (a == "--diagnose") {
+      o.diagnose = next();
     } else if (a == "--rejectors") {
       o.rejectors.clear();
       for (const auto& r : split(next())) o.rejectors.push_back(std::atoi(r.c_str()));
@@ -352,7 +468,9 @@ int main(int argc, char** argv) {
   }
   pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
   try {
-    for (const auto& e : o.estimators) makeEstimator(e);
+    for (const auto& e : o.estimators) {
+      if (e != "oracle") makeEstimator(e);
+    }
     std::vector<DataSet> sets;
     for (const auto& name : o.datasets) sets.push_back(makeDataSet(name, o.data_dir));
 
@@ -361,6 +479,7 @@ int main(int argc, char** argv) {
       std::size_t set;
       std::string condition, estimator;
       int rejectors, bin, successes = 0;
+      std::array<long, 4> counts{};  // --diagnose: inlier pairs, kept, outlier pairs, kept
     };
     std::vector<Cell> cells;
     for (std::size_t s = 0; s < sets.size(); ++s)
@@ -380,7 +499,8 @@ int main(int argc, char** argv) {
         int ok = 0;
         for (int start = 0; start < o.starts; ++start) {
           const Trial t = makeTrial(sets[cell.set], cell.condition, cell.bin, o.bins, start, o.points);
-          ok += runIcp(t, cell.estimator, cell.rejectors != 0, o.icp_iterations) ? 1 : 0;
+          ok += runIcp(t, cell.estimator, cell.rejectors != 0, o.icp_iterations,
+                       !o.diagnose.empty() ? &cell.counts : nullptr) ? 1 : 0;
         }
         cell.successes = ok;
         const std::lock_guard<std::mutex> lock(print_mutex);
@@ -402,6 +522,21 @@ int main(int argc, char** argv) {
       std::printf("%s,%s,%d,%s,%d,%.1f,%.1f,%.1f,%.1f,%d,%d\n", sets[c.set].name.c_str(),
                   c.condition.c_str(), c.rejectors, c.estimator.c_str(), c.bin, 45 * lo, 45 * hi,
                   10 * lo, 10 * hi, c.successes, o.starts);
+    }
+    if (!o.diagnose.empty()) {
+      FILE* out = std::fopen(o.diagnose.c_str(), "w");
+      if (!out) throw std::runtime_error("cannot write " + o.diagnose);
+      std::fprintf(out, "| data | condition | rejectors | estimator | bin | inlier pairs kept %% | "
+                           "outlier pairs kept %% | outlier share %% |\n|---|---|---|---|---|---|---|---|\n");
+      for (const auto& c : cells) {
+        const auto& n = c.counts;
+        if (n[0] + n[2] == 0) continue;
+        const auto pct = [](long a, long b) { return b ? 100.0 * static_cast<double>(a) / static_cast<double>(b) : 0.0; };
+        std::fprintf(out, "| %s | %s | %s | %s | %d | %.1f | %.1f | %.1f |\n", sets[c.set].name.c_str(),
+                     c.condition.c_str(), c.rejectors ? "yes" : "no", c.estimator.c_str(), c.bin,
+                     pct(n[1], n[0]), pct(n[3], n[2]), pct(n[2], n[0] + n[2]));
+      }
+      if (std::fclose(out) != 0) throw std::runtime_error("cannot write " + o.diagnose);
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "icp_basin: %s\n", e.what());

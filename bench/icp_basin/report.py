@@ -6,7 +6,8 @@ usage: report.py results.csv [--plots docs/figures]
 Tables: one per data set and condition, rows = estimator x rejectors, columns = offset bins,
 cells = successes / runs in percent. The target check marks a KDE row that misses a target of
 issue 8 (clean: >= SVD in every bin; outliers / overlap: > SVD and > Welsch in every bin where
-SVD < 95 %, or 100 %, which cannot be exceeded). Plotting needs matplotlib (python3-matplotlib); the tables do not.
+SVD < 95 %, or 100 %, which cannot be exceeded); a summary of the misses per KDE row comes
+first. The `oracle` row (ground-truth outlier mask) is a reference and has no target. Plotting needs matplotlib (python3-matplotlib); the tables do not.
 """
 import csv
 import sys
@@ -59,6 +60,21 @@ def main():
         plots = args[i + 1]
         del args[i:i + 2]
     cells, bins = load(args[0])
+    # Summary: per KDE row, the data/condition/rejector cells in which it misses a target.
+    kde_rows = sorted({e for rows in cells.values() for (e, _) in rows if e.startswith("kde")})
+    total = sum(1 for rows in cells.values() for r in (0, 1) if ("svd", r) in rows)
+    print("| KDE row | cells missing a target (of %d) | which (bins) |" % total)
+    print("|---|---|---|")
+    for e in kde_rows:
+        missed = []
+        for (ds, cond), rows in cells.items():
+            for rej in (0, 1):
+                if (e, rej) in rows and ("svd", rej) in rows:
+                    m = target_misses(cond, rows, e, rej, bins)
+                    if m:
+                        missed.append("%s %s%s (%s)" % (ds, cond, " rej" if rej else "",
+                                                        ",".join(str(b) for b in m)))
+        print("| %s | %d | %s |" % (e, len(missed), "; ".join(missed)))
     for (ds, cond), rows in cells.items():
         print("\n#### %s, %s\n" % (ds, cond))
         print("| estimator | rejectors | " + " | ".join(bins.values()) + " | target |")
@@ -88,7 +104,7 @@ def main():
                         continue
                     x = [45.0 * (b + 0.5) / len(bins) for b in bins]
                     y = [100.0 * per_bin[b][0] / per_bin[b][1] for b in bins]
-                    ax.plot(x, y, marker="o", label=est)
+                    ax.plot(x, y, marker="o", label=est, linestyle="--" if est == "oracle" else "-")
                 ax.set_title("%s\n%s" % (ds, cond), fontsize=9)
                 ax.set_xlabel("offset: rotation deg\n(translation = rot/450 of diagonal)", fontsize=7)
                 ax.set_ylim(-5, 105)
