@@ -165,6 +165,7 @@ Result estimate(const Points& source, const Points& target, const Params& params
   Eigen::Isometry3d t = fitRigid(s, d, w, params.degeneracy_ratio);
   // Inlier residual covariance of the consensus start (zero: none), round 0 of the acceptance rule.
   Eigen::Matrix3d start_covariance = Eigen::Matrix3d::Zero();
+  std::size_t start_pairs = 0;
   const double target_spread = std::sqrt((d.colwise() - d.rowwise().mean()).squaredNorm() /
                                          static_cast<double>(m));
   const double scale_floor = 1e-9 * target_spread;
@@ -185,6 +186,7 @@ Result estimate(const Points& source, const Points& target, const Params& params
       result.consensus_samples = start.samples;
       if (start.accepted >= 3) {
         start_covariance = start.covariance;
+        start_pairs = start.accepted;
         if (density.bandwidth == 0.0) {
           // Scott's rule on the consensus scale: the median of all residuals breaks down at 50%.
           density.bandwidth = std::sqrt(start.covariance.trace() / 3.0) *
@@ -233,7 +235,8 @@ Result estimate(const Points& source, const Points& target, const Params& params
   std::vector<bool> accepted;
   if (params.acceptance.enabled && result.iterations > 0) {
     const AcceptanceResult a = refitAccepted(s, d, t, w, p0, params.acceptance, scale_floor,
-                                             params.degeneracy_ratio, start_covariance);
+                                             params.degeneracy_ratio, start_covariance,
+                                             start_pairs);
     t = a.T_target_source;
     accepted = a.accepted;
     result.accepted_count = a.accepted_count;

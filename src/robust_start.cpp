@@ -269,7 +269,8 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
                                const Eigen::Isometry3d& start, const Eigen::VectorXd& weights,
                                const Eigen::VectorXd& prior, const AcceptanceParams& params,
                                double scale_floor, double degeneracy_ratio,
-                               const Eigen::Matrix3d& start_covariance) {
+                               const Eigen::Matrix3d& start_covariance,
+                               std::size_t start_covariance_pairs) {
   checkPairs(source, target, weights, "weights", "refitAccepted");
   checkPairs(source, target, prior, "prior weights", "refitAccepted");
   if (weights.size() != source.cols() || !(weights.array() >= 0.0).all() || !(weights.sum() > 0.0)) {
@@ -280,7 +281,7 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
   // Round 0: Σ from the pairs whose weight is at least exp(−c²/2) of the largest; for density
   // weights (≈ a Gaussian in the residual) this is the same Mahalanobis test, and it keeps the many
   // small weights of far outliers out of Σ.
-  Eigen::Matrix3d cov0 = start_covariance;
+  Eigen::Matrix3d cov0 = shrink(start_covariance, start_covariance_pairs, params);
   if (!start_covariance.allFinite() || !(start_covariance.trace() > 0.0)) {
     const double cut = weights.maxCoeff() * std::exp(-0.5 * params.threshold * params.threshold);
     std::vector<bool> selected(static_cast<std::size_t>(source.cols()));
@@ -290,8 +291,9 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
       count += selected[static_cast<std::size_t>(i)] ? 1 : 0;
     }
     const double c2 = params.threshold * params.threshold;
-    cov0 = acceptedScatter(start, source, target, selected) /
-           (static_cast<double>(count) * chi5Cdf(c2) / chi3Cdf(c2));
+    cov0 = shrink(acceptedScatter(start, source, target, selected) /
+                      (static_cast<double>(count) * chi5Cdf(c2) / chi3Cdf(c2)),
+                  count, params);
   }
   AcceptanceResult out =
       acceptanceLoop(source, target, start, cov0, prior, params, scale_floor, degeneracy_ratio);

@@ -149,9 +149,12 @@ struct AcceptanceResult {
 ///   accept i  ⇔  e_iᵀ Σ⁻¹ e_i ≤ threshold²,  e_i = T s_i − d_i,
 ///   Σ = Σ_{accepted} e eᵀ / (Σ_{accepted} 1 · κ) + floor² I,
 /// κ = P(χ²₅ ≤ c²) / P(χ²₃ ≤ c²) the variance lost by truncating a Gaussian at c = threshold.
-/// Round 0 takes Σ from `start_covariance` if given, else from the pairs whose `weights` (the density weights of the last round) are at
-/// least exp(−c²/2) of the largest (a Gaussian-weight version of the same test), unweighted;
-/// each round then accepts by the rule, refits by least squares on the accepted pairs (times
+/// Round 0 takes Σ from `start_covariance` if given, else from the pairs whose `weights` (the
+/// density weights of the last round) are at least exp(−c²/2) of the largest (a Gaussian-weight
+/// version of the same test), unweighted; either way with the small-sample correction of
+/// AcceptanceParams::shrinkage_pairs for the number of pairs it came from, as every later round's
+/// Σ (accuracy study, session 4: n = 20, 50% gross errors, test error 1.13× → 1.08× the best
+/// competitor); each round then accepts by the rule, refits by least squares on the accepted pairs (times
 /// `prior`) and re-estimates Σ, until the accepted set repeats. Mahalanobis distances make the
 /// rule follow anisotropic noise (camera depth) and keep it equivariant under rotations of
 /// either frame.
@@ -167,6 +170,8 @@ struct AcceptanceResult {
 ///                             with a positive trace (the estimator passes the consensus start's
 ///                             inlier covariance: density weights also favour a clustered group
 ///                             of outliers, which would then widen Σ until it is accepted)
+/// \param[in] start_covariance_pairs pairs `start_covariance` was estimated from (its small-sample
+///                             correction; ≤ 2: used as given)
 /// \return the refit; if fewer than 3 pairs are ever accepted or the accepted set is degenerate,
 ///         `start` with every pair accepted by the rule at that point (converged = false)
 /// \throws InvalidInput bad sizes or options
@@ -175,6 +180,7 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
                                const Eigen::VectorXd& prior, const AcceptanceParams& params,
                                double scale_floor,
                                double degeneracy_ratio = kDefaultDegeneracyRatio,
-                               const Eigen::Matrix3d& start_covariance = Eigen::Matrix3d::Zero());
+                               const Eigen::Matrix3d& start_covariance = Eigen::Matrix3d::Zero(),
+                               std::size_t start_covariance_pairs = 0);
 
 }  // namespace kdereg

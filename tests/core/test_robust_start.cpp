@@ -98,6 +98,47 @@ TEST(RefitAccepted, RejectsExactlyTheFarOutliersAndEqualsLeastSquaresOnTheRest) 
   EXPECT_NEAR(a.covariance.trace() / 3.0, 1.0, 0.25);
 }
 
+// Round 0's Σ from a start covariance of m pairs gets the same small-sample correction as every
+// later round's: passing m is the same as passing the corrected matrix with no count.
+TEST(RefitAccepted, CorrectsTheStartCovarianceForItsPairCount) {
+  const Problem p = makeUniformOutliers(8, 60, 0.5);
+  std::vector<bool> inlier(60, true);
+  for (Eigen::Index i : p.outliers) inlier[static_cast<std::size_t>(i)] = false;
+  Eigen::Matrix3d s = Eigen::Matrix3d::Zero();
+  std::size_t m = 0;
+  for (Eigen::Index i = 0; i < 60; ++i) {
+    if (!inlier[static_cast<std::size_t>(i)]) continue;
+    const Eigen::Vector3d e = p.truth * p.source.col(i) - p.target.col(i);
+    s += e * e.transpose();
+    ++m;
+  }
+  ASSERT_EQ(m, 30u);
+  s /= static_cast<double>(m);
+  s(2, 2) *= 0.05;  // one axis far too short, as a small sample can make it
+  const AcceptanceParams params;  // shrinkage_pairs 12
+  const double md = static_cast<double>(m), rho = std::min(1.0, params.shrinkage_pairs / md);
+  const Eigen::Matrix3d dof = s * (md / (md - 2.0));
+  const Eigen::Matrix3d corrected =
+      (1.0 - rho) * dof + rho * (dof.trace() / 3.0) * Eigen::Matrix3d::Identity();
+  const Eigen::VectorXd ones = Eigen::VectorXd::Ones(60);
+  const AcceptanceResult given = refitAccepted(p.source, p.target, p.truth, ones, Eigen::VectorXd(),
+                                               params, 1e-7, kDefaultDegeneracyRatio, s, m);
+  const AcceptanceResult manual = refitAccepted(p.source, p.target, p.truth, ones, Eigen::VectorXd(),
+                                                params, 1e-7, kDefaultDegeneracyRatio, corrected, 0);
+  EXPECT_EQ(given.accepted, manual.accepted);
+  EXPECT_EQ(given.T_target_source.matrix(), manual.T_target_source.matrix());
+  EXPECT_EQ(given.covariance, manual.covariance);
+  // The correction is not a no-op here: round 0 accepts a different set, so the first fit differs.
+  AcceptanceParams one = params;
+  one.max_rounds = 1;
+  one.adaptive_loss = false;
+  const AcceptanceResult g1 = refitAccepted(p.source, p.target, p.truth, ones, Eigen::VectorXd(), one,
+                                            1e-7, kDefaultDegeneracyRatio, s, m);
+  const AcceptanceResult r1 = refitAccepted(p.source, p.target, p.truth, ones, Eigen::VectorXd(), one,
+                                            1e-7, kDefaultDegeneracyRatio, s, 0);
+  EXPECT_NE(g1.T_target_source.matrix(), r1.T_target_source.matrix());
+}
+
 TEST(RefitAccepted, RejectsBadOptions) {
   const Problem p = makeUniformOutliers(7, 30, 0.0);
   const Eigen::VectorXd ones = Eigen::VectorXd::Ones(30);
