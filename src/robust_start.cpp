@@ -325,7 +325,8 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
   std::uniform_int_distribution<Eigen::Index> pick(0, n - 1);
   // The refinement's rule: the 99.9% radius without the small-sample correction. A wider rule lets
   // the accepted set of a wrong hypothesis grow over uniformly spread outliers to all pairs
-  // (measured: 70% uniform outliers, n = 150, radius 4.59 with shrinkage — a wrong start).
+  // (measured: 70% uniform outliers, n = 150, radius 4.59 with shrinkage — a wrong start), the more
+  // so with the default radius 6.
   AcceptanceParams lo;
   lo.threshold = kChi3Quantile999Root;
   lo.shrinkage_pairs = 0.0;

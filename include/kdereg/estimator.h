@@ -84,7 +84,10 @@ struct Result {
   Eigen::Isometry3d T_target_source = Eigen::Isometry3d::Identity();
   /// Weight of each pair in the final fit, normalised so the largest is 1: the density up to a
   /// constant; after the acceptance refit 0 for rejected pairs and 1 (least squares) or the final
-  /// loss' weight (AcceptanceParams::adaptive_loss) for accepted ones, times the prior; 1 for all pairs after plain least squares; 0 for skipped non-finite pairs.
+  /// loss' weight (AcceptanceParams::adaptive_loss) for accepted ones, times the prior — Tukey's
+  /// biweight gives 0 to an accepted pair beyond its constant (whitened norm > 4.685 ŝ): accepted
+  /// means "not a gross error by the stated rule", the weight is its influence on the fit; 1 for
+  /// all pairs after plain least squares; 0 for skipped non-finite pairs.
   Eigen::VectorXd weights;
   /// ‖T_target_source · s_i − d_i‖ with the final transform; NaN for skipped pairs.
   Eigen::VectorXd residuals;

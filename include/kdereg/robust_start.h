@@ -20,8 +20,8 @@ namespace kdereg {
 
 /// \brief sqrt of the 99.9% quantile of χ²₃ (16.2662), in units of the residual standard deviation.
 inline constexpr double kChi3Quantile999Root = 4.033139;
-/// \brief sqrt of the 99.99% quantile of χ²₃ (21.1075): the default acceptance radius.
-inline constexpr double kChi3Quantile9999Root = 4.594291;
+/// \brief The default acceptance radius (AcceptanceParams::threshold): 6, where χ²₃ leaves 7.5e-8.
+inline constexpr double kDefaultAcceptanceRadius = 6.0;
 
 /// \brief Options of consensusStart().
 struct ConsensusParams {
@@ -49,11 +49,15 @@ struct AcceptanceParams {
   /// `true` for the default (it restores least squares' efficiency); off in Params::paper().
   bool enabled = true;
   /// A pair is accepted iff its residual's squared Mahalanobis distance under the accepted
-  /// pairs' residual covariance is at most threshold² (default: the 99.99% quantile of χ²₃, so an
-  /// inlier with Gaussian noise is rejected with probability 0.01%; gross errors of ≥ 10σ are still
-  /// rejected). The accuracy study (docs/ACCURACY.md) chose it over the 99.9% point (4.03): with the
-  /// small-sample correction below it meets 111 of 120 sweep checks against 102.
-  double threshold = kChi3Quantile9999Root;
+  /// pairs' residual covariance is at most threshold² (default kDefaultAcceptanceRadius = 6: an
+  /// inlier with Gaussian noise is rejected with probability 7.5e-8; gross errors of ≥ 10σ are
+  /// still rejected). With the adaptive final loss the rule only has to remove gross errors; the
+  /// loss handles heavy tails, which the earlier radius 4.594 (√ of χ²₃'s 99.99% point) cut away as outliers. Chosen
+  /// by the accuracy study (docs/ACCURACY.md, session 4): 132 → 135 of 144 checks (Student-t3,
+  /// n = 150: rotation 1.15× → 1.08× the best competitor); 5.5 also gives 135, with a larger mean
+  /// ratio to the best competitor (1.0077 against 1.0066, geometric). Sessions 2–3 had chosen 4.59
+  /// over 4.03 (111 against 102 of 120 checks, before the adaptive loss).
+  double threshold = kDefaultAcceptanceRadius;
   /// Accept/refit rounds at most; the rounds stop as soon as the accepted set repeats.
   int max_rounds = 10;
   /// Small-sample correction k of Σ (0 = off): Σ is scaled by m/(m − 2) for the 6 fitted

@@ -622,7 +622,7 @@ TEST_F(RegistrationTools, HelpListsTheOptionsWithTheirDefaults) {
   // kdereg::Params{}
   for (const char* o : {"--correspondences", "--estimator arg (=kde)", "--json", "--weights-pcd",
                         "--bandwidth-scale arg (=1)", "--consensus arg (=on)",
-                        "--acceptance-threshold arg (=4.59429)"}) {
+                        "--acceptance-threshold arg (=6)"}) {
     EXPECT_NE(est.out.find(o), std::string::npos) << o;
   }
 }

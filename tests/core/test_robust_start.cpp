@@ -168,9 +168,9 @@ TEST(AccuracyRegression, DefaultMatchesLeastSquaresOnCleanDataAndBeatsThePaperWi
     const Problem o80 = makeUniformOutliers(4000 + seed, 150, 0.8);
     hb80.push_back(rotationAngle(estimate(o80.source, o80.target, Params::highBreakdown()).T_target_source, o80.truth));
   }
-  // On clean data the default is least squares unless the 99.99% rule drops a tail inlier (at the
-  // 99.9% rule one seed of these 15 dropped one pair); the 5% target is measured on 50 seeds per
-  // cell in docs/ACCURACY.md.
+  // On clean data the default is least squares unless the acceptance rule drops a tail inlier (at
+  // the 99.9% rule one seed of these 15 dropped one pair) or the adaptive loss picks a robust loss;
+  // the 5% target is measured on 50 seeds per cell in docs/ACCURACY.md.
   EXPECT_LE(medianOf(def0), 1.15 * medianOf(lse0));
   EXPECT_LT(medianOf(def20), medianOf(loo20));
   EXPECT_LT(medianOf(loo20), medianOf(paper20));
@@ -187,7 +187,7 @@ TEST(AccuracyRegression, AdaptiveLossHelpsHeavyTailsAndKeepsGaussianEfficiency) 
   ls.acceptance.adaptive_loss = false;
   std::vector<double> t3_ls, t3_ad, g_ls, g_ad;
   int t3_robust = 0, g_robust = 0;
-  for (unsigned seed = 0; seed < 15; ++seed) {
+  for (unsigned seed = 0; seed < 40; ++seed) {
     std::mt19937 rng(5000 + seed);
     const Eigen::Isometry3d truth = test::randomTransform(rng, 500.0);
     const Points source = test::randomPoints(rng, 150, 100.0);
@@ -199,10 +199,12 @@ TEST(AccuracyRegression, AdaptiveLossHelpsHeavyTailsAndKeepsGaussianEfficiency) 
     t3_ad.push_back(rotationAngle(a.T_target_source, truth));
     t3_ls.push_back(rotationAngle(b.T_target_source, truth));
     t3_robust += a.final_loss != FinalLoss::LeastSquares ? 1 : 0;
-    // Weights: 0 for rejected pairs, in (0, 1] for accepted ones.
+    // Weights: 0 for rejected pairs, in (0, 1] for accepted ones — or 0 under Tukey's biweight,
+    // whose support ends inside the acceptance radius.
     for (Eigen::Index i = 0; i < 150; ++i) {
       if (a.accepted[static_cast<std::size_t>(i)]) {
-        EXPECT_GT(a.weights(i), 0.0);
+        if (a.final_loss != FinalLoss::Tukey) EXPECT_GT(a.weights(i), 0.0);
+        EXPECT_GE(a.weights(i), 0.0);
         EXPECT_LE(a.weights(i), 1.0);
       } else {
         EXPECT_EQ(a.weights(i), 0.0);
@@ -214,9 +216,11 @@ TEST(AccuracyRegression, AdaptiveLossHelpsHeavyTailsAndKeepsGaussianEfficiency) 
     g_robust += c.final_loss != FinalLoss::LeastSquares ? 1 : 0;
     EXPECT_EQ(c.accepted, e.accepted) << "the outlier decision does not depend on the loss";
   }
-  EXPECT_GE(t3_robust, 13);
+  // 40 seeds (at 15, the median ratio of the t3 errors swung between 0.8 and 1.0 with the
+  // acceptance radius; measured at radius 6: 0.81, Gaussian 1.02, robust loss 40/40 and 12/40).
+  EXPECT_GE(t3_robust, 35);
   EXPECT_LT(medianOf(t3_ad), 0.85 * medianOf(t3_ls));
-  EXPECT_LE(g_robust, 7);
+  EXPECT_LE(g_robust, 18);
   EXPECT_LT(medianOf(g_ad), 1.05 * medianOf(g_ls));
 }
 
