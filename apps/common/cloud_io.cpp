@@ -101,6 +101,17 @@ std::string headerKeywordInData(Next next) {
   }
 }
 
+// The place of a header keyword in the PCD format's fixed order, or -1 for a line that is no
+// keyword (refused later).
+int keywordRank(const std::string& key) {
+  static const char* const kOrder[] = {"VERSION", "FIELDS", "SIZE",      "TYPE",   "COUNT",
+                                       "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
+  for (int i = 0; i < 10; ++i) {
+    if (key == kOrder[i]) return i;
+  }
+  return -1;
+}
+
 // PCL's reader trusts the header (it crashes on some garbage files), so the header is checked
 // first: the keywords in order up to DATA, matching field counts, and for binary data the size.
 void checkPcdHeader(const std::string& path) {
@@ -118,6 +129,7 @@ void checkPcdHeader(const std::string& path) {
   };
   std::vector<std::string> fields, sizes, types, counts;
   long long width = -1, height = 1, points = -1;
+  int last_rank = -1;
   std::string line;
   int number = 0;
   while (std::getline(in, line)) {
@@ -135,6 +147,20 @@ void checkPcdHeader(const std::string& path) {
     if (key[0] == '#') continue;
     std::vector<std::string> values;
     for (std::string w; words >> w;) values.push_back(w);
+    // The PCD format fixes the order of the header lines, each at most once. PCL's reader does not
+    // check it, and a repeated or misplaced line makes it describe the data differently from what
+    // the lines say one by one (a second FIELDS resets every type to float32; TYPE before SIZE has
+    // no size to go by): found by fuzz_pcd, a cloud whose written-back copy re-read with other
+    // fields. So a line must come after every line of a lower rank and only once.
+    const auto rank = keywordRank(key);
+    if (rank >= 0) {
+      if (rank <= last_rank) {
+        fail(number, key.substr(0, 40) + " " + (rank == last_rank ? "repeated" : "out of order") +
+                         " (the header lines are VERSION, FIELDS, SIZE, TYPE, COUNT, WIDTH, HEIGHT, "
+                         "VIEWPOINT, POINTS, DATA, each once and in this order)");
+      }
+      last_rank = rank;
+    }
     if (key == "VERSION" || key == "VIEWPOINT") continue;
     if (key == "FIELDS") {
       fields = values;

@@ -711,6 +711,13 @@ class BadInputs : public test::ToolTest, public ::testing::WithParamInterface<Ba
     // fields, and PCDReader::read then crashes (SEGV).
     write("blank_line.pcd", "VERSION 0.7\r\n\r\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
                             "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n");
+    // Found by fuzz_pcd: a second FIELDS/SIZE block; PCL's reader resets the types to float32 at
+    // the second FIELDS, so the cloud it reads differs from both blocks (and from its copy).
+    write("repeated_fields.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 8 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                                 "WIDTH 1\nHEIGHT 1\nFIELDS x y z\nSIZE 8 8 4\nPOINTS 1\n"
+                                 "DATA ascii\n1 2 3\n");
+    write("type_before_size.pcd", "VERSION 0.7\nFIELDS x y z\nTYPE F F F\nSIZE 4 4 4\nCOUNT 1 1 1\n"
+                                  "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n");
     write("out_of_range.txt", "0 0\n1 1\n397 2\n");
     write("two_pairs.txt", "0 0\n1 1\n");
     write("nan_pairs.txt", "0 0\n1 1\n2 2\n4 4\n");
@@ -751,6 +758,10 @@ const BadInput kBadInputs[] = {
      "data_like_header.pcd: corrupt PCD data: the data after DATA begins like a WIDTH header line"},
     {"IcpBlankHeaderLine", "icp", "{dir}/blank_line.pcd {data}bun4.pcd",
      "blank_line.pcd:2: not a valid PCD header: a blank line before DATA"},
+    {"IcpRepeatedHeaderLine", "icp", "{dir}/repeated_fields.pcd {data}bun4.pcd",
+     "repeated_fields.pcd:8: not a valid PCD header: FIELDS out of order"},
+    {"IcpHeaderLineOutOfOrder", "icp", "{dir}/type_before_size.pcd {data}bun4.pcd",
+     "type_before_size.pcd:4: not a valid PCD header: SIZE out of order"},
     {"IcpNoXyz", "icp", "{dir}/noxyz.pcd {data}bun4.pcd", "noxyz.pcd: no x y z fields (the file has: a b c)"},
     {"IcpEmptyAfterNaN", "icp", "{data}bun0.pcd {dir}/allnan.pcd", "allnan.pcd: no finite points"},
     {"IcpNoCorrespondences", "icp", "{data}bun0.pcd {data}bun4.pcd --max-correspondence-distance 1e-9",
@@ -821,7 +832,7 @@ TEST_F(RegistrationTools, FuzzSeedsLoadAndRoundTrip) {
 
 TEST_F(RegistrationTools, FuzzFindingsAreRefused) {
   const auto found = filesIn(kFuzz + "regressions/pcd");
-  ASSERT_GE(found.size(), 4u);
+  ASSERT_GE(found.size(), 5u);
   for (const auto& f : found) {
     SCOPED_TRACE(f.string());
     try {
