@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "kdereg/errors.h"
+#include "kdereg/fast_density.h"
 #include "sampling.h"
 
 namespace kdereg {
@@ -146,22 +147,8 @@ Eigen::VectorXd densityWeights(const Points& residuals, const Eigen::Vector3d& h
   if (n < (leave_one_out ? 2 : 1)) {
     throw InvalidInput("kdereg::densityWeights: " + std::to_string(n) + " residuals are too few");
   }
-  // Scaled residuals u_i = e_i / h, so the kernel is exp(−½‖u_i − u_j‖²).
-  const Points u = h.cwiseInverse().asDiagonal() * residuals;
-  Eigen::VectorXd sums = Eigen::VectorXd::Constant(n, leave_one_out ? 0.0 : 1.0);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const Eigen::Vector3d ui = u.col(i);
-    double si = 0.0;
-    for (Eigen::Index j = i + 1; j < n; ++j) {
-      const double k = std::exp(-0.5 * (u.col(j) - ui).squaredNorm());
-      si += k;
-      sums(j) += k;
-    }
-    sums(i) += si;
-  }
-  constexpr double kTwoPiPow1_5 = 15.749609945722419;  // (2π)^{3/2}
-  const double m = static_cast<double>(leave_one_out ? n - 1 : n);
-  return sums / (m * kTwoPiPow1_5 * h.prod());
+  // The same sum as the exact evaluator (one kernel loop for the whole core).
+  return densityWeightsExact(residuals, h, leave_one_out);
 }
 
 }  // namespace kdereg

@@ -12,6 +12,7 @@
 #include <omp.h>
 #endif
 
+#include "gaussian_kernel.h"
 #include "kdereg/errors.h"
 #include "parallel.h"
 #include "sampling.h"
@@ -396,7 +397,7 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 4096))
             if (static_cast<Eigen::Index>(e.i) == i && leave_one_out) continue;
             const double dx = u(e.i, 0) - ui[0], dy = u(e.i, 1) - ui[1], dz = u(e.i, 2) - ui[2];
             if (std::abs(dx) > cut || std::abs(dy) > cut || std::abs(dz) > cut) continue;
-            s += std::exp(-0.5 * (dx * dx + dy * dy + dz * dz));
+            s += detail::gaussianKernel(dx * dx + dy * dy + dz * dz);
           }
         }
       }
@@ -412,41 +413,38 @@ Eigen::VectorXd densityWeightsExact(const Points& residuals, const Eigen::Vector
                                     bool leave_one_out) {
   checkArgs(residuals, h, leave_one_out, "densityWeightsExact");
   const Eigen::Index n = residuals.cols();
-  const Points u = h.cwiseInverse().asDiagonal() * residuals;
+  // Scaled residuals as three contiguous rows, so that a row of kernel values is one vector loop
+  // (detail::gaussianKernelRow).
+  const Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor> u =
+      h.cwiseInverse().asDiagonal() * residuals;
+  const double* x = u.row(0).data();
+  const double* y = u.row(1).data();
+  const double* z = u.row(2).data();
   Eigen::VectorXd f(n);
   const double self = leave_one_out ? 0.0 : 1.0;
-  // Kernel values of one row by Eigen's vectorised exp; squared distances beyond 1416 (where
-  // exp(−½ q) is below the smallest normal double) are set to 0 instead of taking libm's slow
-  // underflow path.
-  const auto row = [&](Eigen::Index i, Eigen::Index begin, Eigen::Index count, Eigen::ArrayXd& q) {
-    q.head(count) = (u.middleCols(begin, count).colwise() - u.col(i)).colwise().squaredNorm();
-    q.head(count) = (q.head(count) < 1416.0).select((-0.5 * q.head(count)).exp(), 0.0);
-  };
   if (n < kParallelExactRows) {
     // Symmetric sum: each kernel value once, added to both rows.
     f.setConstant(self);
-    Eigen::ArrayXd q(n);
+    std::vector<double> k(static_cast<std::size_t>(n));
     for (Eigen::Index i = 0; i + 1 < n; ++i) {
       const Eigen::Index m = n - i - 1;
-      row(i, i + 1, m, q);
-      f(i) += q.head(m).sum();
-      f.tail(m).array() += q.head(m);
+      detail::gaussianKernelRow(x + i + 1, y + i + 1, z + i + 1, m, x[i], y[i], z[i], k.data());
+      f(i) += detail::sumInFixedOrder(k.data(), m);
+      double* tail = f.data() + i + 1;
+      for (Eigen::Index j = 0; j < m; ++j) tail[j] += k[static_cast<std::size_t>(j)];
     }
   } else {
 KDEREG_OMP(omp parallel)
     {
-      Eigen::ArrayXd q(n);
+      std::vector<double> k(static_cast<std::size_t>(n));
 KDEREG_OMP(omp for schedule(dynamic, 32))
       for (Eigen::Index i = 0; i < n; ++i) {
-        double s = self;
-        if (i > 0) {
-          row(i, 0, i, q);
-          s += q.head(i).sum();
-        }
-        if (i + 1 < n) {
-          row(i, i + 1, n - i - 1, q);
-          s += q.head(n - i - 1).sum();
-        }
+        // Row i without its own kernel, as two runs: j < i and j > i.
+        detail::gaussianKernelRow(x, y, z, i, x[i], y[i], z[i], k.data());
+        double s = self + detail::sumInFixedOrder(k.data(), i);
+        const Eigen::Index m = n - i - 1;
+        detail::gaussianKernelRow(x + i + 1, y + i + 1, z + i + 1, m, x[i], y[i], z[i], k.data());
+        s += detail::sumInFixedOrder(k.data(), m);
         f(i) = s;
       }
     }

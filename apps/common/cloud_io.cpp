@@ -4,6 +4,7 @@
 #include <pcl/common/io.h>
 #include <pcl/io/pcd_io.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdint>
@@ -145,6 +146,17 @@ void checkPcdHeader(const std::string& path) {
       fail(number, "a blank line before DATA (PCL's reader would end the header there)");
     }
     if (key[0] == '#') continue;
+    // PCL splits FIELDS and TYPE at spaces, tabs and CRs only, the numbers at any white space, so
+    // a form feed or vertical tab inside a line ("TYPE F F F\fU") makes PCL read another header
+    // than the one checked here (found by fuzz_pcd: a type '\f' that PCL wrote back as SIZE 0).
+    const auto control = std::find_if(line.begin(), line.end(), [](char c) {
+      const auto u = static_cast<unsigned char>(c);
+      return (u < 0x20 && c != '\t' && c != '\r') || u == 0x7f;
+    });
+    if (control != line.end()) {
+      fail(number, "control character " + std::to_string(static_cast<unsigned char>(*control)) +
+                       " in a header line (only spaces and tabs may separate the values)");
+    }
     std::vector<std::string> values;
     for (std::string w; words >> w;) values.push_back(w);
     // The PCD format fixes the order of the header lines, each at most once. PCL's reader does not

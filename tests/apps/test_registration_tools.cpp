@@ -718,6 +718,9 @@ class BadInputs : public test::ToolTest, public ::testing::WithParamInterface<Ba
                                  "DATA ascii\n1 2 3\n");
     write("type_before_size.pcd", "VERSION 0.7\nFIELDS x y z\nTYPE F F F\nSIZE 4 4 4\nCOUNT 1 1 1\n"
                                   "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n");
+    // Found by fuzz_pcd: PCL splits TYPE at spaces only, so a form feed made a type '\f'.
+    write("form_feed.pcd", "VERSION 0.7\nFIELDS x y z w\nSIZE 4 4 4 4\nTYPE F F F\fU\n"
+                           "COUNT 1 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3 4\n");
     write("out_of_range.txt", "0 0\n1 1\n397 2\n");
     write("two_pairs.txt", "0 0\n1 1\n");
     write("nan_pairs.txt", "0 0\n1 1\n2 2\n4 4\n");
@@ -762,6 +765,8 @@ const BadInput kBadInputs[] = {
      "repeated_fields.pcd:8: not a valid PCD header: FIELDS out of order"},
     {"IcpHeaderLineOutOfOrder", "icp", "{dir}/type_before_size.pcd {data}bun4.pcd",
      "type_before_size.pcd:4: not a valid PCD header: SIZE out of order"},
+    {"IcpControlCharacterInHeader", "icp", "{dir}/form_feed.pcd {data}bun4.pcd",
+     "form_feed.pcd:4: not a valid PCD header: control character 12 in a header line"},
     {"IcpNoXyz", "icp", "{dir}/noxyz.pcd {data}bun4.pcd", "noxyz.pcd: no x y z fields (the file has: a b c)"},
     {"IcpEmptyAfterNaN", "icp", "{data}bun0.pcd {dir}/allnan.pcd", "allnan.pcd: no finite points"},
     {"IcpNoCorrespondences", "icp", "{data}bun0.pcd {data}bun4.pcd --max-correspondence-distance 1e-9",

@@ -1,6 +1,7 @@
 // The fast density evaluators against the exact sum, and determinism across thread counts.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <string>
@@ -137,17 +138,62 @@ TEST(FastDensity, SelfContributionIsRemovedExactly) {
   }
 }
 
-TEST(FastDensity, ExactEvaluatorMatchesTheReferenceSum) {
+// The reference: eq. 20 summed directly with libm's exp, in the order of the indices.
+Eigen::VectorXd libmSum(const Points& e, const Eigen::Vector3d& h, bool loo) {
+  const Eigen::Index n = e.cols();
+  Eigen::VectorXd f(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    double s = 0.0;
+    for (Eigen::Index j = 0; j < n; ++j) {
+      if (loo && i == j) continue;
+      s += std::exp(-0.5 * (e.col(i) - e.col(j)).cwiseQuotient(h).squaredNorm());
+    }
+    f(i) = s / (static_cast<double>(loo ? n - 1 : n) * std::pow(2.0 * M_PI, 1.5) * h.prod());
+  }
+  return f;
+}
+
+// Both paths of the exact evaluator (symmetric below kParallelExactRows = 2048 residuals, full
+// rows from there), with a tail of residuals far enough out for the kernel's underflow cut.
+TEST(FastDensity, ExactEvaluatorMatchesTheLibmSum) {
   std::mt19937 rng(3);
   for (Eigen::Index n : {150, 2500}) {
-    const Points e = test::randomPoints(rng, n, 1.0);
+    Points e = test::randomPoints(rng, n, 1.0);
+    for (Eigen::Index i = 0; i < n / 10; ++i) e.col(i) *= 1.0 + 0.5 * static_cast<double>(i);
     const Eigen::Vector3d h(0.1, 0.2, 0.15);
     for (bool loo : {true, false}) {
       const Eigen::VectorXd a = densityWeightsExact(e, h, loo);
-      const Eigen::VectorXd b = densityWeights(e, h, loo);
-      EXPECT_LE((a - b).cwiseAbs().maxCoeff(), 1e-12 * b.maxCoeff());
+      const Eigen::VectorXd b = libmSum(e, h, loo);
+      for (Eigen::Index i = 0; i < n; ++i) {
+        // Relative to each weight, not to the largest: exp(−q/2) turns the rounding of q (scaled
+        // before or after the difference) into a relative error of up to q/2 ulp, ≤ 708 ulp.
+        ASSERT_LE(std::abs(a(i) - b(i)), 1e-12 * b(i) + 1e-300) << "n " << n << " i " << i;
+      }
     }
   }
+}
+
+// The kernel value itself (two residuals: f = K(q) / ((2π)^{3/2} h³)), against libm's exp, on a
+// fine sweep of q up to the underflow cut at q = 1416 and beyond it.
+TEST(FastDensity, KernelIsWithinAFewUlpOfLibmExp) {
+  const Eigen::Vector3d h = Eigen::Vector3d::Ones();
+  const double norm = 1.0 / std::pow(2.0 * M_PI, 1.5);
+  double worst = 0.0;
+  for (int step = 0; step <= 30000; ++step) {
+    const double q = 1416.0 * step / 30000.0 * (1.0 + 1e-9 * (step % 7));
+    Points e = Points::Zero(3, 2);
+    e(0, 1) = std::sqrt(q);
+    const double actual = densityWeightsExact(e, h, true)(0);
+    const double sq = e(0, 1) * e(0, 1);
+    const double expected = std::exp(-0.5 * sq) * norm;
+    if (sq >= 1416.0) {
+      EXPECT_EQ(actual, 0.0) << "q " << sq;
+      continue;
+    }
+    if (expected < 1e-290) continue;  // near the cut: libm's exp itself loses bits there
+    worst = std::max(worst, std::abs(actual - expected) / expected);
+  }
+  EXPECT_LT(worst, 1e-15);  // 3 ulp of the kernel and one rounding of the normaliser
 }
 
 TEST(FastDensity, AutoSwitchesAtTheDocumentedSize) {

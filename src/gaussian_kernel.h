@@ -1,0 +1,78 @@
+#pragma once
+// The Gaussian kernel exp(−q/2) of a squared scaled distance q ≥ 0, and the row of kernel values
+// that every exact density sum of the core is made of. Private to src/.
+//
+// gaussianKernel() is written so that a loop over it vectorises: no call, no integer conversion
+// instruction (SSE2 has none for 64 bits), selects instead of branches. Method (as fdlibm's exp):
+// y = −q/2 = k·ln2 + r with k = round(y / ln2) and |r| ≤ ln2/2; k is obtained by adding 1.5·2⁵²
+// (the "shifter"), which leaves k in the low bits of the sum; exp(r) by its Taylor series to r¹²
+// (truncation below 2·10⁻¹⁶ relative on |r| ≤ ln2/2); 2^k is built from k's bits. Within 3 ulp
+// of glibc's exp on q in [0, 1416) (tests/core/test_fast_density.cpp, FastDensity.KernelIsWithinAFewUlpOfLibmExp). For q ≥ 1416
+// exp(−q/2) is below the smallest normal double, and the kernel returns 0 there (also for
+// q = +inf); q must not be NaN.
+//
+// gaussianKernelRow() (gaussian_kernel.cpp) is the vectorised loop. It is compiled once for
+// baseline x86-64 (SSE2: 2 lanes) and, with GCC on x86-64 Linux, once more for x86-64-v3 (AVX2:
+// 4 lanes), picked at load time; floating-point contraction is off in that file, so both clones
+// compute every value with the same operations and the same rounding: the results do not depend
+// on the machine's vector width.
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+
+namespace kdereg {
+namespace detail {
+
+// std::bit_cast of C++20; GCC and Clang vectorise the builtin, not a memcpy into a local.
+template <class To, class From>
+inline To bitCast(const From& from) {
+  static_assert(sizeof(To) == sizeof(From), "bitCast needs equal sizes");
+#if defined(__GNUC__) || defined(__clang__)
+  return __builtin_bit_cast(To, from);
+#else
+  To to;
+  std::memcpy(&to, &from, sizeof to);
+  return to;
+#endif
+}
+
+inline double gaussianKernel(double q) {
+  constexpr double kLog2e = 1.4426950408889634074;
+  constexpr double kLn2Hi = 6.93147180369123816490e-01;  // 32 significant bits: k·kLn2Hi is exact
+  constexpr double kLn2Lo = 1.90821492927058770002e-10;
+  constexpr double kShifter = 6755399441055744.0;  // 1.5 · 2⁵²
+  constexpr std::uint64_t kShifterBits = 0x4338000000000000ull;
+  constexpr double kMaxQ = 1416.0;
+  const double y = -0.5 * (q < kMaxQ ? q : kMaxQ);  // in [−708, 0]
+  const double t = y * kLog2e + kShifter;
+  const double k = t - kShifter;  // round(y / ln2), exactly an integer in [−1022, 0]
+  const double r = (y - k * kLn2Hi) - k * kLn2Lo;
+  double p = 2.08767569878680989792e-09;  // 1/12!
+  p = p * r + 2.50521083854417187751e-08;  // 1/11!
+  p = p * r + 2.75573192239858906526e-07;  // 1/10!
+  p = p * r + 2.75573192239858906526e-06;  // 1/9!
+  p = p * r + 2.48015873015873015873e-05;  // 1/8!
+  p = p * r + 1.98412698412698412698e-04;  // 1/7!
+  p = p * r + 1.38888888888888888889e-03;  // 1/6!
+  p = p * r + 8.33333333333333333333e-03;  // 1/5!
+  p = p * r + 4.16666666666666666667e-02;  // 1/4!
+  p = p * r + 1.66666666666666666667e-01;  // 1/3!
+  p = p * r + 0.5;
+  p = p * r + 1.0;
+  p = p * r + 1.0;
+  // k + 1023 in [1, 1023]: a normal double's exponent field; the subtraction wraps for k < 0.
+  const std::uint64_t bits = (bitCast<std::uint64_t>(t) - kShifterBits + 1023u) << 52;
+  const double scale = bitCast<double>(bits);
+  return q < kMaxQ ? p * scale : 0.0;
+}
+
+// out[j] = gaussianKernel(‖(x[j], y[j], z[j]) − (xi, yi, zi)‖²) for j < count.
+void gaussianKernelRow(const double* x, const double* y, const double* z, std::ptrdiff_t count,
+                       double xi, double yi, double zi, double* out);
+
+// Σ v[j] for j < count in a fixed order (four interleaved partial sums, then pairwise), the same on
+// every machine and for every thread count.
+double sumInFixedOrder(const double* v, std::ptrdiff_t count);
+
+}  // namespace detail
+}  // namespace kdereg
