@@ -35,11 +35,11 @@ add_library(kdereg::core ALIAS kdereg_core)
 set_target_properties(kdereg_core PROPERTIES OUTPUT_NAME kdereg_core EXPORT_NAME core
                       POSITION_INDEPENDENT_CODE ON)
 target_compile_features(kdereg_core PUBLIC cxx_std_17)
-# The kernel loop (src/gaussian_kernel.h): vectorised only without trapping math (no value
-# changes), and without contraction so that its SSE2 and AVX2 clones round alike.
+# The kernel loop (src/gaussian_kernel.h): GCC vectorises it only without trapping math (no
+# value changes).
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set_source_files_properties(src/gaussian_kernel.cpp PROPERTIES
-                              COMPILE_OPTIONS "-fno-trapping-math;-ffp-contract=off")
+                              COMPILE_OPTIONS "-fno-trapping-math")
 endif()
 target_include_directories(kdereg_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

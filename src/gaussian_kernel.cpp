@@ -1,8 +1,7 @@
 #include "gaussian_kernel.h"
 
 // Compiled with -fno-trapping-math (GCC does not vectorise the kernel's selects otherwise; no
-// value changes) and -ffp-contract=off (no FMA in the AVX2 clone: the same rounding as the
-// baseline), see CMakeLists.txt.
+// value changes), see CMakeLists.txt.
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
 #define KDEREG_KERNEL_CLONES __attribute__((target_clones("default", "arch=x86-64-v3")))
 #else

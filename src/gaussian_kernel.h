@@ -12,10 +12,12 @@
 // q = +inf); q must not be NaN.
 //
 // gaussianKernelRow() (gaussian_kernel.cpp) is the vectorised loop. It is compiled once for
-// baseline x86-64 (SSE2: 2 lanes) and, with GCC on x86-64 Linux, once more for x86-64-v3 (AVX2:
-// 4 lanes), picked at load time; floating-point contraction is off in that file, so both clones
-// compute every value with the same operations and the same rounding: the results do not depend
-// on the machine's vector width.
+// baseline x86-64 (SSE2: 2 lanes) and, with GCC on x86-64 Linux, once more for x86-64-v3 (AVX2 +
+// FMA: 4 lanes, the polynomial in fused multiply-adds), picked at load time. Measured at n = 250
+// (BM_DensityExact): libm's exp 0.15 ms, SSE2-only machine not measured, AVX2 without FMA
+// 0.115 ms, AVX2 + FMA 0.059 ms. With FMA the kernel values can differ in the last bit between an
+// AVX2 machine and one without: results are the same for every run and thread count on one
+// machine, not bitwise across machines (each value stays within 3 ulp of exp).
 #include <cstddef>
 #include <cstdint>
 #include <cstring>

@@ -13,13 +13,10 @@
 namespace kdereg {
 namespace {
 
-// Throws when a weighted point set does not span at least a plane.
-void checkSpread(const Eigen::Matrix3d& covariance, const Eigen::Vector3d& centroid,
-                 double degeneracy_ratio, const char* which) {
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(covariance, Eigen::EigenvaluesOnly);
-  // Eigenvalues ascending; clamp round-off negatives.
-  const double s1 = std::sqrt(std::max(eig.eigenvalues()(2), 0.0));
-  const double s2 = std::sqrt(std::max(eig.eigenvalues()(1), 0.0));
+// Throws when a point set with principal spreads (standard deviations) s1 ≥ s2 does not span at
+// least a plane.
+void checkSpreads(double s1, double s2, const Eigen::Vector3d& centroid, double degeneracy_ratio,
+                  const char* which) {
   if (!(s1 > 1e-12 * centroid.norm()) || s1 == 0.0) {
     std::ostringstream msg;
     msg << "kdereg: the weighted " << which << " points are coincident (spread " << s1
@@ -34,6 +31,29 @@ void checkSpread(const Eigen::Matrix3d& covariance, const Eigen::Vector3d& centr
         << "), so the rotation about their line is undetermined";
     throw DegenerateInput(msg.str());
   }
+}
+
+// Throws when a weighted point set does not span at least a plane.
+void checkSpread(const Eigen::Matrix3d& covariance, const Eigen::Vector3d& centroid,
+                 double degeneracy_ratio, const char* which) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(covariance, Eigen::EigenvaluesOnly);
+  // Eigenvalues ascending; clamp round-off negatives.
+  checkSpreads(std::sqrt(std::max(eig.eigenvalues()(2), 0.0)),
+               std::sqrt(std::max(eig.eigenvalues()(1), 0.0)), centroid, degeneracy_ratio, which);
+}
+
+// The same test for three points, in closed form. They are coplanar, so their covariance has
+// eigenvalues λ₁ ≥ λ₂ ≥ λ₃ = 0 with λ₁ + λ₂ = Σ‖r_i‖² / 3 and λ₁ λ₂ = ‖(p₁ − p₀) × (p₂ − p₀)‖² / 27
+// (Cauchy–Binet on the demeaned r_i). The cross product keeps λ₂ accurate to a few ulp of itself
+// for nearly collinear points, where an eigen solver's rounding (~10⁻¹⁶ λ₁) would be larger than
+// the λ₂ = 10⁻¹² λ₁ of the threshold.
+void checkTriangle(const Eigen::Matrix3d& r, const Eigen::Vector3d& normal,
+                   const Eigen::Vector3d& centroid, double degeneracy_ratio, const char* which) {
+  const double trace = r.colwise().squaredNorm().sum() / 3.0;
+  const double product = normal.squaredNorm() / 27.0;
+  const double l1 = 0.5 * (trace + std::sqrt(std::max(trace * trace - 4.0 * product, 0.0)));
+  const double l2 = l1 > 0.0 ? product / l1 : 0.0;
+  checkSpreads(std::sqrt(l1), std::sqrt(l2), centroid, degeneracy_ratio, which);
 }
 
 }  // namespace
@@ -194,6 +214,59 @@ Eigen::Isometry3d fitRigid(const Points& source, const Points& target,
 Eigen::Isometry3d fitRigid(const Points& source, const Points& target, double degeneracy_ratio) {
   return fitImpl(source, target, [](Eigen::Index) { return 1.0; }, source.cols(),
                  degeneracy_ratio);
+}
+
+Eigen::Isometry3d fitThreePairs(const Eigen::Matrix3d& source, const Eigen::Matrix3d& target,
+                                double degeneracy_ratio) {
+  if (!source.allFinite() || !target.allFinite()) {
+    throw InvalidInput("kdereg::fitThreePairs: the pairs have NaN or infinite coordinates");
+  }
+  const Eigen::Vector3d cs = source.rowwise().mean();
+  const Eigen::Vector3d ct = target.rowwise().mean();
+  const Eigen::Matrix3d rs = source.colwise() - cs;
+  const Eigen::Matrix3d rt = target.colwise() - ct;
+  const Eigen::Vector3d ns = (source.col(1) - source.col(0)).cross(source.col(2) - source.col(0));
+  const Eigen::Vector3d nt = (target.col(1) - target.col(0)).cross(target.col(2) - target.col(0));
+  checkTriangle(rs, ns, cs, degeneracy_ratio, "source");
+  checkTriangle(rt, nt, ct, degeneracy_ratio, "target");
+  // Frames (u, w, n) of the two planes, u along the longest demeaned point.
+  const auto frame = [](const Eigen::Matrix3d& r, const Eigen::Vector3d& normal) {
+    Eigen::Index k = 0;
+    r.colwise().squaredNorm().maxCoeff(&k);
+    Eigen::Matrix3d f;
+    f.col(2) = normal.normalized();
+    f.col(0) = (r.col(k) - r.col(k).dot(f.col(2)) * f.col(2)).normalized();
+    f.col(1) = f.col(2).cross(f.col(0));
+    return f;
+  };
+  const Eigen::Matrix3d fs = frame(rs, ns);
+  const Eigen::Matrix3d ft = frame(rt, nt);
+  // The three pairs are coplanar in both sets, so the cross-covariance H = Σ r'_i r_iᵀ has rank 2,
+  // H = σ₁ v₁u₁ᵀ + σ₂ v₂u₂ᵀ, and the least-squares rotation maps u₁ → v₁, u₂ → v₂, hence the source
+  // normal u₁ × u₂ to v₁ × v₂. In those bases the triangles' signed areas have the sign of
+  // det(diag(σ₁, σ₂)) ≥ 0 (Cauchy–Binet), so it maps the source normal n to the target normal n'
+  // (not −n'). Among the rotations that do (R₁ taking frame to frame, then a turn θ about a = n̂'),
+  // Σ r'_i · R_θ x_i = C cos θ + S sin θ (x_i = R₁ r_i) is largest at θ = atan2(S, C) (Horn 1987,
+  // coplanar points).
+  const Eigen::Matrix3d r1 = ft * fs.transpose();
+  const Eigen::Vector3d a = ft.col(2);
+  const Eigen::Matrix3d x = r1 * rs;
+  double c = 0.0, sn = 0.0;
+  for (int i = 0; i < 3; ++i) {
+    c += rt.col(i).dot(x.col(i));
+    sn += a.dot(x.col(i).cross(rt.col(i)));
+  }
+  const double value = std::hypot(c, sn);  // > 0: both triangles span a plane
+  const double cos_t = c / value, sin_t = sn / value;
+  Eigen::Matrix3d cross_a;
+  cross_a << 0.0, -a.z(), a.y(), a.z(), 0.0, -a.x(), -a.y(), a.x(), 0.0;
+  const Eigen::Matrix3d best =
+      (cos_t * Eigen::Matrix3d::Identity() + sin_t * cross_a + (1.0 - cos_t) * a * a.transpose()) *
+      r1;
+  Eigen::Isometry3d result = Eigen::Isometry3d::Identity();
+  result.linear() = best;
+  result.translation() = ct - best * cs;
+  return result;
 }
 
 double rotationAngle(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {

@@ -337,7 +337,7 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
   int needed = params.max_samples;
   std::vector<double> r2;
   r2.reserve(static_cast<std::size_t>(n));
-  Points s3(3, 3), d3(3, 3);
+  Eigen::Matrix3d s3, d3;
   const double floor2 = scale_floor * scale_floor;
   int drawn = 0;
   while (drawn < needed) {
@@ -348,7 +348,7 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
     d3 << target.col(a), target.col(b), target.col(c);
     Eigen::Isometry3d h;
     try {
-      h = fitRigid(s3, d3, degeneracy_ratio);
+      h = fitThreePairs(s3, d3, degeneracy_ratio);
     } catch (const DegenerateInput&) {
       continue;
     }

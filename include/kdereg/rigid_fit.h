@@ -37,6 +37,18 @@ Eigen::Isometry3d fitRigid(const Points& source, const Points& target,
 Eigen::Isometry3d fitRigid(const Points& source, const Points& target,
                            double degeneracy_ratio = kDefaultDegeneracyRatio);
 
+/// \brief The least-squares rigid fit of exactly three pairs (columns), in closed form.
+///
+/// The same transform as fitRigid() on these pairs, up to rounding, and the same degeneracy test
+/// (computed exactly for three points), at a fraction of the cost: three points are coplanar,
+/// so the optimal rotation maps the source triangle's normal to ± the target's and then turns
+/// about it by the angle that is optimal in the plane (Horn 1987, coplanar points). This is the
+/// minimal solver of consensusStart().
+/// \throws InvalidInput    non-finite coordinates
+/// \throws DegenerateInput coincident or (near-)collinear source or target points
+Eigen::Isometry3d fitThreePairs(const Eigen::Matrix3d& source, const Eigen::Matrix3d& target,
+                                double degeneracy_ratio = kDefaultDegeneracyRatio);
+
 /// \brief Geodesic angle (rad) of the rotation between two transforms, ∠(R_a R_bᵀ).
 double rotationAngle(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
 

@@ -1,5 +1,8 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <random>
+
 #include "kdereg/errors.h"
 #include "kdereg/rigid_fit.h"
 #include "test_utils.h"
@@ -103,6 +106,60 @@ TEST(FitRigid, RejectsCoincidentAndCollinearPoints) {
   Points thin = line;
   thin(0, 3) += 1e-3;
   EXPECT_NO_THROW(fitRigid(thin, thin));
+}
+
+// The closed-form three-pair fit is the least-squares fit: random noisy triangles far from the
+// origin, every third with two target points swapped (the target's vertex order reversed).
+TEST(FitThreePairs, EqualsTheGeneralFit) {
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<double> noise(0.0, 0.5);
+  for (int trial = 0; trial < 3000; ++trial) {
+    const Points s = test::randomPoints(rng, 3, 1.0).colwise() + Eigen::Vector3d(1e3, -2e3, 5e2);
+    Points t = test::addNoise(rng, test::transformPoints(test::randomTransform(rng), s), noise(rng));
+    if (trial % 3 == 0) t.col(0).swap(t.col(1));
+    const Eigen::Isometry3d general = fitRigid(s, t);
+    const Eigen::Isometry3d closed = fitThreePairs(s, t);
+    ASSERT_LT((closed.linear() - general.linear()).norm(), 1e-9) << "trial " << trial;
+    ASSERT_LT((closed.translation() - general.translation()).norm(), 1e-6) << "trial " << trial;
+    ASSERT_NEAR(closed.linear().determinant(), 1.0, 1e-12);
+  }
+}
+
+// The same degeneracy decisions as the general fit, on triangles whose height spans the
+// threshold (second principal spread 1e-6 of the first) by a factor 30 either way.
+TEST(FitThreePairs, SameDegeneracyDecisionsAsTheGeneralFit) {
+  std::mt19937 rng(22);
+  std::uniform_real_distribution<double> log_height(-9.0, -3.5);
+  int refused = 0, accepted = 0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    const double height = std::pow(10.0, log_height(rng));
+    Points s(3, 3);
+    s << 0.0, 1.0, 0.3, 0.0, 0.0, height, 0.0, 0.0, 0.0;
+    const Eigen::Isometry3d pose = test::randomTransform(rng);
+    const Points p = test::transformPoints(pose, s);
+    // The spread ratio of this triangle is about 0.76 · height; skip the band around 1e-6.
+    if (height > 1e-6 / 30.0 && height < 30e-6) continue;
+    bool general_ok = true, closed_ok = true;
+    try {
+      fitRigid(p, p);
+    } catch (const DegenerateInput&) {
+      general_ok = false;
+    }
+    try {
+      fitThreePairs(p, p);
+    } catch (const DegenerateInput&) {
+      closed_ok = false;
+    }
+    ASSERT_EQ(general_ok, closed_ok) << "height " << height;
+    (closed_ok ? accepted : refused) += 1;
+  }
+  EXPECT_GT(refused, 100);
+  EXPECT_GT(accepted, 100);
+  const Eigen::Matrix3d same = Eigen::Vector3d(1, 2, 3).replicate(1, 3);
+  EXPECT_THROW(fitThreePairs(same, same), DegenerateInput);
+  Eigen::Matrix3d bad = Eigen::Matrix3d::Identity();
+  bad(1, 1) = std::nan("");
+  EXPECT_THROW(fitThreePairs(bad, Eigen::Matrix3d::Identity()), InvalidInput);
 }
 
 }  // namespace
