@@ -20,8 +20,9 @@ endif()
 # Paper replica + outlier sweep against the robust estimators users would pick instead; see
 # docs/ACCURACY.md. Links PCL (for its RANSAC and SVD) in this program only.
 if(KDEREG_BUILD_PCL)
-  add_executable(accuracy accuracy/accuracy.cpp accuracy/methods.cpp)
+  add_executable(accuracy accuracy/accuracy.cpp accuracy/methods.cpp accuracy/real_data.cpp)
   target_link_libraries(accuracy PRIVATE kdereg::pcl)
+  target_compile_definitions(accuracy PRIVATE KDEREG_ACCURACY_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
   find_package(Threads REQUIRED)
   target_link_libraries(accuracy PRIVATE Threads::Threads)
   kdereg_set_warnings(accuracy)

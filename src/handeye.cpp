@@ -330,8 +330,13 @@ HandEyeResult calibratePairs(const Points& camera, const Points& base, const Par
   return out;
 }
 
-HandEyeResult calibratePoses(const HandEyeData& data, const Params& params,
-                             const PoseSolverOptions& options) {
+namespace {
+
+// The reweighting loop of calibratePoses: least squares, then rounds of weights from the residual
+// vectors (`weigh(e, round, spread)`) and the weighted joint solve.
+template <class Weigh>
+HandEyeResult reweightPoses(const HandEyeData& data, const Params& params,
+                            const PoseSolverOptions& options, Weigh&& weigh) {
   validateParams(params);
   const PoseProblem p = makeProblem(data, options);
   PoseState s = linearInit(p, options.min_conditioning);
@@ -354,17 +359,7 @@ HandEyeResult calibratePoses(const HandEyeData& data, const Params& params,
     const double spread = std::sqrt((target.colwise() - target.rowwise().mean()).squaredNorm() /
                                     static_cast<double>(p.n));
     for (int it = 0; it < params.max_iterations; ++it) {
-      const Points e = poseResiduals(p, s);
-      const Eigen::Vector3d h = selectBandwidth(e, params.density, 1e-9 * spread);
-      Eigen::VectorXd f = densityWeights(e, h, params.density.leave_one_out);
-      const double fmax = f.maxCoeff();
-      if (!(fmax > 0.0) || !std::isfinite(fmax)) {
-        std::ostringstream msg;
-        msg << "kdereg::calibratePoses: all density weights are zero in round " << it + 1
-            << " (bandwidth " << h.transpose() << "); use a larger bandwidth or 0 for automatic";
-        throw DegenerateInput(msg.str());
-      }
-      f /= fmax;
+      Eigen::VectorXd f = weigh(poseResiduals(p, s), it, spread, out);
       PoseState next = s;
       try {
         solveWeighted(p, f, next, params, options);
@@ -372,7 +367,6 @@ HandEyeResult calibratePoses(const HandEyeData& data, const Params& params,
         out.termination = Termination::DegenerateWeights;
         break;
       }
-      out.bandwidths.push_back(h);
       out.iterations = it + 1;
       w = f;
       const double dr = rotationAngle(next.X, s.X);
@@ -392,6 +386,49 @@ HandEyeResult calibratePoses(const HandEyeData& data, const Params& params,
   out.weights = w / w.maxCoeff();
   finishStats(out);
   return out;
+}
+
+}  // namespace
+
+HandEyeResult calibratePoses(const HandEyeData& data, const Params& params,
+                             const PoseSolverOptions& options) {
+  return reweightPoses(data, params, options,
+                       [&](const Points& e, int it, double spread, HandEyeResult& out) {
+    const Eigen::Vector3d h = selectBandwidth(e, params.density, 1e-9 * spread);
+    Eigen::VectorXd f = densityWeights(e, h, params.density.leave_one_out);
+    const double fmax = f.maxCoeff();
+    if (!(fmax > 0.0) || !std::isfinite(fmax)) {
+      std::ostringstream msg;
+      msg << "kdereg::calibratePoses: all density weights are zero in round " << it + 1
+          << " (bandwidth " << h.transpose() << "); use a larger bandwidth or 0 for automatic";
+      throw DegenerateInput(msg.str());
+    }
+    out.bandwidths.push_back(h);
+    return Eigen::VectorXd(f / fmax);
+  });
+}
+
+HandEyeResult calibratePoses(const HandEyeData& data, const Params& params,
+                             const PoseSolverOptions& options, const SampleWeighting& weighting) {
+  if (!weighting) throw InvalidInput("kdereg::calibratePoses: no weighting function given");
+  return reweightPoses(data, params, options,
+                       [&](const Points& e, int it, double, HandEyeResult&) {
+    Eigen::VectorXd f = weighting(e, it);
+    if (f.size() != e.cols()) {
+      throw InvalidInput("kdereg::calibratePoses: the weighting gave " + std::to_string(f.size()) +
+                         " weights for " + std::to_string(e.cols()) + " samples");
+    }
+    if (!f.allFinite() || (f.array() < 0.0).any()) {
+      throw InvalidInput("kdereg::calibratePoses: the weighting gave a negative or non-finite "
+                         "weight in round " + std::to_string(it + 1));
+    }
+    const double fmax = f.maxCoeff();
+    if (!(fmax > 0.0)) {
+      throw DegenerateInput("kdereg::calibratePoses: the weighting gave every sample weight 0 in "
+                            "round " + std::to_string(it + 1));
+    }
+    return Eigen::VectorXd(f / fmax);
+  });
 }
 
 HandEyeResult calibrate(const HandEyeData& data, const Params& params,
@@ -486,6 +523,13 @@ std::vector<std::vector<std::size_t>> groupsOf(const HandEyeData& data) {
 
 CrossValidation crossValidate(const HandEyeData& data, const Params& params, int k,
                               std::uint32_t seed, const PoseSolverOptions& options) {
+  return crossValidate(data, k, seed,
+                       [&](const HandEyeData& train) { return calibrate(train, params, options); });
+}
+
+CrossValidation crossValidate(const HandEyeData& data, int k, std::uint32_t seed,
+                              const Calibrator& calibrator) {
+  if (!calibrator) throw InvalidInput("kdereg::crossValidate: no calibrator given");
   const auto groups = groupsOf(data);
   if (k < 2 || static_cast<std::size_t>(k) > groups.size()) {
     throw InvalidInput("kdereg::crossValidate: " + std::to_string(k) + " folds for " +
@@ -506,7 +550,7 @@ CrossValidation crossValidate(const HandEyeData& data, const Params& params, int
       dst.insert(dst.end(), groups[order[g]].begin(), groups[order[g]].end());
     }
     try {
-      const HandEyeResult r = calibrate(data.subset(train), params, options);
+      const HandEyeResult r = calibrator(data.subset(train));
       const Eigen::VectorXd e = reconstructionErrors(data.subset(test), r);
       for (std::size_t t = 0; t < test.size(); ++t) all(static_cast<Eigen::Index>(test[t])) = e(static_cast<Eigen::Index>(t));
     } catch (const Error&) {

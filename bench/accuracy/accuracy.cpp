@@ -32,6 +32,7 @@
 #include "kdereg/estimator.h"
 #include "kdereg/robust_start.h"
 #include "methods.h"
+#include "real_data.h"
 
 namespace {
 
@@ -310,6 +311,8 @@ struct Options {
   std::string out = "docs/accuracy";
   int seeds = 50, seeds_1000 = 50, paper_seeds = 200, threads = 2;
   bool quick = false;
+  std::string real_data = KDEREG_ACCURACY_DATA_DIR "/handeye/jin2023_eye_to_base_rvc_single";
+  int real_repeats = 20;
 };
 
 std::string fmt(double v, int prec = 3) {
@@ -354,16 +357,20 @@ int main(int argc, char** argv) {
     else if (a == "--paper-seeds") opt.paper_seeds = std::stoi(value("--paper-seeds"));
     else if (a == "--threads") opt.threads = std::stoi(value("--threads"));
     else if (a == "--quick") opt.quick = true;
+    else if (a == "--real-data") opt.real_data = value("--real-data");
+    else if (a == "--real-repeats") opt.real_repeats = std::stoi(value("--real-repeats"));
     else if (a == "--help" || a == "-h") {
       std::cout << "accuracy [--out DIR (docs/accuracy)] [--seeds N (50)] [--seeds-1000 N (50)]\n"
-                   "         [--paper-seeds N (200)] [--threads T (2)] [--quick (5 seeds, n<=150)]\n";
+                   "         [--paper-seeds N (200)] [--threads T (2)] [--quick (5 seeds, n<=150)]\n"
+                   "         [--real-data DIR (data/handeye/jin2023_eye_to_base_rvc_single)]\n"
+                   "         [--real-repeats N (20; 0 skips the real dataset)]\n";
       return 0;
     } else {
       std::cerr << "accuracy: unknown option " << a << " (see --help)\n";
       return 2;
     }
   }
-  if (opt.quick) opt.seeds = 5, opt.seeds_1000 = 0, opt.paper_seeds = 20;
+  if (opt.quick) opt.seeds = 5, opt.seeds_1000 = 0, opt.paper_seeds = 20, opt.real_repeats = 2;
   // The output directory is created (or refused) before minutes of work, not after.
   std::error_code ec;
   std::filesystem::create_directories(opt.out, ec);
@@ -626,6 +633,18 @@ int main(int argc, char** argv) {
   checks << "\n" << met << " of " << total << " cell checks met.\n";
   md << checks.str();
   std::cout << checks.str();
+  if (opt.real_repeats > 0) {
+    const auto t_real = std::chrono::steady_clock::now();
+    try {
+      kdereg::bench::realDataStudy(opt.real_data, opt.real_repeats, dir + "/real_cv.csv", md);
+    } catch (const kdereg::Error& e) {
+      std::cerr << "accuracy: real dataset: " << e.what() << "\n";
+      return 1;
+    }
+    std::cerr << "real dataset: "
+              << std::chrono::duration<double>(std::chrono::steady_clock::now() - t_real).count()
+              << " s\n";
+  }
   std::cerr << "wall time " << wall_s << " s\n";
   return 0;
 }

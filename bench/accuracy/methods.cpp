@@ -78,34 +78,45 @@ Eigen::Isometry3d hornQuaternion(const Points& source, const Points& target) {
   return t;
 }
 
+Eigen::VectorXd mEstimatorWeights(const Points& e, MKernel kernel, double scale_floor) {
+  const Eigen::Index n = e.cols();
+  std::vector<double> buf(static_cast<std::size_t>(3 * n));
+  for (int k = 0; k < 3; ++k) {
+    std::vector<double> axis(static_cast<std::size_t>(n));
+    for (Eigen::Index i = 0; i < n; ++i) axis[static_cast<std::size_t>(i)] = e(k, i);
+    const double med = median(axis);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      buf[static_cast<std::size_t>(k * n + i)] = std::abs(e(k, i) - med);
+    }
+  }
+  const double sigma = std::max(1.482602218505602 * median(buf), scale_floor);
+  Eigen::VectorXd w(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double u = e.col(i).norm() / sigma;
+    if (kernel == MKernel::Huber) {
+      constexpr double k = 1.345;
+      w(i) = u <= k ? 1.0 : k / u;
+    } else {
+      constexpr double c = 4.685;
+      const double a = u / c;
+      w(i) = a < 1.0 ? (1.0 - a * a) * (1.0 - a * a) : 0.0;
+    }
+  }
+  return w;
+}
+
+Eigen::VectorXd welschWeights(const Points& e) {
+  const Eigen::VectorXd d2 = e.colwise().squaredNorm().transpose();
+  const double sigma2 = d2.maxCoeff() / 9.0;
+  if (!(sigma2 > 0.0)) return Eigen::VectorXd::Ones(e.cols());
+  return (-d2.array() / (2.0 * sigma2)).exp().matrix();
+}
+
 Eigen::Isometry3d irls(const Points& source, const Points& target, MKernel kernel) {
-  const Eigen::Index n = source.cols();
   const double sc = spread(target);
   Eigen::Isometry3d t = fitRigid(source, target);
-  std::vector<double> buf(static_cast<std::size_t>(3 * n));
   for (int it = 0; it < 50; ++it) {
-    const Points e = residualVectors(t, source, target);
-    for (int k = 0; k < 3; ++k) {
-      std::vector<double> axis(static_cast<std::size_t>(n));
-      for (Eigen::Index i = 0; i < n; ++i) axis[static_cast<std::size_t>(i)] = e(k, i);
-      const double med = median(axis);
-      for (Eigen::Index i = 0; i < n; ++i) {
-        buf[static_cast<std::size_t>(k * n + i)] = std::abs(e(k, i) - med);
-      }
-    }
-    const double sigma = std::max(1.482602218505602 * median(buf), 1e-12 * sc);
-    Eigen::VectorXd w(n);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const double u = e.col(i).norm() / sigma;
-      if (kernel == MKernel::Huber) {
-        constexpr double k = 1.345;
-        w(i) = u <= k ? 1.0 : k / u;
-      } else {
-        constexpr double c = 4.685;
-        const double a = u / c;
-        w(i) = a < 1.0 ? (1.0 - a * a) * (1.0 - a * a) : 0.0;
-      }
-    }
+    const Eigen::VectorXd w = mEstimatorWeights(residualVectors(t, source, target), kernel, 1e-12 * sc);
     const Eigen::Isometry3d next = fitOr(source, target, w, t);
     const bool done = small(next, t, sc);
     t = next;
@@ -143,10 +154,9 @@ Eigen::Isometry3d welschPcl(const Points& source, const Points& target) {
   const double sc = spread(target);
   Eigen::Isometry3d t = fitRigid(source, target);
   for (int it = 0; it < 50; ++it) {
-    const Eigen::VectorXd d2 = residualVectors(t, source, target).colwise().squaredNorm().transpose();
-    const double sigma2 = d2.maxCoeff() / 9.0;
-    if (!(sigma2 > 0.0)) break;
-    const Eigen::VectorXd w = (-d2.array() / (2.0 * sigma2)).exp().matrix();
+    const Points e = residualVectors(t, source, target);
+    if (!(e.colwise().squaredNorm().maxCoeff() > 0.0)) break;
+    const Eigen::VectorXd w = welschWeights(e);
     const Eigen::Isometry3d next = fitOr(source, target, w / w.sum(), t);
     const bool done = small(next, t, sc);
     t = next;

@@ -20,6 +20,8 @@ Eigen::Isometry3d hornQuaternion(const Points& source, const Points& target);
 enum class MKernel { Huber, Tukey };
 /// Huber k = 1.345, Tukey c = 4.685 (the 95%-efficiency constants of the 1-D location problem).
 Eigen::Isometry3d irls(const Points& source, const Points& target, MKernel kernel);
+/// The weights of one irls() round from the residual vectors (σ̂ floored at scale_floor).
+Eigen::VectorXd mEstimatorWeights(const Points& residuals, MKernel kernel, double scale_floor);
 
 /// GNC with the truncated-least-squares cost Σ min(r²/c̄², 1) (Yang, Antonante, Tzoumas, Carlone
 /// 2020, "Graduated non-convexity for robust spatial perception", Prop. 1 / Alg. 1):
@@ -34,6 +36,8 @@ Eigen::Isometry3d gncTls(const Points& source, const Points& target, double nois
 /// with fixed correspondences it is applied to the pairs pre-aligned by the current estimate,
 /// starting from least squares, until the transform changes < 1e-10 (≤ 50 calls).
 Eigen::Isometry3d welschPcl(const Points& source, const Points& target);
+/// The weights of one welschPcl() call from the residual vectors: exp(−d²/(2σ²)), σ² = max d²/9.
+Eigen::VectorXd welschWeights(const Points& residuals);
 
 /// PCL RandomSampleConsensus on SampleConsensusModelRegistration<PointXYZ> with PCL's defaults
 /// (1000 iterations, probability 0.99), inlier distance `threshold`, then

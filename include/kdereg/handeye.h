@@ -9,6 +9,7 @@
 #include <Eigen/Geometry>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <vector>
 
@@ -108,6 +109,22 @@ HandEyeResult calibratePairs(const Points& camera, const Points& base, const Par
 HandEyeResult calibratePoses(const HandEyeData& data, const Params& params = {},
                              const PoseSolverOptions& options = {});
 
+/// \brief Weights of the samples from their residual vectors (3×N, as HandEyeResult::
+/// residual_vectors) in reweighting round `round` (from 0; round 0 sees the least-squares
+/// residuals): N finite weights ≥ 0, not all 0 (they are scaled to a largest weight of 1).
+using SampleWeighting = std::function<Eigen::VectorXd(const Points& residual_vectors, int round)>;
+
+/// \brief calibratePoses() with another weight rule in place of the density weights: each of
+/// params.max_iterations rounds takes w = weighting(e, round) and solves the weighted problem,
+/// stopping early as with the density weights (params.tolerance, params.early_stop). For IRLS
+/// M-estimators (Huber, Tukey, ...) in pose mode; the accuracy study's competitors on the real
+/// dataset use it (bench/accuracy). params.density is not used.
+/// \throws InvalidInput as calibratePoses(), an empty function, or weights of the wrong count,
+///         negative or non-finite
+/// \throws DegenerateInput as calibratePoses(), or all weights 0
+HandEyeResult calibratePoses(const HandEyeData& data, const Params& params,
+                             const PoseSolverOptions& options, const SampleWeighting& weighting);
+
 /// \brief calibratePairs() or calibratePoses() by data.poseMode().
 HandEyeResult calibrate(const HandEyeData& data, const Params& params = {},
                         const PoseSolverOptions& options = {});
@@ -143,6 +160,14 @@ struct CrossValidation {
 /// \throws InvalidInput for k < 2 or more folds than groups
 CrossValidation crossValidate(const HandEyeData& data, const Params& params, int k,
                               std::uint32_t seed, const PoseSolverOptions& options = {});
+
+/// \brief A calibration method for crossValidate(): the result from a training subset.
+using Calibrator = std::function<HandEyeResult(const HandEyeData& train)>;
+/// \brief crossValidate() of any calibration method (the same folds for the same seed); a fold
+/// whose calibrator throws a kdereg::Error counts as failed.
+/// \throws InvalidInput for k < 2, more folds than groups, or an empty calibrator
+CrossValidation crossValidate(const HandEyeData& data, int k, std::uint32_t seed,
+                              const Calibrator& calibrator);
 
 /// \brief Bootstrap standard errors of a calibration: groups resampled with replacement,
 /// re-estimated, and the spread of the estimates about `estimate` taken.

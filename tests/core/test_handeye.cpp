@@ -1,6 +1,8 @@
 // Hand-eye solvers (pairs and poses, both mountings), pose conventions and the evaluation helpers.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <cmath>
 #include <random>
 #include <string>
@@ -199,6 +201,44 @@ TEST_P(PoseSolver, KdeResistsGrossErrorsWhereLeastSquaresDoesNot) {
   EXPECT_GE(flagged, static_cast<int>(0.1 * static_cast<double>(kde.residuals.size())));
 }
 
+// Another weight rule through the same loop: weights that zero the gross errors (known here)
+// give the least-squares fit of the clean samples; all ones give least squares; bad weights are
+// typed errors.
+TEST_P(PoseSolver, TakesAnyWeightRule) {
+  const Simulated s = simulatePoses(23, GetParam(), 40, 0.3, 0.15);
+  const HandEyeResult lse = calibratePoses(s.data, Params::leastSquares());
+  Params irls = Params::leastSquares();
+  irls.max_iterations = 5;
+  const HandEyeResult ones = calibratePoses(s.data, irls, {}, [](const Points& e, int) {
+    return Eigen::VectorXd::Constant(e.cols(), 2.0);
+  });
+  EXPECT_TRUE(posesNear(ones.transform, lse.transform, 1e-12, 1e-9));
+  EXPECT_EQ(ones.termination, Termination::Converged);
+  EXPECT_TRUE(ones.bandwidths.empty());
+  // Huber-like rule with a scale from the median residual: far better than least squares.
+  int rounds_seen = 0;
+  const HandEyeResult huber = calibratePoses(s.data, irls, {}, [&](const Points& e, int round) {
+    EXPECT_EQ(round, rounds_seen++);
+    Eigen::VectorXd r = e.colwise().norm().transpose();
+    std::vector<double> v(r.data(), r.data() + r.size());
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    const double k = 2.0 * v[v.size() / 2];
+    return Eigen::VectorXd(r.unaryExpr([k](double x) { return x <= k ? 1.0 : k / x; }));
+  });
+  EXPECT_GE(rounds_seen, 2);
+  EXPECT_LT(rotationAngle(huber.transform, s.truth), 0.5 * rotationAngle(lse.transform, s.truth));
+  const auto bad = [&](Eigen::VectorXd w) {
+    return [w](const Points&, int) { return w; };
+  };
+  const Eigen::Index n = s.data.camera.cols();
+  EXPECT_THROW(calibratePoses(s.data, irls, {}, bad(Eigen::VectorXd::Ones(n - 1))), InvalidInput);
+  EXPECT_THROW(calibratePoses(s.data, irls, {}, bad(-Eigen::VectorXd::Ones(n))), InvalidInput);
+  EXPECT_THROW(calibratePoses(s.data, irls, {}, bad(Eigen::VectorXd::Constant(n, NAN))),
+               InvalidInput);
+  EXPECT_THROW(calibratePoses(s.data, irls, {}, bad(Eigen::VectorXd::Zero(n))), DegenerateInput);
+  EXPECT_THROW(calibratePoses(s.data, irls, {}, SampleWeighting{}), InvalidInput);
+}
+
 TEST_P(PoseSolver, RejectsPosesRotatingAboutOneAxis) {
   Simulated s = simulatePoses(5, GetParam(), 12);
   // Replace the rotations by rotations about z only: the offsets' z is then undetermined.
@@ -310,6 +350,26 @@ TEST(Evaluation, CrossValidationOfNoiseFreeDataIsExact) {
   EXPECT_LT(cv.errors.max, 1e-6);
   EXPECT_THROW(crossValidate(s.data, Params{}, 21, 1), InvalidInput);
   EXPECT_THROW(crossValidate(s.data, Params{}, 1, 1), InvalidInput);
+}
+
+// The calibrator overload sees the same folds: the params overload is one of its calibrators.
+TEST(Evaluation, CrossValidationOfAnyCalibratorUsesTheSameFolds) {
+  const Simulated s = simulatePoses(16, Mounting::EyeToHand, 30, 1.0);
+  const CrossValidation a = crossValidate(s.data, Params{}, 5, 7);
+  int calls = 0;
+  const CrossValidation b = crossValidate(s.data, 5, 7, [&](const HandEyeData& train) {
+    ++calls;
+    EXPECT_LT(train.size(), s.data.size());
+    return calibrate(train, Params{});
+  });
+  EXPECT_EQ(calls, 5);
+  EXPECT_EQ(a.errors.mean, b.errors.mean);
+  EXPECT_EQ(a.errors.count, b.errors.count);
+  const CrossValidation failing = crossValidate(s.data, 5, 7, [](const HandEyeData&) -> HandEyeResult {
+    throw DegenerateInput("test");
+  });
+  EXPECT_EQ(failing.failed_folds, 5);
+  EXPECT_THROW(crossValidate(s.data, 5, 7, Calibrator{}), InvalidInput);
 }
 
 TEST(Evaluation, CrossValidationSeesTheNoise) {
