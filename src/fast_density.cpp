@@ -397,7 +397,9 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 4096))
             if (static_cast<Eigen::Index>(e.i) == i && leave_one_out) continue;
             const double dx = u(e.i, 0) - ui[0], dy = u(e.i, 1) - ui[1], dz = u(e.i, 2) - ui[2];
             if (std::abs(dx) > cut || std::abs(dy) > cut || std::abs(dz) > cut) continue;
-            s += detail::gaussianKernel(dx * dx + dy * dy + dz * dz);
+            // libm's exp here, not detail::gaussianKernel: in this scalar, gather-bound loop the
+            // polynomial's serial chain is slower than glibc's table-driven exp.
+            s += std::exp(-0.5 * (dx * dx + dy * dy + dz * dz));
           }
         }
       }

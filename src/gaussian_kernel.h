@@ -1,6 +1,7 @@
 #pragma once
 // The Gaussian kernel exp(−q/2) of a squared scaled distance q ≥ 0, and the row of kernel values
-// that every exact density sum of the core is made of. Private to src/.
+// that the exact evaluator's O(n²) sums are made of (the binned evaluator's scalar exact path for
+// far residuals keeps libm's exp, which is faster in a scalar loop). Private to src/.
 //
 // gaussianKernel() is written so that a loop over it vectorises: no call, no integer conversion
 // instruction (SSE2 has none for 64 bits), selects instead of branches. Method (as fdlibm's exp):

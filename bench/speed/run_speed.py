@@ -65,11 +65,11 @@ def medians(data):
     for b in data["benchmarks"]:
         if b.get("aggregate_name") != "median":
             continue
-        name = b["run_name"].replace("/process_time/real_time", "")
+        name = b["run_name"].replace("/process_time/real_time", "").replace("/real_time", "")
         entry = {"ms": b["real_time"] * unit[b["time_unit"]]}
         for k, v in b.items():
             if k in ("peak_B_per_pair", "err_deg", "iterations", "pairs", "grid_nodes",
-                     "exact_path"):
+                     "exact_path", "ratio"):
                 entry[k] = v
         res[name] = entry
     return res
@@ -182,6 +182,17 @@ def render(data, json_path):
             L.append(f"| {label} | {fmt_ms(e['ms'])} | {e['ms'] / svd['ms']:.2f}× | "
                      f"{e.get('iterations', 0):.0f} | {e.get('err_deg', float('nan')):.4f}° |")
     L.append("")
+    L.append("The ratios above divide medians of separate runs; this VM's speed drifts by 10–30 % "
+             "over minutes, so the targets use `BM_IcpPaired`: SVD and KDE ICP back to back in "
+             "each repetition, the median of the per-repetition ratios:\n")
+    L.append("| estimator | KDE / SVD, paired |")
+    L.append("|---|---|")
+    for arg, label in ((0, "KDE, 3 rounds (fast weights)"), (1, "KDE, Params::icp() (plugin default)"),
+                       (2, "KDE, Params{} (point-pair defaults)")):
+        e = m.get(f"BM_IcpPaired/{arg}")
+        if e and "ratio" in e:
+            L.append(f"| {label} | {e['ratio']:.2f}× |")
+    L.append("")
 
     L.append("## Targets of issue 5\n")
     t = []
@@ -220,16 +231,16 @@ def render(data, json_path):
     he2 = m.get("BM_HandEye150/2")
     if he2:
         t.append(f"| n = 150, 3 rounds without consensus/refit ≤ 100 µs | {he2['ms'] * 1000:.0f} µs | {ok(he2['ms'] <= 0.1)} |")
-    for key, label in (("BM_IcpKde", "3 rounds"), ("BM_IcpKdePlugin", "Params::icp()"),
-                       ("BM_IcpKdeDefault", "Params{}")):
-        r = ratio(key, "BM_IcpSVD")
-        if r is not None:
-            t.append(f"| ICP end to end ≤ 1.2× SVD ({label}) | {r:.2f}× | {ok(r <= 1.2)} |")
+    for arg, label in ((0, "3 rounds"), (1, "Params::icp()"), (2, "Params{}")):
+        e = m.get(f"BM_IcpPaired/{arg}")
+        if e and "ratio" in e:
+            r = e["ratio"]
+            t.append(f"| ICP end to end ≤ 1.2× SVD ({label}; paired runs) | {r:.2f}× | {ok(r <= 1.2)} |")
     L.append("| target | measured | |")
     L.append("|---|---|---|")
     L.extend(t)
     L.append("")
-    L.append("### Where the missed targets stand (session 3, measured on this machine)\n")
+    L.append("### Where the missed targets stand (sessions 3–5, measured on this machine)\n")
     L.append("- **n = 1e6, 3 rounds / Params::icp() ≤ 1.0× PCL SVD**: session 3 reworked the binned "
              "evaluator (src/fast_density.cpp): one parallel classification pass (a flag byte per "
              "residual and the exact path's candidates with their cells), binning in fixed point with "
@@ -248,11 +259,35 @@ def render(data, json_path):
              "glibc's heap reuse between calls: PCL SVD itself measured 168 ms in session 2 and 231 ms "
              "here. Next: a float grid and cubic weights from a table (interpolation), and reuse of "
              "per-call buffers across the rounds of one estimate.")
-    L.append("- **n = 150 ≤ 100 µs with exact weights**: one exact leave-one-out density of 150 residuals "
-             "costs ≈ 50–76 µs (the exact column scaled from n = 250 by n²), so 3 exact rounds alone are "
-             "≈ 150–230 µs: the target is out of reach while the weights stay exact; the consensus "
-             "start (≥ 50 minimal samples) adds ≈ 0.2 ms. The binned evaluator is faster already at "
-             "n = 250 but not exact.")
+    L.append("- **n = 150 ≤ 100 µs** (session 5): the exact density now sums one vectorised kernel "
+             "(src/gaussian_kernel.h: exp(−q/2) by range reduction and a degree-12 polynomial, "
+             "within 3 ulp of libm, no branch, so GCC vectorises it; compiled for SSE2 and, picked "
+             "at load time, for x86-64-v3 with FMA) and the consensus start fits its 3-pair samples "
+             "in closed form (`fitThreePairs`, Horn's coplanar case: the least-squares fit up to "
+             "rounding, with an exact degeneracy test) instead of a 3×3 SVD and eigen solver. "
+             "Exact density at n = 250: 0.15 ms (libm, session 4) → 0.115 ms (AVX2 without FMA) → "
+             "0.06 ms (AVX2 + FMA). Params{} at n = 150: session 4 387–398 µs, now 228–276 µs over "
+             "three runs of session 5 (this run's figure is in the table above); 3 rounds "
+             "225–233 → 130–143 µs. "
+             "Profile of Params{} after the change (perf): kernel rows 24 %, consensus scoring 13 %, "
+             "moment accumulation of the weighted fits 12 %, the fits' degeneracy checks (3×3 "
+             "eigen solver) 9 %, the acceptance rule 9 %, 3×3 SVDs 9 %. So ≈ 60 µs are the 3 "
+             "density rounds (one density of 150 residuals ≈ 18 µs: 11,175 kernel values at "
+             "≈ 1.6 ns) and ≈ 150 µs the consensus start's ≥ 50 samples plus an acceptance loop of "
+             "weighted fits for every new best, and the final acceptance refit. 100 µs would need "
+             "fewer refinements in the consensus start, whose sample count is set from each "
+             "refinement's inlier count (a change of the algorithm, not of its speed) — not done. "
+             "With FMA the kernel values can differ in the last bit between machines with and "
+             "without AVX2 (same results for every run and thread count on one machine).")
+    L.append("- **1e6, session 5**: three runs of this session's build gave 3 rounds 1.31–1.67× "
+             "and Params::icp() 1.33–1.82× PCL SVD (e.g. 252 and 335 ms for the same binary, "
+             "minutes apart); an A/B against session 4's build in one sitting showed no difference "
+             "beyond that drift (3 rounds 273/260 ms old vs 252/335 new; paired ICP ratio "
+             "Params::icp() 1.21× old vs 1.19× new). So the 1e6 and ICP figures move by ±20 % with "
+             "the VM's state; the ICP target now uses paired runs (table above). In ICP the "
+             "binned evaluator's exact path for residuals outside the bulk box (`exactOutside`) "
+             "takes ≈ 6.7 % of a paired SVD + KDE run, most of KDE's overhead there: the next "
+             "thing to speed up for the 1.2× target.")
     L.append("- **Params{} at 1e6** (≈ 10×): the consensus start evaluates all n residuals for each of "
              "≥ 50 samples; a subsampled preemptive score would cut it (not done). ICP uses "
              "Params::icp(), which has no consensus start; Params{} inside ICP is not a target.\n")

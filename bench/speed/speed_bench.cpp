@@ -8,6 +8,7 @@
 // Counters: `peak_B_per_pair` is the peak of heap bytes allocated during one call above what was
 // allocated before it, divided by n (malloc is wrapped in this binary, see below; threads
 // included). `err_deg` is the rotation error of that call against the truth.
+#include <chrono>
 #include <benchmark/benchmark.h>
 #include <malloc.h>
 #include <pcl/common/transforms.h>
@@ -275,22 +276,30 @@ class Counting : public Base {
   using Base::estimateRigidTransformation;
 };
 
-template <typename Estimator>
-void runIcp(benchmark::State& state, std::shared_ptr<Counting<Estimator>> est) {
-  const Cloud& target = turtle();
-  Cloud::Ptr src(new Cloud), tgt(new Cloud(target));
-  const Eigen::Affine3f move = Eigen::Translation3f(0.03f, -0.02f, 0.01f) *
-                               Eigen::AngleAxisf(3.0f * float(M_PI) / 180.0f,
-                                                 Eigen::Vector3f(0.2f, 1.0f, 0.1f).normalized());
-  pcl::transformPointCloud(target, *src, move);
-  pcl::IterativeClosestPoint<Point, Point> icp;
-  icp.setTransformationEstimation(est);
-  icp.setInputTarget(tgt);  // the k-d tree is built once, outside the timing
+// The moved source, and the ICP settings of every ICP benchmark (the k-d tree of the target is
+// built here, outside the timing).
+const Eigen::Affine3f kIcpMove = Eigen::Translation3f(0.03f, -0.02f, 0.01f) *
+                                 Eigen::AngleAxisf(3.0f * float(M_PI) / 180.0f,
+                                                   Eigen::Vector3f(0.2f, 1.0f, 0.1f).normalized());
+
+void configureIcp(pcl::IterativeClosestPoint<Point, Point>& icp, const Cloud::Ptr& tgt) {
+  icp.setInputTarget(tgt);
   icp.setMaximumIterations(kIcpIterations);
   icp.setTransformationEpsilon(0.0);
   icp.setEuclideanFitnessEpsilon(-1.0);
   icp.setMaxCorrespondenceDistance(0.1);
   icp.getConvergeCriteria()->setAbsoluteMSE(-1.0);
+}
+
+template <typename Estimator>
+void runIcp(benchmark::State& state, std::shared_ptr<Counting<Estimator>> est) {
+  const Cloud& target = turtle();
+  Cloud::Ptr src(new Cloud), tgt(new Cloud(target));
+  const Eigen::Affine3f move = kIcpMove;
+  pcl::transformPointCloud(target, *src, move);
+  pcl::IterativeClosestPoint<Point, Point> icp;
+  icp.setTransformationEstimation(est);
+  configureIcp(icp, tgt);
   Cloud out;
   for (auto _ : state) {
     est->calls = 0;
@@ -313,6 +322,42 @@ void BM_IcpKdeDefault(benchmark::State& state) {
 void BM_IcpKdePlugin(benchmark::State& state) {
   runIcp(state, std::make_shared<Counting<KDE>>(kdereg::Params::icp()));
 }
+// The same ICP with PCL's SVD and with a KDE preset, run back to back in every iteration: the
+// counter `ratio` is KDE time / SVD time of adjacent runs, so slow drifts of this VM's speed
+// (the same binary measured 6.1–7.1 s for SVD and 7.1–9.0 s for the plugin in one session) cancel
+// out of it. Arg: 0 = 3 rounds, 1 = Params::icp() (the plugin's default), 2 = Params{}.
+void BM_IcpPaired(benchmark::State& state) {
+  const Cloud& target = turtle();
+  Cloud::Ptr src(new Cloud), tgt(new Cloud(target));
+  pcl::transformPointCloud(target, *src, kIcpMove);
+  const kdereg::Params params = state.range(0) == 0   ? rounds3(kdereg::DensityEvaluator::Auto)
+                                : state.range(0) == 1 ? kdereg::Params::icp()
+                                                      : kdereg::Params();
+  pcl::IterativeClosestPoint<Point, Point> icp[2];
+  icp[0].setTransformationEstimation(std::make_shared<SVD>());
+  icp[1].setTransformationEstimation(std::make_shared<KDE>(params));
+  for (auto& i : icp) {
+    configureIcp(i, tgt);
+    i.setInputSource(src);
+  }
+  Cloud out;
+  double sum_ratio = 0.0;
+  int runs = 0;
+  for (auto _ : state) {
+    double seconds[2];
+    for (int k = 0; k < 2; ++k) {
+      const auto t0 = std::chrono::steady_clock::now();
+      icp[k].align(out);
+      seconds[k] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      benchmark::DoNotOptimize(out.data());
+    }
+    sum_ratio += seconds[1] / seconds[0];
+    ++runs;
+  }
+  state.counters["ratio"] = sum_ratio / runs;
+}
+BENCHMARK(BM_IcpPaired)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 BENCHMARK(BM_IcpSVD)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_IcpKdePlugin)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_IcpKde)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
