@@ -2,7 +2,10 @@
 
 // Compiled with -fno-trapping-math (GCC does not vectorise the kernel's selects otherwise; no
 // value changes), see CMakeLists.txt.
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+// No clones under ThreadSanitizer: the clones' ifunc resolver runs during relocation, before the
+// TSan runtime is up, and its instrumented entry crashes the program (seen: SEGV at start-up).
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) && \
+    !defined(__SANITIZE_THREAD__)
 #define KDEREG_KERNEL_CLONES __attribute__((target_clones("default", "arch=x86-64-v3")))
 #else
 #define KDEREG_KERNEL_CLONES
