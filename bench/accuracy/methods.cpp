@@ -78,7 +78,7 @@ Eigen::Isometry3d hornQuaternion(const Points& source, const Points& target) {
   return t;
 }
 
-Eigen::VectorXd mEstimatorWeights(const Points& e, MKernel kernel, double scale_floor) {
+double residualScale(const Points& e) {
   const Eigen::Index n = e.cols();
   std::vector<double> buf(static_cast<std::size_t>(3 * n));
   for (int k = 0; k < 3; ++k) {
@@ -89,7 +89,23 @@ Eigen::VectorXd mEstimatorWeights(const Points& e, MKernel kernel, double scale_
       buf[static_cast<std::size_t>(k * n + i)] = std::abs(e(k, i) - med);
     }
   }
-  const double sigma = std::max(1.482602218505602 * median(buf), scale_floor);
+  return 1.482602218505602 * median(buf);
+}
+
+Eigen::VectorXd tlsWeights(const Eigen::VectorXd& r2, double mu, double c2) {
+  const double lo = mu / (mu + 1.0) * c2, hi = (mu + 1.0) / mu * c2;
+  Eigen::VectorXd w(r2.size());
+  for (Eigen::Index i = 0; i < r2.size(); ++i) {
+    if (r2(i) >= hi) w(i) = 0.0;
+    else if (r2(i) <= lo) w(i) = 1.0;
+    else w(i) = std::sqrt(c2 * mu * (mu + 1.0) / r2(i)) - mu;
+  }
+  return w;
+}
+
+Eigen::VectorXd mEstimatorWeights(const Points& e, MKernel kernel, double scale_floor) {
+  const Eigen::Index n = e.cols();
+  const double sigma = std::max(residualScale(e), scale_floor);
   Eigen::VectorXd w(n);
   for (Eigen::Index i = 0; i < n; ++i) {
     const double u = e.col(i).norm() / sigma;
@@ -126,21 +142,14 @@ Eigen::Isometry3d irls(const Points& source, const Points& target, MKernel kerne
 }
 
 Eigen::Isometry3d gncTls(const Points& source, const Points& target, double noise_bound) {
-  const Eigen::Index n = source.cols();
   const double c2 = noise_bound * noise_bound;
   Eigen::Isometry3d t = fitRigid(source, target);
   Eigen::VectorXd r2 = residualVectors(t, source, target).colwise().squaredNorm().transpose();
   const double denom = 2.0 * r2.maxCoeff() - c2;
   if (!(denom > 0.0)) return t;  // every residual is within the bound: least squares is TLS
   double mu = c2 / denom;
-  Eigen::VectorXd w(n);
   for (int it = 0; it < 1000; ++it) {
-    const double lo = mu / (mu + 1.0) * c2, hi = (mu + 1.0) / mu * c2;
-    for (Eigen::Index i = 0; i < n; ++i) {
-      if (r2(i) >= hi) w(i) = 0.0;
-      else if (r2(i) <= lo) w(i) = 1.0;
-      else w(i) = std::sqrt(c2 * mu * (mu + 1.0) / r2(i)) - mu;
-    }
+    const Eigen::VectorXd w = tlsWeights(r2, mu, c2);
     t = fitOr(source, target, w, t);
     r2 = residualVectors(t, source, target).colwise().squaredNorm().transpose();
     const double binary = (w.array() * (1.0 - w.array())).sum();

@@ -20,6 +20,8 @@ Eigen::Isometry3d hornQuaternion(const Points& source, const Points& target);
 enum class MKernel { Huber, Tukey };
 /// Huber k = 1.345, Tukey c = 4.685 (the 95%-efficiency constants of the 1-D location problem).
 Eigen::Isometry3d irls(const Points& source, const Points& target, MKernel kernel);
+/// σ̂ of irls(): 1.4826 · MAD of the 3n residual coordinates, each axis about its median.
+double residualScale(const Points& residuals);
 /// The weights of one irls() round from the residual vectors (σ̂ floored at scale_floor).
 Eigen::VectorXd mEstimatorWeights(const Points& residuals, MKernel kernel, double scale_floor);
 
@@ -29,6 +31,8 @@ Eigen::VectorXd mEstimatorWeights(const Points& residuals, MKernel kernel, doubl
 /// else c̄ sqrt(μ(μ+1)) / r − μ; μ ← 1.4 μ each round until the weights are binary (≤ 1000 rounds).
 /// `noise_bound` c̄ is the maximum inlier residual, which only this method is given.
 Eigen::Isometry3d gncTls(const Points& source, const Points& target, double noise_bound);
+/// The TLS weights of one gncTls() round from squared residuals r², for μ and c̄².
+Eigen::VectorXd tlsWeights(const Eigen::VectorXd& r2, double mu, double c2);
 
 /// PCL ≥ 1.14 TransformationEstimationPointToPointRobust with its default σ < 0:
 /// d_i² = ‖s_i − d_i‖² of the (pre-aligned) pairs, σ² = max d² / 9, w_i = exp(−d_i²/(2σ²)),

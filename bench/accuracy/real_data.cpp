@@ -45,12 +45,6 @@ HandEyeData load(const std::string& poses_path, const std::string& markers_path)
   return data;
 }
 
-double median(std::vector<double> v) {
-  const std::size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid), v.end());
-  return v[mid];
-}
-
 // IRLS rounds as in bench::irls(): at most 50, stop when the transform moves < 1e-10.
 Params irlsParams() {
   Params p = Params::leastSquares();
@@ -72,27 +66,14 @@ HandEyeResult gncPoses(const HandEyeData& train) {
   return calibratePoses(train, p, {}, [&](const Points& e, int round) -> Eigen::VectorXd {
     const Eigen::VectorXd r2 = e.colwise().squaredNorm().transpose();
     if (round == 0) {
-      std::vector<double> dev;
-      for (int k = 0; k < 3; ++k) {
-        std::vector<double> row(static_cast<std::size_t>(e.cols()));
-        for (Eigen::Index i = 0; i < e.cols(); ++i) row[static_cast<std::size_t>(i)] = e(k, i);
-        const double med = median(row);
-        for (double v : row) dev.push_back(std::abs(v - med));
-      }
-      const double sigma = 1.482602218505602 * median(dev);
+      const double sigma = residualScale(e);
       c2 = 11.3448667301444 * sigma * sigma;  // χ²₃ 0.99 quantile
       const double denom = 2.0 * r2.maxCoeff() - c2;
       if (!(denom > 0.0)) binary = true;  // all within the bound: least squares is TLS
       mu = binary ? 1.0 : c2 / denom;
     }
     if (binary) return last.size() ? last : Eigen::VectorXd::Ones(e.cols());
-    Eigen::VectorXd w(e.cols());
-    const double lo = mu / (mu + 1.0) * c2, hi = (mu + 1.0) / mu * c2;
-    for (Eigen::Index i = 0; i < e.cols(); ++i) {
-      if (r2(i) >= hi) w(i) = 0.0;
-      else if (r2(i) <= lo) w(i) = 1.0;
-      else w(i) = std::sqrt(c2 * mu * (mu + 1.0) / r2(i)) - mu;
-    }
+    const Eigen::VectorXd w = tlsWeights(r2, mu, c2);
     binary = (w.array() * (1.0 - w.array())).sum() < 1e-6 && round > 0;
     mu *= 1.4;
     last = w;
