@@ -88,36 +88,80 @@ bool cell(const Grid& g, const Scaled& u, Eigen::Index i, Eigen::Index* c, doubl
 
 // Bulk box from a subsample of one residual per window of `stride` (sampling.h): median ± extent ·
 // 1.4826 MAD per axis, at least one bandwidth wide, then shrunk about its centre until the grid
-// has at most max_nodes nodes.
+// has at most max_nodes nodes; then grown towards the subsample's [tail, 1 − tail] quantiles per
+// axis (the same fraction t of the way on every axis and side, the largest t found by bisection)
+// while the grid keeps within the node budget.
 void bulkBox(const Scaled& u, Eigen::Index n, const BinnedDensityOptions& o, Grid& g) {
   const Eigen::Index stride = std::max<Eigen::Index>(1, (n + kSubsample - 1) / kSubsample);
   std::vector<double> v;
   v.reserve(static_cast<std::size_t>(n / stride + 1));
-  double centre[3], half[3];
+  double centre[3], half[3], q_lo[3], q_hi[3];
   for (int k = 0; k < 3; ++k) {
     v.clear();
     for (Eigen::Index j = 0; j * stride < n; ++j) {
       v.push_back(u(detail::jitteredIndex(j, stride, n), k));
     }
     centre[k] = median(v);
+    const auto last = static_cast<double>(v.size() - 1);
+    const auto at = [&](double q) {
+      const auto r = static_cast<std::ptrdiff_t>(q);
+      std::nth_element(v.begin(), v.begin() + r, v.end());
+      return v[static_cast<std::size_t>(r)];
+    };
+    q_lo[k] = at(std::floor(o.grow_tail * last));
+    q_hi[k] = at(std::ceil((1.0 - o.grow_tail) * last));
     for (double& x : v) x = std::abs(x - centre[k]);
     const double sigma = kMadToSigma * median(v);
     half[k] = std::max(o.bulk_extent * sigma, 0.5);
   }
-  const auto nodes = [&](const double* hw) {
+  const auto nodes = [&](const double* lo, const double* hi) {
     double total = 1.0;
     for (int k = 0; k < 3; ++k) {
-      total *= std::ceil(2.0 * hw[k] / g.delta) + 1.0 + 2.0 * static_cast<double>(g.margin);
+      total *= std::ceil((hi[k] - lo[k]) / g.delta) + 1.0 + 2.0 * static_cast<double>(g.margin);
     }
     return total;
   };
-  for (int guard = 0; guard < 200 && nodes(half) > static_cast<double>(o.max_grid_nodes);
+  const auto box = [&](double* lo, double* hi) {
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = centre[k] - half[k];
+      hi[k] = centre[k] + half[k];
+    }
+  };
+  box(g.lo, g.hi);
+  for (int guard = 0; guard < 200 && nodes(g.lo, g.hi) > static_cast<double>(o.max_grid_nodes);
        ++guard) {
     for (double& hw : half) hw = std::max(0.9 * hw, 0.5 * g.delta);
+    box(g.lo, g.hi);
   }
+  const double budget = std::min(static_cast<double>(o.max_grid_nodes),
+                                 o.grow_nodes_per_residual * static_cast<double>(n));
+  double to_lo[3], to_hi[3];
   for (int k = 0; k < 3; ++k) {
-    g.lo[k] = centre[k] - half[k];
-    g.hi[k] = centre[k] + half[k];
+    to_lo[k] = std::min(g.lo[k], q_lo[k]);
+    to_hi[k] = std::max(g.hi[k], q_hi[k]);
+  }
+  const auto grown = [&](double t, double* lo, double* hi) {
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = g.lo[k] + t * (to_lo[k] - g.lo[k]);
+      hi[k] = g.hi[k] + t * (to_hi[k] - g.hi[k]);
+    }
+  };
+  double lo[3], hi[3];
+  grown(1.0, lo, hi);
+  double t = 1.0;
+  if (nodes(lo, hi) > budget) {
+    double a = 0.0, b = 1.0;  // nodes(a) ≤ budget or a = 0 (no growth), nodes(b) > budget
+    for (int it = 0; it < 30; ++it) {
+      const double m = 0.5 * (a + b);
+      grown(m, lo, hi);
+      (nodes(lo, hi) <= budget ? a : b) = m;
+    }
+    t = a;
+  }
+  grown(t, lo, hi);
+  for (int k = 0; k < 3; ++k) {
+    g.lo[k] = lo[k];
+    g.hi[k] = hi[k];
   }
 }
 
@@ -461,12 +505,15 @@ Eigen::VectorXd densityWeightsBinned(const Points& residuals, const Eigen::Vecto
   if (!(options.cells_per_bandwidth >= 0.5 && options.cells_per_bandwidth <= 16.0) ||
       !(options.truncation >= 2.0 && options.truncation <= 10.0) ||
       !(options.bulk_extent > 0.0) || !std::isfinite(options.bulk_extent) ||
-      options.max_grid_nodes < 64) {
+      options.max_grid_nodes < 64 || !(options.grow_tail >= 0.0 && options.grow_tail < 0.5) ||
+      !(options.grow_nodes_per_residual >= 0.0) ||
+      !std::isfinite(options.grow_nodes_per_residual)) {
     std::ostringstream msg;
     msg << "kdereg::densityWeightsBinned: need cells_per_bandwidth in [0.5, 16] (is "
         << options.cells_per_bandwidth << "), truncation in [2, 10] (is " << options.truncation
-        << "), bulk_extent > 0 (is " << options.bulk_extent << ") and max_grid_nodes >= 64 (is "
-        << options.max_grid_nodes << ")";
+        << "), bulk_extent > 0 (is " << options.bulk_extent << "), max_grid_nodes >= 64 (is "
+        << options.max_grid_nodes << "), grow_tail in [0, 0.5) (is " << options.grow_tail
+        << ") and grow_nodes_per_residual >= 0 (is " << options.grow_nodes_per_residual << ")";
     throw InvalidInput(msg.str());
   }
   const Eigen::Index n = residuals.cols();

@@ -38,6 +38,16 @@ struct BinnedDensityOptions {
   /// Upper bound on grid nodes (memory 8 bytes each); a larger bulk box is shrunk about its
   /// centre, sending more residuals to the exact path.
   Eigen::Index max_grid_nodes = Eigen::Index(1) << 22;
+  /// Growth of the bulk box beyond median ± bulk_extent · σ̂: towards the per-axis [grow_tail,
+  /// 1 − grow_tail] quantiles of the subsample, as far as the grid keeps at most
+  /// grow_nodes_per_residual · n nodes (and max_grid_nodes). A dense cluster of residuals outside
+  /// the MAD box (inside ICP: a surface patch displaced by the misalignment) is then binned instead
+  /// of summed exactly, whose cost grows with the square of the cluster's size: measured on
+  /// cturtle ICP correspondences (docs/BENCHMARKS.md), 10⁴ such residuals took 150–200 ms on the
+  /// exact path. Sparse gross errors stay outside either way. grow_nodes_per_residual = 0 turns
+  /// the growth off. Need grow_tail in [0, 0.5) and grow_nodes_per_residual ≥ 0.
+  double grow_tail = 0.005;
+  double grow_nodes_per_residual = 1.0;
   /// Shrink the grid kernel to h_g² = h² − Δ²/6 (and scale it by h / h_g per axis to keep its
   /// mass) so that, with the variance Δ²/6 that linear binning adds, the effective kernel has
   /// variance h²: removes the leading O(Δ²/h²) bias. (Cubic interpolation adds only O(Δ⁴).)
@@ -63,7 +73,8 @@ Eigen::VectorXd densityWeightsExact(const Points& residuals, const Eigen::Vector
 
 /// \brief Binned approximation of eq. 20 in O(n + G · taps) time for G grid nodes:
 ///  1. scaled residuals u_i = e_i / h; the bulk box C = median ± bulk_extent · σ̂ per axis
-///     (subsample of at most 4096 residuals with stride ⌈n / 4096⌉), shrunk to the residuals in it;
+///     (subsample of at most 4096 residuals with stride ⌈n / 4096⌉), grown towards the
+///     subsample's grow_tail quantiles within the node budget, shrunk to the residuals in it;
 ///  2. a grid of spacing Δ over C plus a margin of ⌈truncation / Δ⌉ nodes; every residual inside
 ///     the grid is deposited by linear binning (trilinear weights);
 ///  3. separable convolution with the sampled Gaussian g(kΔ) = exp(−½ (kΔ / h_g)²), |kΔ| ≤

@@ -120,6 +120,39 @@ TEST(FastDensity, FarOutliersGoToTheExactPathAndKeepTheGridSmall) {
   }
 }
 
+// A dense cluster displaced beyond the MAD box (inside ICP: a surface patch the misalignment moved
+// as a whole) is binned by the grown box instead of summed exactly: 3% of 10⁵ residuals, 12 σ off
+// on one axis, with a bandwidth for which the MAD box's grid has fewer nodes than residuals. With
+// growth off every one of them takes the exact path, whose cost is quadratic in the cluster's
+// size. The weights agree with brute-force sums at sampled residuals either way.
+TEST(FastDensity, DenseDisplacedClusterIsBinnedNotSummedExactly) {
+  std::mt19937 rng(11);
+  const Eigen::Index n = 100000, cluster = 3000;
+  Points e = test::addNoise(rng, Points::Zero(3, n), 1.0);
+  for (Eigen::Index i = 0; i < cluster; ++i) e(0, i) += 12.0;
+  const Eigen::Vector3d h = Eigen::Vector3d::Constant(0.6);
+  BinnedDensityOptions off;
+  off.grow_nodes_per_residual = 0.0;
+  BinnedDensityStats grown_stats, off_stats;
+  const Eigen::VectorXd grown = densityWeightsBinned(e, h, true, BinnedDensityOptions{},
+                                                     &grown_stats);
+  const Eigen::VectorXd fixed = densityWeightsBinned(e, h, true, off, &off_stats);
+  EXPECT_GE(off_stats.exact, cluster);
+  // Left on the exact path: the cluster's tail beyond the subsample's 99.5% quantile (~1/6 of it).
+  EXPECT_LT(grown_stats.exact, cluster / 4);
+  EXPECT_LE(grown_stats.grid_nodes[0] * grown_stats.grid_nodes[1] * grown_stats.grid_nodes[2], n);
+  const double scale = 1.0 / (static_cast<double>(n - 1) * std::pow(2.0 * M_PI, 1.5) * h.prod());
+  const double tolerance = 0.01 * grown.maxCoeff();
+  for (Eigen::Index i = 0; i < n; i += 1999) {  // 12 in the cluster, 39 in the bulk
+    double sum = 0.0;
+    for (Eigen::Index j = 0; j < n; ++j) {
+      if (j != i) sum += std::exp(-0.5 * ((e.col(j) - e.col(i)).array() / h.array()).square().sum());
+    }
+    EXPECT_NEAR(grown(i), sum * scale, tolerance) << "residual " << i;
+    EXPECT_NEAR(fixed(i), sum * scale, tolerance) << "residual " << i;
+  }
+}
+
 // With linear binning and linear interpolation at the same point the self contribution is
 // Π_k [(1 − f_k)² + f_k² + 2 f_k (1 − f_k) κ_k]; removing it exactly makes a lone residual in the
 // bulk box get exactly its self term (inclusive) or nothing (leave-one-out).
@@ -215,6 +248,16 @@ TEST(FastDensity, RejectsBadArguments) {
   BinnedDensityOptions bad;
   bad.cells_per_bandwidth = 0.1;
   EXPECT_THROW(densityWeightsBinned(e, Eigen::Vector3d::Ones(), true, bad), InvalidInput);
+  for (double tail : {-0.1, 0.5, std::nan("")}) {
+    BinnedDensityOptions o;
+    o.grow_tail = tail;
+    EXPECT_THROW(densityWeightsBinned(e, Eigen::Vector3d::Ones(), true, o), InvalidInput);
+  }
+  for (double budget : {-1.0, HUGE_VAL, std::nan("")}) {
+    BinnedDensityOptions o;
+    o.grow_nodes_per_residual = budget;
+    EXPECT_THROW(densityWeightsBinned(e, Eigen::Vector3d::Ones(), true, o), InvalidInput);
+  }
 }
 
 #ifdef _OPENMP
@@ -247,20 +290,22 @@ TEST(FastDensity, ParallelFixedPointBinningIsDeterministic) {
   const Pairs p = makePairs(9, 60000, 0.1);
   const Points e = residualsOf(fitRigid(p.source, p.target), p);
   const Eigen::Vector3d h = 6.0 * selectBandwidth(e, DensityParams{});
+  BinnedDensityOptions o;  // no growth of the bulk box: keeps the grid below n / 2 nodes
+  o.grow_nodes_per_residual = 0.0;
   BinnedDensityStats stats;
-  const Eigen::VectorXd reference = densityWeightsBinned(e, h, true, {}, &stats);
+  const Eigen::VectorXd reference = densityWeightsBinned(e, h, true, o, &stats);
   ASSERT_GE(stats.binned, 2 * stats.grid_nodes[0] * stats.grid_nodes[1] * stats.grid_nodes[2]);
   const int saved = omp_get_max_threads();
   omp_set_num_threads(1);
-  EXPECT_EQ(densityWeightsBinned(e, h, true), reference);
+  EXPECT_EQ(densityWeightsBinned(e, h, true, o), reference);
   omp_set_num_threads(2);
-  EXPECT_EQ(densityWeightsBinned(e, h, true), reference);
+  EXPECT_EQ(densityWeightsBinned(e, h, true, o), reference);
   omp_set_num_threads(saved);
   Eigen::VectorXd nested[2];
 #pragma omp parallel num_threads(2)
   {
     const int t = omp_get_thread_num();
-    if (t < 2) nested[t] = densityWeightsBinned(e, h, true);
+    if (t < 2) nested[t] = densityWeightsBinned(e, h, true, o);
   }
   for (const Eigen::VectorXd& v : nested) {
     if (v.size() != 0) {
