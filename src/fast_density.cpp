@@ -176,8 +176,11 @@ std::int32_t floorToInt(double x) {
   return static_cast<double>(t) > x ? t - 1 : t;
 }
 
-// A residual of the exact path's cell list: its cell of side 2 · cut-off and its index.
+// A residual of the exact path's cell list: its scaled coordinates, its cell of side 2 · cut-off
+// and its index. The coordinates travel with it so that the sums read contiguous memory in cell
+// order instead of gathering residuals at random (each gather a cache miss at 10⁵ candidates).
 struct Candidate {
+  double u[3];
   std::int32_t c[3];
   std::uint32_t i;  // densityWeightsBinned() takes at most 2³² − 1 residuals
 };
@@ -224,7 +227,10 @@ KDEREG_OMP(omp single)
       if (!has_inner || !inBox(u, i, in_lo, in_hi)) {
         f |= kCandidate;
         Candidate c;
-        for (int k = 0; k < 3; ++k) c.c[k] = floorToInt(u(i, k) * inv_side);
+        for (int k = 0; k < 3; ++k) {
+          c.u[k] = u(i, k);
+          c.c[k] = floorToInt(c.u[k] * inv_side);
+        }
         c.i = static_cast<std::uint32_t>(i);
         mine.push_back(c);
       }
@@ -386,8 +392,10 @@ KDEREG_OMP(omp for schedule(static))
 // truncation box: candidates are the residuals outside C shrunk by the cut-off, kept in a hashed
 // cell list with cells of side 2 · cut-off, so a query box meets at most 2 cells per axis (8 in
 // all). Buckets are filled in index order (counting sort) and entries carry their exact cell, so
-// the sums have a fixed order and no entry is counted twice.
-Eigen::Index exactOutside(const Scaled& u, Eigen::Index n, double cut, const Classified& cls,
+// the sums have a fixed order and no entry is counted twice. The queries (candidates outside C)
+// are visited in bucket order, so a query's own cell is read from memory next to it; which
+// thread sums which query does not change any sum. Frees cls.candidates once they are sorted.
+Eigen::Index exactOutside(const Grid& g, bool has_grid, double cut, Classified& cls,
                           bool leave_one_out, Eigen::VectorXd& sums) {
   if (cls.outer == 0) return 0;
   std::size_t count = 0;
@@ -404,8 +412,16 @@ Eigen::Index exactOutside(const Scaled& u, Eigen::Index n, double cut, const Cla
   // Counting sort of the candidates by bucket, keeping index order within a bucket: after the
   // fill, bucket b is sorted[end[b − 1] .. end[b]) (from 0 for b = 0).
   std::vector<std::uint32_t> end(buckets, 0);
+  // One bit per bucket, set when it holds a candidate: a query tests its 8 cells here (buckets / 8
+  // bytes, cache-resident) and reads `end` and `sorted` only for occupied ones; an isolated gross
+  // error has 7 empty neighbour cells.
+  std::vector<std::uint64_t> occupied((buckets + 63) / 64, 0);
   for (const auto& part : cls.candidates) {
-    for (const Candidate& c : part) ++end[hash(c.c[0], c.c[1], c.c[2])];
+    for (const Candidate& c : part) {
+      const std::size_t bk = hash(c.c[0], c.c[1], c.c[2]);
+      ++end[bk];
+      occupied[bk >> 6] |= std::uint64_t(1) << (bk & 63);
+    }
   }
   std::uint32_t running = 0;
   for (std::uint32_t& e : end) {
@@ -417,11 +433,17 @@ Eigen::Index exactOutside(const Scaled& u, Eigen::Index n, double cut, const Cla
   for (const auto& part : cls.candidates) {
     for (const Candidate& c : part) sorted[end[hash(c.c[0], c.c[1], c.c[2])]++] = c;
   }
-  const std::vector<std::uint8_t>& flags = cls.flags;
-KDEREG_OMP(omp parallel for schedule(dynamic, 4096))
-  for (Eigen::Index i = 0; i < n; ++i) {
-    if (flags[static_cast<std::size_t>(i)] & kInC) continue;
-    const double ui[3] = {u(i, 0), u(i, 1), u(i, 2)};
+  std::vector<std::vector<Candidate>>().swap(cls.candidates);
+  const auto count_i = static_cast<std::ptrdiff_t>(count);
+KDEREG_OMP(omp parallel for schedule(dynamic, 1024))
+  for (std::ptrdiff_t q = 0; q < count_i; ++q) {
+    const Candidate& query = sorted[static_cast<std::size_t>(q)];
+    const double* ui = query.u;
+    // The same test as classify()'s kInC flag, on the same values.
+    if (has_grid && ui[0] >= g.lo[0] && ui[0] <= g.hi[0] && ui[1] >= g.lo[1] &&
+        ui[1] <= g.hi[1] && ui[2] >= g.lo[2] && ui[2] <= g.hi[2]) {
+      continue;
+    }
     // The box [u − cut, u + cut] spans the cell of u and the neighbour on the nearer side.
     std::int64_t c0[3], c1[3];
     for (int k = 0; k < 3; ++k) {
@@ -435,11 +457,12 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 4096))
       for (std::int64_t y = c0[1]; y <= c1[1]; ++y) {
         for (std::int64_t x = c0[0]; x <= c1[0]; ++x) {
           const std::size_t bk = hash(x, y, z);
+          if (!((occupied[bk >> 6] >> (bk & 63)) & 1)) continue;
           for (std::uint32_t a = bk == 0 ? 0 : end[bk - 1]; a < end[bk]; ++a) {
             const Candidate& e = sorted[a];
             if (e.c[0] != x || e.c[1] != y || e.c[2] != z) continue;
-            if (static_cast<Eigen::Index>(e.i) == i && leave_one_out) continue;
-            const double dx = u(e.i, 0) - ui[0], dy = u(e.i, 1) - ui[1], dz = u(e.i, 2) - ui[2];
+            if (e.i == query.i && leave_one_out) continue;
+            const double dx = e.u[0] - ui[0], dy = e.u[1] - ui[1], dz = e.u[2] - ui[2];
             if (std::abs(dx) > cut || std::abs(dy) > cut || std::abs(dz) > cut) continue;
             // libm's exp here, not detail::gaussianKernel: in this scalar, gather-bound loop the
             // polynomial's serial chain is slower than glibc's table-driven exp.
@@ -448,7 +471,7 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 4096))
         }
       }
     }
-    sums(i) = s;
+    sums(query.i) = s;
   }
   return static_cast<Eigen::Index>(cls.outer);
 }
@@ -558,7 +581,7 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(min : lo0, lo1, lo2) redu
   Classified cls = classify(g, u, n, options.truncation, has_grid);
   // The exact path first: it needs only the candidates, which are freed before the grid is made
   // (the two never take memory at the same time).
-  const Eigen::Index exact = exactOutside(u, n, options.truncation, cls, leave_one_out, sums);
+  const Eigen::Index exact = exactOutside(g, has_grid, options.truncation, cls, leave_one_out, sums);
   if (stats) stats->exact = exact;
   std::vector<std::vector<Candidate>>().swap(cls.candidates);
   if (has_grid) {
