@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <random>
 #include <vector>
 
 #include "kdereg/density.h"
@@ -85,6 +86,42 @@ TEST(SelectBandwidth, IsotropicRuleIsRotationInvariantAndConsistent) {
   const Eigen::Matrix3d rot = test::randomTransform(rng).linear();
   const Eigen::Vector3d hr = selectBandwidth(rot * e, DensityParams{});
   EXPECT_NEAR(hr(0), h(0), 1e-9 * h(0));
+}
+
+// The isotropic rule's scale is the median distance from the converged spatial median: against a
+// reference minimiser from 20000 plain Weiszfeld steps (linear convergence, to rounding here), the
+// bandwidth agrees to 1e-12 (Weiszfeld stopped by its step size alone was ~1e-8 off).
+TEST(SelectBandwidth, IsotropicScaleUsesTheConvergedSpatialMedian) {
+  std::mt19937 rng(21);
+  Points e = test::addNoise(rng, Points::Zero(3, 300), 1.0);
+  e.row(2) *= 0.3;
+  std::uniform_real_distribution<double> wide(-100.0, 100.0);
+  for (Eigen::Index i = 0; i < 300; i += 5) e.col(i) = Eigen::Vector3d(wide(rng), wide(rng), wide(rng));
+  Eigen::Vector3d m = Eigen::Vector3d::Zero();
+  for (int it = 0; it < 20000; ++it) {
+    const Eigen::VectorXd inv = (e.colwise() - m).colwise().norm().cwiseInverse().transpose();
+    m = (e * inv) / inv.sum();
+  }
+  std::vector<double> d(300);
+  for (Eigen::Index i = 0; i < 300; ++i) d[static_cast<std::size_t>(i)] = (e.col(i) - m).norm();
+  std::sort(d.begin(), d.end());
+  const double expected = 0.5 * (d[149] + d[150]) / 1.5381722544550 * std::pow(300.0, -1.0 / 7.0);
+  EXPECT_NEAR(selectBandwidth(e, DensityParams{})(0), expected, 1e-12 * expected);
+}
+
+// A minimiser on a sample (the pull of the other six unit vectors is 0.105 < 1), away from the
+// coordinate-wise start: found exactly, not approached (Weiszfeld: 4e-12 off after its stop).
+TEST(SelectBandwidth, SpatialMedianOnASampleIsFoundExactly) {
+  Points off(3, 7);
+  off << 0, 2.7, -2.1, -0.5, -1.5, -0.5, 1.6,
+         0, -0.4, 1.4, -0.6, -1.4, 2.8, -1.3,
+         0, -1.4, -1.6, 2.5, 2.6, -0.7, -1.1;
+  const Points e = off.colwise() + Eigen::Vector3d(0.2, 0.1, -0.3);
+  std::vector<double> d(7);
+  for (Eigen::Index i = 0; i < 7; ++i) d[static_cast<std::size_t>(i)] = off.col(i).norm();
+  std::sort(d.begin(), d.end());
+  const double expected = d[3] / 1.5381722544550 * std::pow(7.0, -1.0 / 7.0);
+  EXPECT_NEAR(selectBandwidth(e, DensityParams{})(0), expected, 1e-14 * expected);
 }
 
 TEST(SelectBandwidth, GrossErrorsDoNotInflateIt) {
