@@ -34,8 +34,25 @@ void checkSpreads(double s1, double s2, const Eigen::Vector3d& centroid, double 
 }
 
 // Throws when a weighted point set does not span at least a plane.
+// Fast path first, a sufficient condition that skips the eigen solver for clearly spread sets:
+// with trace T = λ₁ + λ₂ + λ₃ and e₂ = λ₁λ₂ + λ₁λ₃ + λ₂λ₃ (the sum of the 2×2 principal
+// minors), λ₃ ≤ λ₂ ≤ λ₁ ≤ T gives e₂ ≤ 3 λ₁ λ₂, so λ₂ ≥ e₂ / (3T). Hence e₂ > (3 r² + 10⁻¹³) T²
+// implies λ₂ > r² λ₁ + 3·10⁻¹⁴ λ₁, and T > 3 (10⁻¹² ‖c‖)² implies λ₁ ≥ T/3 > (10⁻¹² ‖c‖)²: both
+// tests below pass. The margin 10⁻¹³ T² covers the rounding of e₂ (< 10⁻¹⁴ T²) and keeps λ₂
+// clear of the threshold by far more than the solver's rounding, so the decisions are the ones
+// the solver would make. Anything else (near-degenerate, NaN) goes to the solver.
 void checkSpread(const Eigen::Matrix3d& covariance, const Eigen::Vector3d& centroid,
                  double degeneracy_ratio, const char* which) {
+  const Eigen::Matrix3d& c = covariance;
+  const double trace = c(0, 0) + c(1, 1) + c(2, 2);
+  const double e2 = (c(0, 0) * c(1, 1) - c(0, 1) * c(1, 0)) +
+                    (c(0, 0) * c(2, 2) - c(0, 2) * c(2, 0)) +
+                    (c(1, 1) * c(2, 2) - c(1, 2) * c(2, 1));
+  const double coincident = 1e-12 * centroid.norm();
+  if (trace > 3.0 * coincident * coincident &&
+      e2 > (3.0 * degeneracy_ratio * degeneracy_ratio + 1e-13) * trace * trace) {
+    return;
+  }
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(covariance, Eigen::EigenvaluesOnly);
   // Eigenvalues ascending; clamp round-off negatives.
   checkSpreads(std::sqrt(std::max(eig.eigenvalues()(2), 0.0)),

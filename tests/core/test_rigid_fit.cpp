@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <random>
 
@@ -106,6 +107,41 @@ TEST(FitRigid, RejectsCoincidentAndCollinearPoints) {
   Points thin = line;
   thin(0, 3) += 1e-3;
   EXPECT_NO_THROW(fitRigid(thin, thin));
+}
+
+// The spread test's decisions (its fast path for clearly spread sets, the eigen solver otherwise)
+// match the stated rule λ₂ > r² λ₁ on sets swept across the threshold: 20 points along a line,
+// spread off it by a thickness from 10⁻⁹ to 10⁻³ of its length, plus flat and full sets far from
+// it. Sets within 0.1% of the threshold are skipped (there the test's own covariance rounds
+// differently from fitRigid's).
+TEST(FitRigid, SpreadDecisionsFollowTheEigenvalueRule) {
+  std::mt19937 rng(31);
+  std::normal_distribution<double> g(0.0, 1.0);
+  int accepted = 0, rejected = 0;
+  for (int k = 0; k <= 60; ++k) {
+    const double thickness = std::pow(10.0, -9.0 + 0.1 * k);
+    for (int trial = 0; trial < 5; ++trial) {
+      const Eigen::Vector3d base(g(rng), g(rng), g(rng)), dir = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+      Points p(3, 20);
+      for (int i = 0; i < 20; ++i) {
+        p.col(i) = base + 3.0 * g(rng) * dir +
+                   thickness * Eigen::Vector3d(g(rng), g(rng), trial % 2 ? g(rng) : 0.0);
+      }
+      const Eigen::Matrix3Xd r = p.colwise() - p.rowwise().mean();
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(r * r.transpose() / 20.0);
+      const double ratio = eig.eigenvalues()(1) / eig.eigenvalues()(2) / (kDefaultDegeneracyRatio * kDefaultDegeneracyRatio);
+      if (std::abs(ratio - 1.0) < 1e-3) continue;
+      if (ratio > 1.0) {
+        EXPECT_NO_THROW(fitRigid(p, p)) << "thickness " << thickness;
+        ++accepted;
+      } else {
+        EXPECT_THROW(fitRigid(p, p), DegenerateInput) << "thickness " << thickness;
+        ++rejected;
+      }
+    }
+  }
+  EXPECT_GT(accepted, 100);
+  EXPECT_GT(rejected, 100);
 }
 
 // The closed-form three-pair fit is the least-squares fit: random noisy triangles far from the
