@@ -240,7 +240,7 @@ def render(data, json_path):
     L.append("|---|---|---|")
     L.extend(t)
     L.append("")
-    L.append("### Where the missed targets stand (sessions 3–5, measured on this machine)\n")
+    L.append("### Where the targets stand (sessions 3–6, measured on this machine)\n")
     L.append("- **n = 1e6, 3 rounds / Params::icp() ≤ 1.0× PCL SVD**: session 3 reworked the binned "
              "evaluator (src/fast_density.cpp): one parallel classification pass (a flag byte per "
              "residual and the exact path's candidates with their cells), binning in fixed point with "
@@ -288,6 +288,41 @@ def render(data, json_path):
              "binned evaluator's exact path for residuals outside the bulk box (`exactOutside`) "
              "takes ≈ 6.7 % of a paired SVD + KDE run, most of KDE's overhead there: the next "
              "thing to speed up for the 1.2× target.")
+    L.append("- **Session 6** (A/B = the previous and the new binary alternated in one sitting, "
+             "medians of 5–9 repetitions each): (1) ICP: a replay of the 10 estimator calls of "
+             "the cturtle ICP run (probe recording the correspondences, then `kdereg::estimate` "
+             "on each) showed the first call at 430 ms against ~68 ms for the others: after the "
+             "first weighted round ~10⁴ residuals of a surface patch moved as a whole sat outside "
+             "the MAD bulk box and went to the exact path, whose cost is quadratic in such a "
+             "cluster (150–200 ms per density). The bulk box now grows towards the subsample's "
+             "0.5 %/99.5 % quantiles while the grid keeps ≤ 1 node per residual "
+             "(`BinnedDensityOptions::grow_tail`, `grow_nodes_per_residual`; test "
+             "FastDensity.DenseDisplacedClusterIsBinnedNotSummedExactly): first call 430 → 81–91 ms, "
+             "the other nine 68 → 61 ms, 10 calls 1.05 → 0.64 s; paired ICP ratio (5 repetitions, "
+             "growth alone) 1.21× → 1.17×, with all of session 6 in the run of record 1.07×. "
+             "Its memory cost: the grid may now hold up to n nodes (8 B/pair); Params::icp() at "
+             "1e5 peaks at 105 B/pair (session 5: 97), at 1e6 (where the target is checked) 99 B. "
+             "A budget of 2 nodes per residual was measured too: the same ICP gain, but at 1e6 it "
+             "grows the grid over the uniform outliers (no gain there) to 101–102 B/pair. (2) The exact "
+             "path's candidates carry their scaled coordinates and the queries run in bucket order "
+             "with a bucket-occupancy bitset: bit-identical weights (hash of all weights compared, "
+             "1 and 2 threads), 1e6 density 78.6–89.7 → 78.5–83.6 ms. (3) The spatial median of "
+             "the isotropic bandwidth rule takes safeguarded Newton steps (Weiszfeld's step when a "
+             "Newton step goes uphill, then Vardi–Zhang's test at the nearest sample): 4–6 passes "
+             "instead of 12–21, and converged to rounding where Weiszfeld's step-size stop left "
+             "~1e-8 relative error in h (tests SelectBandwidth.IsotropicScaleUsesTheConverged"
+             "SpatialMedian, SpatialMedianOnASampleIsFoundExactly): selectBandwidth at n = 150 "
+             "21 → 6.4 µs; hand-eye 3 rounds 132–149 → 95–97 µs (**≤ 100 µs met**), paper "
+             "133–152 → 102–114 µs. Studies rerun: accuracy tables change in the 6th digit of "
+             "kde_loo/kde_paper cells only, ICP basin counts identical. (4) fitRigid's spread test "
+             "skips the 3×3 eigen solver when a proven sufficient condition holds (e₂ > (3 r² + "
+             "10⁻¹³) T², see src/rigid_fit.cpp; same decisions, test FitRigid.SpreadDecisions"
+             "FollowTheEigenvalueRule): Params{} at n = 150 221–223 → 199–206 µs (4 alternations). "
+             "Tried and not kept: binning and interpolation in z-slab order through an index list "
+             "(bit-identical, but 1e6 density 60 → 140–151 ms: every residual read through the "
+             "index is a cache miss, more than the grid locality saves), and binning split over "
+             "threads by z layers with every thread reading all residuals (62–75 ms vs 63–82 ms, "
+             "no gain).")
     L.append("- **Params{} at 1e6** (≈ 10×): the consensus start evaluates all n residuals for each of "
              "≥ 50 samples; a subsampled preemptive score would cut it (not done). ICP uses "
              "Params::icp(), which has no consensus start; Params{} inside ICP is not a target.\n")
