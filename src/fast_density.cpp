@@ -176,11 +176,8 @@ std::int32_t floorToInt(double x) {
   return static_cast<double>(t) > x ? t - 1 : t;
 }
 
-// A residual of the exact path's cell list: its scaled coordinates, its cell of side 2 · cut-off
-// and its index. The coordinates travel with it so that the sums read contiguous memory in cell
-// order instead of gathering residuals at random (each gather a cache miss at 10⁵ candidates).
+// A residual of the exact path's cell list: its cell of side 2 · cut-off and its index.
 struct Candidate {
-  double u[3];
   std::int32_t c[3];
   std::uint32_t i;  // densityWeightsBinned() takes at most 2³² − 1 residuals
 };
@@ -227,10 +224,7 @@ KDEREG_OMP(omp single)
       if (!has_inner || !inBox(u, i, in_lo, in_hi)) {
         f |= kCandidate;
         Candidate c;
-        for (int k = 0; k < 3; ++k) {
-          c.u[k] = u(i, k);
-          c.c[k] = floorToInt(c.u[k] * inv_side);
-        }
+        for (int k = 0; k < 3; ++k) c.c[k] = floorToInt(u(i, k) * inv_side);
         c.i = static_cast<std::uint32_t>(i);
         mine.push_back(c);
       }
@@ -392,11 +386,13 @@ KDEREG_OMP(omp for schedule(static))
 // truncation box: candidates are the residuals outside C shrunk by the cut-off, kept in a hashed
 // cell list with cells of side 2 · cut-off, so a query box meets at most 2 cells per axis (8 in
 // all). Buckets are filled in index order (counting sort) and entries carry their exact cell, so
-// the sums have a fixed order and no entry is counted twice. The queries (candidates outside C)
-// are visited in bucket order, so a query's own cell is read from memory next to it; which
-// thread sums which query does not change any sum. Frees cls.candidates once they are sorted.
-Eigen::Index exactOutside(const Grid& g, bool has_grid, double cut, Classified& cls,
-                          bool leave_one_out, Eigen::VectorXd& sums) {
+// the sums have a fixed order and no entry is counted twice. Once sorted (and cls.candidates
+// freed), the candidates' scaled coordinates are copied next to them in bucket order (24 bytes
+// each), and the queries (candidates outside C) are visited in that order: a query's own cell
+// and its coordinates are read from memory next to it, instead of one gather into the residuals
+// (a cache miss at 10⁵ candidates) per entry. Which thread sums which query changes no sum.
+Eigen::Index exactOutside(const Scaled& u, const Grid& g, bool has_grid, double cut,
+                          Classified& cls, bool leave_one_out, Eigen::VectorXd& sums) {
   if (cls.outer == 0) return 0;
   std::size_t count = 0;
   for (const auto& part : cls.candidates) count += part.size();
@@ -435,10 +431,16 @@ Eigen::Index exactOutside(const Grid& g, bool has_grid, double cut, Classified& 
   }
   std::vector<std::vector<Candidate>>().swap(cls.candidates);
   const auto count_i = static_cast<std::ptrdiff_t>(count);
+  std::vector<double> coords(3 * count);  // coords[3a + k] = u(sorted[a].i, k)
+KDEREG_OMP(omp parallel for schedule(static))
+  for (std::ptrdiff_t a = 0; a < count_i; ++a) {
+    const auto at = static_cast<std::size_t>(a);
+    for (int k = 0; k < 3; ++k) coords[3 * at + static_cast<std::size_t>(k)] = u(sorted[at].i, k);
+  }
 KDEREG_OMP(omp parallel for schedule(dynamic, 1024))
   for (std::ptrdiff_t q = 0; q < count_i; ++q) {
     const Candidate& query = sorted[static_cast<std::size_t>(q)];
-    const double* ui = query.u;
+    const double* ui = coords.data() + 3 * q;
     // The same test as classify()'s kInC flag, on the same values.
     if (has_grid && ui[0] >= g.lo[0] && ui[0] <= g.hi[0] && ui[1] >= g.lo[1] &&
         ui[1] <= g.hi[1] && ui[2] >= g.lo[2] && ui[2] <= g.hi[2]) {
@@ -462,7 +464,8 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 1024))
             const Candidate& e = sorted[a];
             if (e.c[0] != x || e.c[1] != y || e.c[2] != z) continue;
             if (e.i == query.i && leave_one_out) continue;
-            const double dx = e.u[0] - ui[0], dy = e.u[1] - ui[1], dz = e.u[2] - ui[2];
+            const double* ue = coords.data() + 3 * static_cast<std::size_t>(a);
+            const double dx = ue[0] - ui[0], dy = ue[1] - ui[1], dz = ue[2] - ui[2];
             if (std::abs(dx) > cut || std::abs(dy) > cut || std::abs(dz) > cut) continue;
             // libm's exp here, not detail::gaussianKernel: in this scalar, gather-bound loop the
             // polynomial's serial chain is slower than glibc's table-driven exp.
@@ -581,7 +584,8 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(min : lo0, lo1, lo2) redu
   Classified cls = classify(g, u, n, options.truncation, has_grid);
   // The exact path first: it needs only the candidates, which are freed before the grid is made
   // (the two never take memory at the same time).
-  const Eigen::Index exact = exactOutside(g, has_grid, options.truncation, cls, leave_one_out, sums);
+  const Eigen::Index exact =
+      exactOutside(u, g, has_grid, options.truncation, cls, leave_one_out, sums);
   if (stats) stats->exact = exact;
   std::vector<std::vector<Candidate>>().swap(cls.candidates);
   if (has_grid) {
