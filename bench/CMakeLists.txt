@@ -40,6 +40,12 @@ if(KDEREG_BUILD_PCL)
     target_compile_definitions(speed_bench PRIVATE
       KDEREG_SPEED_DATA_DIR="${PROJECT_SOURCE_DIR}/data/pcl")
     kdereg_set_warnings(speed_bench)
+    # Per-call replay of the estimator inside ICP (see the file's header).
+    add_executable(icp_replay speed/icp_replay.cpp)
+    target_link_libraries(icp_replay PRIVATE kdereg::pcl)
+    target_compile_definitions(icp_replay PRIVATE
+      KDEREG_SPEED_DATA_DIR="${PROJECT_SOURCE_DIR}/data/pcl")
+    kdereg_set_warnings(icp_replay)
   else()
     message(STATUS "Google Benchmark not found: speed_bench is not built")
   endif()

@@ -290,7 +290,7 @@ def render(data, json_path):
              "thing to speed up for the 1.2× target.")
     L.append("- **Session 6** (A/B = the previous and the new binary alternated in one sitting, "
              "medians of 5–9 repetitions each): (1) ICP: a replay of the 10 estimator calls of "
-             "the cturtle ICP run (probe recording the correspondences, then `kdereg::estimate` "
+             "the cturtle ICP run (`build-speed/bench/icp_replay`: records the correspondences, then times `kdereg::estimate` "
              "on each) showed the first call at 430 ms against ~68 ms for the others: after the "
              "first weighted round ~10⁴ residuals of a surface patch moved as a whole sat outside "
              "the MAD bulk box and went to the exact path, whose cost is quadratic in such a "
