@@ -1,9 +1,8 @@
 // icp_replay: where the estimator's time goes inside ICP, per call.
 //
-// Runs pcl::IterativeClosestPoint on cturtle.pcd (the speed suite's ICP set-up: source = target moved by
-// 3° and 3 cm, 10 iterations, max correspondence distance 0.1 m) with TransformationEstimationKDE, records
-// the correspondences of every estimator call, then times kdereg::estimate on each recorded set (best of
-// --reps) and prints one line per call. Session 6 found with it that one call in ten cost 6× the others
+// Runs pcl::IterativeClosestPoint on cturtle.pcd (the speed suite's ICP set-up, icp_setup.h) with
+// TransformationEstimationKDE, records the correspondences of every estimator call, then times
+// kdereg::estimate on each recorded set (best of --reps) and prints one line per call. Session 6 found with it that one call in ten cost 6× the others
 // (a dense residual cluster on the binned evaluator's exact path; docs/BENCHMARKS.md).
 //
 // Usage: icp_replay [--preset icp|default|rounds3] [--reps N] [--cloud FILE]
@@ -22,6 +21,7 @@
 #include <utility>
 #include <vector>
 
+#include "icp_setup.h"
 #include "kdereg/estimator.h"
 
 namespace {
@@ -87,20 +87,12 @@ int main(int argc, char** argv) {
     usage(("cannot read " + cloud_file).c_str());
   }
   Cloud::Ptr src(new Cloud), tgt(new Cloud(target));
-  const Eigen::Affine3f move =
-      Eigen::Translation3f(0.03f, -0.02f, 0.01f) *
-      Eigen::AngleAxisf(3.0f * float(M_PI) / 180.0f, Eigen::Vector3f(0.2f, 1.0f, 0.1f).normalized());
-  pcl::transformPointCloud(target, *src, move);
+  pcl::transformPointCloud(target, *src, kdereg_bench::icpMove());
   std::vector<Pairs> sets;
   pcl::IterativeClosestPoint<Point, Point> icp;
   icp.setTransformationEstimation(std::make_shared<Recording>(params, &sets));
-  icp.setInputTarget(tgt);
+  kdereg_bench::configureIcp(icp, tgt);
   icp.setInputSource(src);
-  icp.setMaximumIterations(10);
-  icp.setTransformationEpsilon(0.0);
-  icp.setEuclideanFitnessEpsilon(-1.0);
-  icp.setMaxCorrespondenceDistance(0.1);
-  icp.getConvergeCriteria()->setAbsoluteMSE(-1.0);
   Cloud out;
   icp.align(out);
   double total = 0.0;

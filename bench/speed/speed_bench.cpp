@@ -28,6 +28,7 @@
 
 #include "kdereg/estimator.h"
 #include "kdereg/fast_density.h"
+#include "icp_setup.h"
 
 // ------------------------------------------------------------------ heap accounting
 // glibc only: every allocation of the process goes through these wrappers, which keep the bytes
@@ -248,9 +249,8 @@ BENCHMARK(BM_DensityBinned)->Apply([](auto* b) { densitySizes(b, 1000000); });
 
 // ------------------------------------------------------------------ ICP end to end on cturtle
 // Target: PCL's cturtle.pcd (x y z of 167,198 points); source: the same cloud moved by 3° and
-// 3 cm. Forced to exactly `kIcpIterations` iterations (no epsilon stop), same settings for both
-// estimators; `iterations` counts the estimator calls.
-constexpr int kIcpIterations = 10;
+// 3 cm. Forced to exactly kdereg_bench::kIcpIterations iterations (icp_setup.h, no epsilon stop),
+// same settings for both estimators; `iterations` counts the estimator calls.
 
 const Cloud& turtle() {
   static Cloud cloud;
@@ -276,20 +276,8 @@ class Counting : public Base {
   using Base::estimateRigidTransformation;
 };
 
-// The moved source, and the ICP settings of every ICP benchmark (the k-d tree of the target is
-// built here, outside the timing).
-const Eigen::Affine3f kIcpMove = Eigen::Translation3f(0.03f, -0.02f, 0.01f) *
-                                 Eigen::AngleAxisf(3.0f * float(M_PI) / 180.0f,
-                                                   Eigen::Vector3f(0.2f, 1.0f, 0.1f).normalized());
-
-void configureIcp(pcl::IterativeClosestPoint<Point, Point>& icp, const Cloud::Ptr& tgt) {
-  icp.setInputTarget(tgt);
-  icp.setMaximumIterations(kIcpIterations);
-  icp.setTransformationEpsilon(0.0);
-  icp.setEuclideanFitnessEpsilon(-1.0);
-  icp.setMaxCorrespondenceDistance(0.1);
-  icp.getConvergeCriteria()->setAbsoluteMSE(-1.0);
-}
+using kdereg_bench::configureIcp;
+const Eigen::Affine3f kIcpMove = kdereg_bench::icpMove();
 
 template <typename Estimator>
 void runIcp(benchmark::State& state, std::shared_ptr<Counting<Estimator>> est) {
