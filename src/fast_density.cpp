@@ -65,12 +65,16 @@ struct Grid {
   Eigen::Index size() const { return n[0] * n[1] * n[2]; }
 };
 
-bool inBox(const Scaled& u, Eigen::Index i, const double* lo, const double* hi) {
+bool inBox(const double* v, const double* lo, const double* hi) {
   for (int k = 0; k < 3; ++k) {
-    const double v = u(i, k);
-    if (!(v >= lo[k] && v <= hi[k])) return false;
+    if (!(v[k] >= lo[k] && v[k] <= hi[k])) return false;
   }
   return true;
+}
+
+bool inBox(const Scaled& u, Eigen::Index i, const double* lo, const double* hi) {
+  const double v[3] = {u(i, 0), u(i, 1), u(i, 2)};
+  return inBox(v, lo, hi);
 }
 
 // Cell of a scaled coordinate and fractional position; false when the 8 corners leave the grid.
@@ -441,11 +445,8 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 1024))
   for (std::ptrdiff_t q = 0; q < count_i; ++q) {
     const Candidate& query = sorted[static_cast<std::size_t>(q)];
     const double* ui = coords.data() + 3 * q;
-    // The same test as classify()'s kInC flag, on the same values.
-    if (has_grid && ui[0] >= g.lo[0] && ui[0] <= g.hi[0] && ui[1] >= g.lo[1] &&
-        ui[1] <= g.hi[1] && ui[2] >= g.lo[2] && ui[2] <= g.hi[2]) {
-      continue;
-    }
+    // classify()'s kInC test on the same values (reading the flag would be a random access).
+    if (has_grid && inBox(ui, g.lo, g.hi)) continue;
     // The box [u − cut, u + cut] spans the cell of u and the neighbour on the nearer side.
     std::int64_t c0[3], c1[3];
     for (int k = 0; k < 3; ++k) {
