@@ -7,6 +7,7 @@
 
 #include "kdereg/errors.h"
 #include "kdereg/fast_density.h"
+#include "parallel.h"
 
 namespace kdereg {
 namespace {
@@ -41,12 +42,22 @@ void capWeights(Eigen::VectorXd& f, double c) {
   f = (f / level).cwiseMin(1.0);
 }
 
+// Pairs from which the per-pair passes below run on all threads (each output is computed
+// independently, so the thread count changes no value).
+constexpr Eigen::Index kParallelPairs = 16384;
+
 // e_i = T s_i − d_i into a buffer the rounds reuse (one pass, no product temporary).
 void residualVectors(const Eigen::Isometry3d& t, const Points& s, const Points& d, Points& e) {
-  e.resize(3, s.cols());
+  const Eigen::Index n = s.cols();
+  e.resize(3, n);
   const Eigen::Matrix3d r = t.linear();
   const Eigen::Vector3d v = t.translation();
-  for (Eigen::Index i = 0; i < s.cols(); ++i) e.col(i) = r * s.col(i) + v - d.col(i);
+  if (n < kParallelPairs) {
+    for (Eigen::Index i = 0; i < n; ++i) e.col(i) = r * s.col(i) + v - d.col(i);
+    return;
+  }
+KDEREG_OMP(omp parallel for schedule(static))
+  for (Eigen::Index i = 0; i < n; ++i) e.col(i) = r * s.col(i) + v - d.col(i);
 }
 
 }  // namespace
@@ -251,8 +262,16 @@ Result estimate(const Points& source, const Points& target, const Params& params
 
   result.T_target_source = t;
   Eigen::VectorXd r(m);
-  for (Eigen::Index k = 0; k < m; ++k) {
-    r(k) = (t.linear() * s.col(k) + t.translation() - d.col(k)).norm();
+  {
+    const Eigen::Matrix3d rot = t.linear();
+    const Eigen::Vector3d v = t.translation();
+    const auto norms = [&](Eigen::Index k) { r(k) = (rot * s.col(k) + v - d.col(k)).norm(); };
+    if (m < kParallelPairs) {
+      for (Eigen::Index k = 0; k < m; ++k) norms(k);
+    } else {
+KDEREG_OMP(omp parallel for schedule(static))
+      for (Eigen::Index k = 0; k < m; ++k) norms(k);
+    }
   }
   const double sw = w.sum();
   result.rms = std::sqrt(r.squaredNorm() / static_cast<double>(m));

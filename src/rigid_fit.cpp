@@ -4,6 +4,7 @@
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 #include <vector>
 
@@ -105,10 +106,11 @@ struct Moments {
 // result does not depend on how many threads computed the blocks.
 constexpr Eigen::Index kBlock = 16384;
 
+// The checked pass: skips and records bad weights and non-finite pairs.
 template <typename Weight>
-void accumulate(const Points& source, const Points& target, const Weight& weight,
-                const Eigen::Vector3d& p0, const Eigen::Vector3d& q0, Eigen::Index begin,
-                Eigen::Index end, Moments& m) {
+void accumulateChecked(const Points& source, const Points& target, const Weight& weight,
+                       const Eigen::Vector3d& p0, const Eigen::Vector3d& q0, Eigen::Index begin,
+                       Eigen::Index end, Moments& m) {
   const double* ps = source.data();
   const double* pt = target.data();
   for (Eigen::Index i = begin; i < end; ++i) {
@@ -133,6 +135,66 @@ void accumulate(const Points& source, const Points& target, const Weight& weight
     m.sqq.noalias() += (w * q) * q.transpose();
     m.spq.noalias() += wp * q.transpose();
   }
+}
+
+// The moments of pairs [begin, end) into m (zero on entry). The fast pass checks only the weights
+// and takes the coordinates unchecked, in scalar sums (the same products and order as the checked
+// pass for Σw, Σwp, Σwq and Σwpqᵀ; Σwppᵀ and Σwqqᵀ by their upper triangles, mirrored); a
+// non-finite coordinate of a pair with positive weight makes its sums non-finite, and then the
+// block is summed again by the checked pass, which finds and reports it (as does a sum that
+// overflowed: the checked pass then reproduces the same sums).
+template <typename Weight>
+void accumulate(const Points& source, const Points& target, const Weight& weight,
+                const Eigen::Vector3d& p0, const Eigen::Vector3d& q0, Eigen::Index begin,
+                Eigen::Index end, Moments& m) {
+  const double* ps = source.data();
+  const double* pt = target.data();
+  const double p0x = p0.x(), p0y = p0.y(), p0z = p0.z();
+  const double q0x = q0.x(), q0y = q0.y(), q0z = q0.z();
+  double sw = 0.0, spx = 0.0, spy = 0.0, spz = 0.0, sqx = 0.0, sqy = 0.0, sqz = 0.0;
+  double pxx = 0.0, pxy = 0.0, pxz = 0.0, pyy = 0.0, pyz = 0.0, pzz = 0.0;
+  double qxx = 0.0, qxy = 0.0, qxz = 0.0, qyy = 0.0, qyz = 0.0, qzz = 0.0;
+  double cxx = 0.0, cxy = 0.0, cxz = 0.0, cyx = 0.0, cyy = 0.0, cyz = 0.0, czx = 0.0,
+         czy = 0.0, czz = 0.0;
+  Eigen::Index positive = 0;
+  bool bad_weight = false;
+  for (Eigen::Index i = begin; i < end; ++i) {
+    const double w = weight(i);
+    if (!(w >= 0.0 && w <= std::numeric_limits<double>::max())) {
+      bad_weight = true;
+      break;
+    }
+    if (w == 0.0) continue;
+    const double* a = ps + 3 * i;
+    const double* b = pt + 3 * i;
+    const double px = a[0] - p0x, py = a[1] - p0y, pz = a[2] - p0z;
+    const double qx = b[0] - q0x, qy = b[1] - q0y, qz = b[2] - q0z;
+    const double wpx = w * px, wpy = w * py, wpz = w * pz;
+    const double wqx = w * qx, wqy = w * qy, wqz = w * qz;
+    ++positive;
+    sw += w;
+    spx += wpx, spy += wpy, spz += wpz;
+    sqx += wqx, sqy += wqy, sqz += wqz;
+    pxx += wpx * px, pxy += wpx * py, pxz += wpx * pz;
+    pyy += wpy * py, pyz += wpy * pz, pzz += wpz * pz;
+    qxx += wqx * qx, qxy += wqx * qy, qxz += wqx * qz;
+    qyy += wqy * qy, qyz += wqy * qz, qzz += wqz * qz;
+    cxx += wpx * qx, cxy += wpx * qy, cxz += wpx * qz;
+    cyx += wpy * qx, cyy += wpy * qy, cyz += wpy * qz;
+    czx += wpz * qx, czy += wpz * qy, czz += wpz * qz;
+  }
+  m.sw = sw;
+  m.sp << spx, spy, spz;
+  m.sq << sqx, sqy, sqz;
+  m.spp << pxx, pxy, pxz, pxy, pyy, pyz, pxz, pyz, pzz;
+  m.sqq << qxx, qxy, qxz, qxy, qyy, qyz, qxz, qyz, qzz;
+  m.spq << cxx, cxy, cxz, cyx, cyy, cyz, czx, czy, czz;
+  m.positive = positive;
+  const bool finite = std::isfinite(sw) && m.sp.allFinite() && m.sq.allFinite() &&
+                      m.spp.allFinite() && m.sqq.allFinite() && m.spq.allFinite();
+  if (!bad_weight && finite) return;
+  m = Moments();
+  accumulateChecked(source, target, weight, p0, q0, begin, end, m);
 }
 
 // One streaming pass over the pairs (blocks in parallel from 2 blocks up), then the closed form.

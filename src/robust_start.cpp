@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "kdereg/errors.h"
+#include "parallel.h"
 
 namespace kdereg {
 namespace {
@@ -41,6 +42,13 @@ Eigen::Matrix3d whitening(const Eigen::Matrix3d& cov) {
   return llt.matrixL().solve(Eigen::Matrix3d::Identity());
 }
 
+// Pairs per block of the passes below: the blocks are fixed by n alone and their sums added in
+// block order, so the results do not depend on the thread count; up to one block (the hand-eye
+// scale) the pass is the plain serial loop. A multiple of 64, so that blocks write disjoint words
+// of a std::vector<bool>.
+constexpr Eigen::Index kPassBlock = 16384;
+static_assert(kPassBlock % 64 == 0, "blocks must cover whole words of std::vector<bool>");
+
 // Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i computed on the fly, and returns the count.
 std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points& d,
                       const Eigen::Matrix3d& cov, double c, std::vector<bool>& accepted) {
@@ -48,29 +56,54 @@ std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points&
   const Eigen::Matrix3d r = t.linear();
   const Eigen::Vector3d v = t.translation();
   const double c2 = c * c;
-  std::size_t count = 0;
-  accepted.assign(static_cast<std::size_t>(s.cols()), false);
-  for (Eigen::Index i = 0; i < s.cols(); ++i) {
-    const Eigen::Vector3d z = l_inv * (r * s.col(i) + v - d.col(i));
-    if (z.squaredNorm() <= c2) {
-      accepted[static_cast<std::size_t>(i)] = true;
-      ++count;
+  const Eigen::Index n = s.cols();
+  accepted.assign(static_cast<std::size_t>(n), false);
+  const auto pass = [&](Eigen::Index begin, Eigen::Index end) {
+    std::size_t count = 0;
+    for (Eigen::Index i = begin; i < end; ++i) {
+      const Eigen::Vector3d z = l_inv * (r * s.col(i) + v - d.col(i));
+      if (z.squaredNorm() <= c2) {
+        accepted[static_cast<std::size_t>(i)] = true;
+        ++count;
+      }
     }
+    return count;
+  };
+  const Eigen::Index blocks = (n + kPassBlock - 1) / kPassBlock;
+  if (blocks <= 1) return pass(0, n);
+  std::size_t count = 0;
+KDEREG_OMP(omp parallel for schedule(static) reduction(+ : count))
+  for (Eigen::Index b = 0; b < blocks; ++b) {
+    count += pass(b * kPassBlock, std::min(n, (b + 1) * kPassBlock));
   }
   return count;
 }
 
-// Σ_{accepted} e_i e_iᵀ with e_i = t s_i − d_i, in index order.
+// Σ_{accepted} e_i e_iᵀ with e_i = t s_i − d_i, in index order within each block, blocks added in
+// order.
 Eigen::Matrix3d acceptedScatter(const Eigen::Isometry3d& t, const Points& s, const Points& d,
                                 const std::vector<bool>& accepted) {
   const Eigen::Matrix3d r = t.linear();
   const Eigen::Vector3d v = t.translation();
-  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
-  for (Eigen::Index i = 0; i < s.cols(); ++i) {
-    if (!accepted[static_cast<std::size_t>(i)]) continue;
-    const Eigen::Vector3d e = r * s.col(i) + v - d.col(i);
-    sum.noalias() += e * e.transpose();
+  const Eigen::Index n = s.cols();
+  const auto pass = [&](Eigen::Index begin, Eigen::Index end) {
+    Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+    for (Eigen::Index i = begin; i < end; ++i) {
+      if (!accepted[static_cast<std::size_t>(i)]) continue;
+      const Eigen::Vector3d e = r * s.col(i) + v - d.col(i);
+      sum.noalias() += e * e.transpose();
+    }
+    return sum;
+  };
+  const Eigen::Index blocks = (n + kPassBlock - 1) / kPassBlock;
+  if (blocks <= 1) return pass(0, n);
+  std::vector<Eigen::Matrix3d> part(static_cast<std::size_t>(blocks));
+KDEREG_OMP(omp parallel for schedule(static))
+  for (Eigen::Index b = 0; b < blocks; ++b) {
+    part[static_cast<std::size_t>(b)] = pass(b * kPassBlock, std::min(n, (b + 1) * kPassBlock));
   }
+  Eigen::Matrix3d sum = part[0];
+  for (std::size_t b = 1; b < part.size(); ++b) sum += part[b];
   return sum;
 }
 

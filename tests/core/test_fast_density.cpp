@@ -269,18 +269,25 @@ TEST(FastDensity, DeterministicAcrossThreadCounts) {
   const Eigen::Vector3d h = selectBandwidth(e, DensityParams{});
   const int saved = omp_get_max_threads();
   Eigen::VectorXd binned[2], exact[2];
-  Eigen::Matrix4d t[2];
+  Eigen::Matrix4d t[2], t_icp[2];
+  Eigen::VectorXd w_icp[2];
   for (int k = 0; k < 2; ++k) {
     omp_set_num_threads(k + 1);
     binned[k] = densityWeightsBinned(e, h, true);
     exact[k] = densityWeightsExact(e.leftCols(4000), h, false);
     Params params = Params::paper();
     t[k] = estimate(p.source, p.target, params).T_target_source.matrix();
+    // Params::icp(): the acceptance refit's passes run in blocks over both threads.
+    const Result icp = estimate(p.source, p.target, Params::icp());
+    t_icp[k] = icp.T_target_source.matrix();
+    w_icp[k] = icp.weights;
   }
   omp_set_num_threads(saved);
   EXPECT_EQ(binned[0], binned[1]);
   EXPECT_EQ(exact[0], exact[1]);
   EXPECT_EQ(t[0], t[1]);
+  EXPECT_EQ(t_icp[0], t_icp[1]);
+  EXPECT_EQ(w_icp[0], w_icp[1]);
 }
 
 // With at least 2 residuals per grid node the grid is binned by several threads in fixed point:

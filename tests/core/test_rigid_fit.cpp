@@ -83,6 +83,40 @@ TEST(FitRigid, RejectsBadInputWithTypedErrors) {
   EXPECT_THROW(fitRigid(bad, s), InvalidInput);
 }
 
+// The moment pass checks coordinates only when a block's sums come out non-finite (then the block
+// is summed again with checks): the error still names the first bad pair, in whichever block of
+// 16384 pairs it sits, a zero weight still hides a bad pair, and the result is unchanged when a
+// finite fit follows.
+TEST(FitRigid, ReportsTheFirstBadPairInAnyBlock) {
+  std::mt19937 rng(8);
+  const Eigen::Index n = 40000;
+  const Points s = test::randomPoints(rng, n);
+  const Eigen::Isometry3d truth = test::randomTransform(rng);
+  const Points d = test::transformPoints(truth, s);
+  const auto message = [&](const Points& a, const Points& b, const Eigen::VectorXd& w) {
+    try {
+      fitRigid(a, b, w);
+    } catch (const InvalidInput& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(n);
+  Points bad = d;
+  bad(2, 35000) = std::nan("");
+  bad(0, 36000) = std::numeric_limits<double>::infinity();
+  EXPECT_NE(message(s, bad, w).find("pair 35000 has a non-finite"), std::string::npos)
+      << message(s, bad, w);
+  w(20000) = -1.0;  // an earlier bad weight in another block is reported first
+  EXPECT_NE(message(s, bad, w).find("weight 20000 is -1"), std::string::npos) << message(s, bad, w);
+  w(20000) = 1.0;
+  w(35000) = 0.0;  // a bad pair with weight zero does not count
+  EXPECT_NE(message(s, bad, w).find("pair 36000 has a non-finite"), std::string::npos)
+      << message(s, bad, w);
+  w(36000) = 0.0;
+  EXPECT_TRUE(posesNear(fitRigid(s, bad, w), truth, 1e-9, 1e-9));
+}
+
 TEST(FitRigid, RejectsCoincidentAndCollinearPoints) {
   const Points same = Eigen::Vector3d(1, 2, 3).replicate(1, 8);
   try {
