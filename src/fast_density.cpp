@@ -220,7 +220,10 @@ KDEREG_OMP(omp parallel reduction(+ : outer))
 KDEREG_OMP(omp single)
     parts.resize(static_cast<std::size_t>(nt));
     const Eigen::Index b = n * tid / nt, e = n * (tid + 1) / nt;
-    std::vector<Candidate>& mine = parts[static_cast<std::size_t>(tid)];
+    // Filled as a local and moved into parts at the end: the threads' vector headers in parts
+    // share a cache line, which every push_back would write (measured: no speed-up from the
+    // second thread).
+    std::vector<Candidate> mine;
     mine.reserve(static_cast<std::size_t>((e - b) / 16));  // grows beyond if needed
     for (Eigen::Index i = b; i < e; ++i) {
       std::uint8_t f = 0;
@@ -240,6 +243,7 @@ KDEREG_OMP(omp single)
       if (!(f & kInC)) ++outer;
       out.flags[static_cast<std::size_t>(i)] = f;
     }
+    parts[static_cast<std::size_t>(tid)] = std::move(mine);
   }
   out.outer = outer;
   return out;
