@@ -39,20 +39,30 @@ def cpu_model():
     return platform.processor() or "unknown"
 
 
-def run(build, reps, flt):
+# The 1e6 calls again with glibc's transparent huge pages for every heap allocation
+# (GLIBC_TUNABLES=glibc.malloc.hugetlb=1, glibc >= 2.35): shows how much of each time is page faults.
+HUGETLB = "glibc.malloc.hugetlb=1"
+HUGETLB_FILTER = "BM_(PclSVD|KdeLeastSquares|KdeRounds3|KdeIcpPreset)/1000000/"
+
+
+def run(build, reps, flt, tunables=""):
     exe = os.path.join(ROOT, build, "bench", "speed_bench")
-    out = os.path.join(ROOT, build, "speed_bench.json")
+    out = os.path.join(ROOT, build, "speed_bench_hugetlb.json" if tunables else "speed_bench.json")
     cmd = [exe, f"--benchmark_repetitions={reps}", "--benchmark_report_aggregates_only=true",
            "--benchmark_out_format=json", f"--benchmark_out={out}"]
     if flt:
         cmd.append(f"--benchmark_filter={flt}")
+    env = dict(os.environ)
+    if tunables:
+        env["GLIBC_TUNABLES"] = tunables
     before = load_avg()
-    print("running:", " ".join(cmd), file=sys.stderr)
-    subprocess.run(cmd, check=True)
+    shown = (f"GLIBC_TUNABLES={tunables} " if tunables else "") + " ".join(cmd)
+    print("running:", shown, file=sys.stderr)
+    subprocess.run(cmd, check=True, env=env)
     after = load_avg()
     with open(out) as f:
         data = json.load(f)
-    data["kdereg_load"] = {"before": before, "after": after, "command": " ".join(cmd)}
+    data["kdereg_load"] = {"before": before, "after": after, "command": shown}
     with open(out, "w") as f:
         json.dump(data, f, indent=1)
     return data, out
@@ -69,7 +79,7 @@ def medians(data):
         entry = {"ms": b["real_time"] * unit[b["time_unit"]]}
         for k, v in b.items():
             if k in ("peak_B_per_pair", "err_deg", "iterations", "pairs", "grid_nodes",
-                     "exact_path", "ratio"):
+                     "exact_path", "ratio", "faults_per_call"):
                 entry[k] = v
         res[name] = entry
     return res
@@ -144,6 +154,33 @@ def render(data, json_path):
                        f"{e.get('err_deg', float('nan')):.3f}°")
         L.append("| " + " | ".join(row) + " |")
     L.append("")
+
+    L.append("`faults/call`: minor page faults per timed call (getrusage, all threads), the first "
+             "touches of fresh pages: " + ", ".join(
+                 f"{t} {m[f'{k}/1000000'].get('faults_per_call', float('nan')):.0f}"
+                 for k, t in methods if f"{k}/1000000" in m) + " at n = 1e6.\n")
+    huge = data.get("kdereg_hugetlb")
+    if huge:
+        hm = medians(huge)
+        L.append("### Page faults: the 1e6 calls with transparent huge pages\n")
+        L.append(f"Second invocation, same binary, right after the first: `{huge['command']}`. With "
+                 "`glibc.malloc.hugetlb=1` glibc asks the kernel for 2 MiB pages for its heap, so a "
+                 "call that touches fresh memory takes one fault per 2 MiB instead of per 4 KiB "
+                 "(on this VM a fault costs ≈ 14 µs; on bare metal far less).\n")
+        L.append("| estimator | default heap | faults/call | huge pages | faults/call |")
+        L.append("|---|---|---|---|---|")
+        for key, label in methods:
+            a, b = m.get(f"{key}/1000000"), hm.get(f"{key}/1000000")
+            if a and b:
+                L.append(f"| {label} | {fmt_ms(a['ms'])} | {a.get('faults_per_call', float('nan')):.0f} | "
+                         f"{fmt_ms(b['ms'])} | {b.get('faults_per_call', float('nan')):.0f} |")
+        a, b = hm.get("BM_PclSVD/1000000"), hm.get("BM_KdeRounds3/1000000")
+        c = hm.get("BM_KdeIcpPreset/1000000")
+        if a and b and c:
+            L.append("")
+            L.append(f"Against PCL SVD without its page faults the 1e6 ratios are {b['ms'] / a['ms']:.1f}× "
+                     f"(3 rounds) and {c['ms'] / a['ms']:.1f}× (Params::icp()).")
+        L.append("")
 
     L.append("## Hand-eye scale (core `kdereg::estimate`, n = 150, Matrix3Xd input)\n")
     L.append("| setting | time |")
@@ -393,6 +430,10 @@ def main():
         json_path = a.json
     else:
         data, json_path = run(a.build, a.repetitions, a.filter)
+        if not a.filter:
+            huge, _ = run(a.build, a.repetitions, HUGETLB_FILTER, HUGETLB)
+            data["kdereg_hugetlb"] = {"benchmarks": huge["benchmarks"],
+                                      "command": huge["kdereg_load"]["command"]}
     keep = os.path.join(ROOT, "docs", "figures", "speed_bench.json")
     os.makedirs(os.path.dirname(keep), exist_ok=True)
     if os.path.abspath(json_path) != os.path.abspath(keep):

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <benchmark/benchmark.h>
 #include <malloc.h>
+#include <sys/resource.h>
 #include <pcl/common/transforms.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
@@ -130,6 +131,14 @@ const Data& pairs(long n) {
   return d;
 }
 
+// Minor page faults of the process so far (every thread): a fault is the first touch of a fresh
+// 4 KiB page (or 2 MiB with transparent huge pages); on the development VM each costs ≈ 14 µs.
+long minorFaults() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_minflt;
+}
+
 double rotationErrorDeg(const Eigen::Matrix4f& a, const Eigen::Matrix4f& b) {
   const Eigen::Matrix3d r = (a.topLeftCorner<3, 3>() * b.topLeftCorner<3, 3>().transpose()).cast<double>();
   return Eigen::AngleAxisd(r).angle() * 180.0 / M_PI;
@@ -145,10 +154,13 @@ void runEstimator(benchmark::State& state, const Estimator& est) {
   g_peak = before;
   est.estimateRigidTransformation(d.source, d.target, t);
   const long long peak = g_peak.load() - before;
+  const long faults_before = minorFaults();
   for (auto _ : state) {
     est.estimateRigidTransformation(d.source, d.target, t);
     benchmark::DoNotOptimize(t.data());
   }
+  state.counters["faults_per_call"] = static_cast<double>(minorFaults() - faults_before) /
+                                      static_cast<double>(state.iterations());
   state.counters["peak_B_per_pair"] = static_cast<double>(peak) / static_cast<double>(n);
   state.counters["err_deg"] = rotationErrorDeg(t, d.truth);
   state.SetItemsProcessed(state.iterations() * n);
