@@ -416,15 +416,27 @@ Eigen::Index exactOutside(const Scaled& u, const Grid& g, bool has_grid, double 
   // Counting sort of the candidates by bucket, keeping index order within a bucket: after the
   // fill, bucket b is sorted[end[b − 1] .. end[b]) (from 0 for b = 0).
   std::vector<std::uint32_t> end(buckets, 0);
-  // One bit per bucket, set when it holds a candidate: a query tests its 8 cells here (buckets / 8
-  // bytes, cache-resident) and reads `end` and `sorted` only for occupied ones; an isolated gross
-  // error has 7 empty neighbour cells.
-  std::vector<std::uint64_t> occupied((buckets + 63) / 64, 0);
+  // A filter of 16 bits per candidate (a bit set for each candidate's cell, by a second hash of the
+  // cell): a query tests its 8 cells here (2 bytes per candidate, cache-resident) and reads `end`
+  // and `sorted` only when the bit is set. A clear bit means no candidate has that cell, so no sum
+  // changes. An isolated gross error has 7 empty neighbour cells; with one bit per bucket (the
+  // table's load factor, ~0.8) more than half of them hit a bucket of other cells, each lookup two
+  // cache misses (measured at 10⁵ outliers: queries 11–13 ms → see docs/BENCHMARKS.md).
+  const std::size_t filter_bits = std::max<std::size_t>(64, 16 * buckets);
+  int filter_shift = 64;
+  for (std::size_t b = filter_bits; b > 1; b >>= 1) --filter_shift;
+  const auto filter_bit = [filter_shift](std::int64_t x, std::int64_t y, std::int64_t z) {
+    const std::uint64_t h = (static_cast<std::uint64_t>(x) * 0xD6E8FEB86659FD93ull) ^
+                            (static_cast<std::uint64_t>(y) * 0xA0761D6478BD642Full) ^
+                            (static_cast<std::uint64_t>(z) * 0xE7037ED1A0B428DBull);
+    return static_cast<std::size_t>((h * 0x9FB21C651E98DF25ull) >> filter_shift);
+  };
+  std::vector<std::uint64_t> occupied(filter_bits / 64, 0);
   for (const auto& part : cls.candidates) {
     for (const Candidate& c : part) {
-      const std::size_t bk = hash(c.c[0], c.c[1], c.c[2]);
-      ++end[bk];
-      occupied[bk >> 6] |= std::uint64_t(1) << (bk & 63);
+      ++end[hash(c.c[0], c.c[1], c.c[2])];
+      const std::size_t bit = filter_bit(c.c[0], c.c[1], c.c[2]);
+      occupied[bit >> 6] |= std::uint64_t(1) << (bit & 63);
     }
   }
   std::uint32_t running = 0;
@@ -463,8 +475,9 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 1024))
     for (std::int64_t z = c0[2]; z <= c1[2]; ++z) {
       for (std::int64_t y = c0[1]; y <= c1[1]; ++y) {
         for (std::int64_t x = c0[0]; x <= c1[0]; ++x) {
+          const std::size_t bit = filter_bit(x, y, z);
+          if (!((occupied[bit >> 6] >> (bit & 63)) & 1)) continue;
           const std::size_t bk = hash(x, y, z);
-          if (!((occupied[bk >> 6] >> (bk & 63)) & 1)) continue;
           for (std::uint32_t a = bk == 0 ? 0 : end[bk - 1]; a < end[bk]; ++a) {
             const Candidate& e = sorted[a];
             if (e.c[0] != x || e.c[1] != y || e.c[2] != z) continue;
