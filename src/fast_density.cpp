@@ -416,12 +416,13 @@ Eigen::Index exactOutside(const Scaled& u, const Grid& g, bool has_grid, double 
   // Counting sort of the candidates by bucket, keeping index order within a bucket: after the
   // fill, bucket b is sorted[end[b − 1] .. end[b]) (from 0 for b = 0).
   std::vector<std::uint32_t> end(buckets, 0);
-  // A filter of 16 bits per candidate (a bit set for each candidate's cell, by a second hash of the
-  // cell): a query tests its 8 cells here (2 bytes per candidate, cache-resident) and reads `end`
-  // and `sorted` only when the bit is set. A clear bit means no candidate has that cell, so no sum
+  // A filter of 16 bits per bucket (16–32 per candidate; a bit set for each candidate's cell, by a
+  // second hash of the cell): a query tests its 8 cells here (cache-resident) and reads `end` and
+  // `sorted` only when the bit is set. A clear bit means no candidate has that cell, so no sum
   // changes. An isolated gross error has 7 empty neighbour cells; with one bit per bucket (the
   // table's load factor, ~0.8) more than half of them hit a bucket of other cells, each lookup two
-  // cache misses (measured at 10⁵ outliers: queries 11–13 ms → see docs/BENCHMARKS.md).
+  // cache misses (10⁵ outliers among 10⁶ residuals: exact path 12.6–13.8 → 10.5–11.4 ms,
+  // docs/BENCHMARKS.md, session 7).
   const std::size_t filter_bits = std::max<std::size_t>(64, 16 * buckets);
   int filter_shift = 64;
   for (std::size_t b = filter_bits; b > 1; b >>= 1) --filter_shift;
