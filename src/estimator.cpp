@@ -42,17 +42,15 @@ void capWeights(Eigen::VectorXd& f, double c) {
   f = (f / level).cwiseMin(1.0);
 }
 
-// Pairs from which the per-pair passes below run on all threads (each output is computed
-// independently, so the thread count changes no value).
-constexpr Eigen::Index kParallelPairs = 16384;
-
-// e_i = T s_i − d_i into a buffer the rounds reuse (one pass, no product temporary).
+// e_i = T s_i − d_i into a buffer the rounds reuse (one pass, no product temporary; on all threads
+// from one block of detail::kPassBlock pairs up: every output on its own, so the thread count
+// changes no value).
 void residualVectors(const Eigen::Isometry3d& t, const Points& s, const Points& d, Points& e) {
   const Eigen::Index n = s.cols();
   e.resize(3, n);
   const Eigen::Matrix3d r = t.linear();
   const Eigen::Vector3d v = t.translation();
-  if (n < kParallelPairs) {
+  if (n < detail::kPassBlock) {
     for (Eigen::Index i = 0; i < n; ++i) e.col(i) = r * s.col(i) + v - d.col(i);
     return;
   }
@@ -266,7 +264,7 @@ Result estimate(const Points& source, const Points& target, const Params& params
     const Eigen::Matrix3d rot = t.linear();
     const Eigen::Vector3d v = t.translation();
     const auto norms = [&](Eigen::Index k) { r(k) = (rot * s.col(k) + v - d.col(k)).norm(); };
-    if (m < kParallelPairs) {
+    if (m < detail::kPassBlock) {
       for (Eigen::Index k = 0; k < m; ++k) norms(k);
     } else {
 KDEREG_OMP(omp parallel for schedule(static))

@@ -7,3 +7,40 @@
 #else
 #define KDEREG_OMP(...)
 #endif
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cstddef>
+#include <vector>
+
+namespace kdereg {
+namespace detail {
+
+// Pairs per block of the passes over all pairs (moment sums, acceptance rule, residuals): below
+// one block a pass is a plain serial loop (the hand-eye scale), from there on the blocks are
+// split over the threads. A multiple of 64, so that blocks write disjoint words of a
+// std::vector<bool>.
+inline constexpr Eigen::Index kPassBlock = 16384;
+static_assert(kPassBlock % 64 == 0, "blocks must cover whole words of std::vector<bool>");
+
+// pass(lo, hi) over the blocks [begin + b·kPassBlock, …) of [begin, end), on all threads from two
+// blocks up, the block results combined by add(sum, part) in block order starting from the first
+// block's: the blocks are fixed by the range alone, so the result is the same for any thread
+// count. With one block (or none) it is the single call pass(begin, end).
+template <typename Pass, typename Add>
+auto blockSum(Eigen::Index begin, Eigen::Index end, const Pass& pass, const Add& add) {
+  const Eigen::Index blocks = (end - begin + kPassBlock - 1) / kPassBlock;
+  if (blocks <= 1) return pass(begin, end);
+  std::vector<decltype(pass(begin, end))> part(static_cast<std::size_t>(blocks));
+KDEREG_OMP(omp parallel for schedule(static))
+  for (Eigen::Index b = 0; b < blocks; ++b) {
+    const Eigen::Index lo = begin + b * kPassBlock;
+    part[static_cast<std::size_t>(b)] = pass(lo, std::min(end, lo + kPassBlock));
+  }
+  auto sum = part[0];
+  for (std::size_t b = 1; b < part.size(); ++b) add(sum, part[b]);
+  return sum;
+}
+
+}  // namespace detail
+}  // namespace kdereg

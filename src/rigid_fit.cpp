@@ -102,9 +102,8 @@ struct Moments {
   }
 };
 
-// Pairs per block of the moment sums. Blocks are fixed by n alone and summed in order, so the
-// result does not depend on how many threads computed the blocks.
-constexpr Eigen::Index kBlock = 16384;
+// A weight the fit accepts: finite and ≥ 0 (NaN fails).
+bool validWeight(double w) { return w >= 0.0 && w <= std::numeric_limits<double>::max(); }
 
 // The checked pass: skips and records bad weights and non-finite pairs.
 template <typename Weight>
@@ -115,7 +114,7 @@ void accumulateChecked(const Points& source, const Points& target, const Weight&
   const double* pt = target.data();
   for (Eigen::Index i = begin; i < end; ++i) {
     const double w = weight(i);
-    if (!(w >= 0.0) || !std::isfinite(w)) {
+    if (!validWeight(w)) {
       if (m.bad < 0) m.bad = i, m.bad_weight = true;
       continue;
     }
@@ -160,7 +159,7 @@ void accumulate(const Points& source, const Points& target, const Weight& weight
   bool bad_weight = false;
   for (Eigen::Index i = begin; i < end; ++i) {
     const double w = weight(i);
-    if (!(w >= 0.0 && w <= std::numeric_limits<double>::max())) {
+    if (!validWeight(w)) {
       bad_weight = true;
       break;
     }
@@ -226,7 +225,7 @@ Eigen::Isometry3d fitImpl(const Points& source, const Points& target, const Weig
   Eigen::Index ref = -1;
   for (Eigen::Index i = 0; i < n && ref < 0; ++i) {
     const double w = weight(i);
-    if (!(w >= 0.0) || !std::isfinite(w)) throwBad(i, true);
+    if (!validWeight(w)) throwBad(i, true);
     if (w > 0.0) {
       if (!source.col(i).allFinite() || !target.col(i).allFinite()) throwBad(i, false);
       ref = i;
@@ -236,20 +235,15 @@ Eigen::Isometry3d fitImpl(const Points& source, const Points& target, const Weig
 
   const Eigen::Vector3d p0 = source.col(ref);
   const Eigen::Vector3d q0 = target.col(ref);
-  const Eigen::Index blocks = (n - ref + kBlock - 1) / kBlock;
-  Moments total;
-  if (blocks <= 1) {
-    accumulate(source, target, weight, p0, q0, ref, n, total);
-  } else {
-    std::vector<Moments> part(static_cast<std::size_t>(blocks));
-KDEREG_OMP(omp parallel for schedule(static))
-    for (Eigen::Index b = 0; b < blocks; ++b) {
-      const Eigen::Index begin = ref + b * kBlock;
-      accumulate(source, target, weight, p0, q0, begin, std::min(n, begin + kBlock),
-                 part[static_cast<std::size_t>(b)]);
-    }
-    for (const Moments& m : part) total.add(m);
-  }
+  // Blocks of detail::kPassBlock pairs from the reference pair on, summed in block order.
+  const Moments total = detail::blockSum(
+      ref, n,
+      [&](Eigen::Index begin, Eigen::Index end) {
+        Moments m;
+        accumulate(source, target, weight, p0, q0, begin, end, m);
+        return m;
+      },
+      [](Moments& a, const Moments& b) { a.add(b); });
   if (total.bad >= 0) throwBad(total.bad, total.bad_weight);
   if (total.positive < 3) {
     throw DegenerateInput("kdereg::fitRigid: only " + std::to_string(total.positive) +

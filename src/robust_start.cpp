@@ -42,14 +42,8 @@ Eigen::Matrix3d whitening(const Eigen::Matrix3d& cov) {
   return llt.matrixL().solve(Eigen::Matrix3d::Identity());
 }
 
-// Pairs per block of the passes below: the blocks are fixed by n alone and their sums added in
-// block order, so the results do not depend on the thread count; up to one block (the hand-eye
-// scale) the pass is the plain serial loop. A multiple of 64, so that blocks write disjoint words
-// of a std::vector<bool>.
-constexpr Eigen::Index kPassBlock = 16384;
-static_assert(kPassBlock % 64 == 0, "blocks must cover whole words of std::vector<bool>");
-
-// Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i computed on the fly, and returns the count.
+// Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i computed on the fly, and returns the count (blocks of
+// detail::blockSum() write disjoint words of `accepted`).
 std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points& d,
                       const Eigen::Matrix3d& cov, double c, std::vector<bool>& accepted) {
   const Eigen::Matrix3d l_inv = whitening(cov);
@@ -69,18 +63,11 @@ std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points&
     }
     return count;
   };
-  const Eigen::Index blocks = (n + kPassBlock - 1) / kPassBlock;
-  if (blocks <= 1) return pass(0, n);
-  std::size_t count = 0;
-KDEREG_OMP(omp parallel for schedule(static) reduction(+ : count))
-  for (Eigen::Index b = 0; b < blocks; ++b) {
-    count += pass(b * kPassBlock, std::min(n, (b + 1) * kPassBlock));
-  }
-  return count;
+  return detail::blockSum(0, n, pass, [](std::size_t& a, std::size_t b) { a += b; });
 }
 
 // Σ_{accepted} e_i e_iᵀ with e_i = t s_i − d_i, in index order within each block, blocks added in
-// order.
+// order (detail::blockSum()).
 Eigen::Matrix3d acceptedScatter(const Eigen::Isometry3d& t, const Points& s, const Points& d,
                                 const std::vector<bool>& accepted) {
   const Eigen::Matrix3d r = t.linear();
@@ -95,16 +82,8 @@ Eigen::Matrix3d acceptedScatter(const Eigen::Isometry3d& t, const Points& s, con
     }
     return sum;
   };
-  const Eigen::Index blocks = (n + kPassBlock - 1) / kPassBlock;
-  if (blocks <= 1) return pass(0, n);
-  std::vector<Eigen::Matrix3d> part(static_cast<std::size_t>(blocks));
-KDEREG_OMP(omp parallel for schedule(static))
-  for (Eigen::Index b = 0; b < blocks; ++b) {
-    part[static_cast<std::size_t>(b)] = pass(b * kPassBlock, std::min(n, (b + 1) * kPassBlock));
-  }
-  Eigen::Matrix3d sum = part[0];
-  for (std::size_t b = 1; b < part.size(); ++b) sum += part[b];
-  return sum;
+  return detail::blockSum(0, n, pass,
+                          [](Eigen::Matrix3d& a, const Eigen::Matrix3d& b) { a += b; });
 }
 
 // Small-sample corrections of the accepted pairs' residual covariance S (m pairs): the fit's 6
