@@ -35,11 +35,15 @@ add_library(kdereg::core ALIAS kdereg_core)
 set_target_properties(kdereg_core PROPERTIES OUTPUT_NAME kdereg_core EXPORT_NAME core
                       POSITION_INDEPENDENT_CODE ON)
 target_compile_features(kdereg_core PUBLIC cxx_std_17)
-# The kernel loop (src/gaussian_kernel.h): GCC vectorises it only without trapping math (no
-# value changes).
+# The kernel loop (src/gaussian_kernel.h): GCC vectorises it only without trapping math; the
+# consensus start's score loop (src/robust_start.cpp) takes square roots, which GCC vectorises only
+# when they need not set errno (kdereg never reads errno). Neither option changes a value.
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set_source_files_properties(src/gaussian_kernel.cpp PROPERTIES
                               COMPILE_OPTIONS "-fno-trapping-math")
+  set_source_files_properties(src/robust_start.cpp PROPERTIES
+                              COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off")
+  set_source_files_properties(src/rigid_fit.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
 endif()
 target_include_directories(kdereg_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

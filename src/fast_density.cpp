@@ -505,7 +505,7 @@ Eigen::VectorXd densityWeightsExact(const Points& residuals, const Eigen::Vector
   checkArgs(residuals, h, leave_one_out, "densityWeightsExact");
   const Eigen::Index n = residuals.cols();
   // Scaled residuals as three contiguous rows, so that a row of kernel values is one vector loop
-  // (detail::gaussianKernelRow).
+  // (detail::gaussianKernelRowSum).
   const Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor> u =
       h.cwiseInverse().asDiagonal() * residuals;
   const double* x = u.row(0).data();
@@ -519,10 +519,8 @@ Eigen::VectorXd densityWeightsExact(const Points& residuals, const Eigen::Vector
     std::vector<double> k(static_cast<std::size_t>(n));
     for (Eigen::Index i = 0; i + 1 < n; ++i) {
       const Eigen::Index m = n - i - 1;
-      detail::gaussianKernelRow(x + i + 1, y + i + 1, z + i + 1, m, x[i], y[i], z[i], k.data());
-      f(i) += detail::sumInFixedOrder(k.data(), m);
-      double* tail = f.data() + i + 1;
-      for (Eigen::Index j = 0; j < m; ++j) tail[j] += k[static_cast<std::size_t>(j)];
+      f(i) += detail::gaussianKernelRowSum(x + i + 1, y + i + 1, z + i + 1, m, x[i], y[i], z[i],
+                                           k.data(), f.data() + i + 1);
     }
   } else {
 KDEREG_OMP(omp parallel)
@@ -531,11 +529,11 @@ KDEREG_OMP(omp parallel)
 KDEREG_OMP(omp for schedule(dynamic, 32))
       for (Eigen::Index i = 0; i < n; ++i) {
         // Row i without its own kernel, as two runs: j < i and j > i.
-        detail::gaussianKernelRow(x, y, z, i, x[i], y[i], z[i], k.data());
-        double s = self + detail::sumInFixedOrder(k.data(), i);
+        double s =
+            self + detail::gaussianKernelRowSum(x, y, z, i, x[i], y[i], z[i], k.data(), nullptr);
         const Eigen::Index m = n - i - 1;
-        detail::gaussianKernelRow(x + i + 1, y + i + 1, z + i + 1, m, x[i], y[i], z[i], k.data());
-        s += detail::sumInFixedOrder(k.data(), m);
+        s += detail::gaussianKernelRowSum(x + i + 1, y + i + 1, z + i + 1, m, x[i], y[i], z[i],
+                                          k.data(), nullptr);
         f(i) = s;
       }
     }

@@ -12,13 +12,15 @@
 // exp(−q/2) is below the smallest normal double, and the kernel returns 0 there (also for
 // q = +inf); q must not be NaN.
 //
-// gaussianKernelRow() (gaussian_kernel.cpp) is the vectorised loop. It is compiled once for
-// baseline x86-64 (SSE2: 2 lanes) and, with GCC on x86-64 Linux, once more for x86-64-v3 (AVX2 +
-// FMA: 4 lanes, the polynomial in fused multiply-adds), picked at load time. Measured at n = 250
+// gaussianKernelRowSum() (gaussian_kernel.cpp) is the vectorised loop. It is compiled for
+// baseline x86-64 (SSE2: 2 lanes) and, with GCC on x86-64 Linux, for x86-64-v3 (AVX2 + FMA: 4
+// lanes, the polynomial in fused multiply-adds) and x86-64-v4 (AVX-512: 8 lanes, the same
+// operations per value), picked at load time (target_clones.h). Measured at n = 250
 // (BM_DensityExact): libm's exp 0.15 ms, SSE2-only machine not measured, AVX2 without FMA
-// 0.115 ms, AVX2 + FMA 0.059 ms. With FMA the kernel values can differ in the last bit between an
-// AVX2 machine and one without: results are the same for every run and thread count on one
-// machine, not bitwise across machines (each value stays within 3 ulp of exp).
+// 0.115 ms, AVX2 + FMA 0.059–0.067 ms, AVX-512 0.040 ms. With FMA the kernel values can differ in
+// the last bit between a machine with AVX2 and one without: results are the same for every run
+// and thread count on one machine, not bitwise across machines (each value stays within 3 ulp of
+// exp). The v3 and v4 clones give the same values (accuracy study rerun: every result identical).
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
@@ -69,13 +71,11 @@ inline double gaussianKernel(double q) {
   return q < kMaxQ ? p * scale : 0.0;
 }
 
-// out[j] = gaussianKernel(‖(x[j], y[j], z[j]) − (xi, yi, zi)‖²) for j < count.
-void gaussianKernelRow(const double* x, const double* y, const double* z, std::ptrdiff_t count,
-                       double xi, double yi, double zi, double* out);
-
-// Σ v[j] for j < count in a fixed order (four interleaved partial sums, then pairwise), the same on
-// every machine and for every thread count.
-double sumInFixedOrder(const double* v, std::ptrdiff_t count);
+// out[j] = gaussianKernel(‖(x[j], y[j], z[j]) − (xi, yi, zi)‖²) for j < count, and add_to[j] +=
+// out[j] unless add_to is null; returns Σ out[j] in a fixed order (four interleaved partial sums,
+// then pairwise), the same for every thread count. out and add_to must not overlap the inputs.
+double gaussianKernelRowSum(const double* x, const double* y, const double* z, std::ptrdiff_t count,
+                            double xi, double yi, double zi, double* out, double* add_to);
 
 }  // namespace detail
 }  // namespace kdereg

@@ -9,6 +9,7 @@
 
 #include "kdereg/errors.h"
 #include "parallel.h"
+#include "target_clones.h"
 
 namespace kdereg {
 namespace {
@@ -40,6 +41,57 @@ void checkPairs(const Points& source, const Points& target, const Eigen::VectorX
 Eigen::Matrix3d whitening(const Eigen::Matrix3d& cov) {
   const Eigen::LLT<Eigen::Matrix3d> llt(cov);
   return llt.matrixL().solve(Eigen::Matrix3d::Identity());
+}
+
+// The squared residuals of hypothesis h below `bound2`, into kept[0, m), in pair order; returns m.
+// q_i = max(‖h s_i − d_i‖², floor2) goes through r2 (n values) so that its loop vectorises. Its sums
+// are in the order Eigen 3.4 gives (R * s.col(i) + t - d.col(i)).squaredNorm() on SSE2 (its third
+// row adds the last two products first): the same values bit for bit, checked on 2·10⁷ random pairs
+// when this loop replaced that expression.
+KDEREG_TARGET_CLONES
+std::size_t residualsBelow(const Eigen::Isometry3d& h, const Points& s, const Points& d,
+                           double floor2, double bound2, double* __restrict r2,
+                           double* __restrict kept) {
+  const Eigen::Matrix3d& r = h.linear();
+  const Eigen::Vector3d t = h.translation();
+  const double r00 = r(0, 0), r01 = r(0, 1), r02 = r(0, 2), r10 = r(1, 0), r11 = r(1, 1),
+               r12 = r(1, 2), r20 = r(2, 0), r21 = r(2, 1), r22 = r(2, 2);
+  const double* __restrict ps = s.data();
+  const double* __restrict pd = d.data();
+  const Eigen::Index n = s.cols();
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double* a = ps + 3 * i;
+    const double* b = pd + 3 * i;
+    const double ex = ((r00 * a[0] + r01 * a[1]) + r02 * a[2] + t.x()) - b[0];
+    const double ey = ((r10 * a[0] + r11 * a[1]) + r12 * a[2] + t.y()) - b[1];
+    const double ez = (r20 * a[0] + (r21 * a[1] + r22 * a[2]) + t.z()) - b[2];
+    r2[i] = std::max(ex * ex + ey * ey + ez * ez, floor2);
+  }
+  std::size_t m = 0;  // branch-free: whether a residual passes depends on the hypothesis
+  for (Eigen::Index i = 0; i < n; ++i) {
+    kept[m] = r2[i];
+    m += r2[i] < bound2 ? 1 : 0;
+  }
+  return m;
+}
+
+// The score max_{k ≥ kMinSupport} (k − 3) / r₍ₖ₎³ of the sorted squared residuals kept[0, m), m ≥
+// kMinSupport, and the first k that reaches it (kbest). v (m values) holds the score at each k, in
+// a loop that vectorises (int counter: SSE2 converts 32-bit integers to double, not 64-bit ones).
+KDEREG_TARGET_CLONES
+double bestScore(const double* __restrict kept, std::size_t m, double* __restrict v,
+                 std::size_t& kbest) {
+  const int mi = static_cast<int>(m);
+  for (int k = static_cast<int>(kMinSupport); k <= mi; ++k) {
+    const double q = kept[k - 1];
+    v[k - 1] = static_cast<double>(k - 3) / (q * std::sqrt(q));
+  }
+  double score = 0.0;
+  kbest = kMinSupport;
+  for (std::size_t k = kMinSupport; k <= m; ++k) {
+    if (v[k - 1] > score) score = v[k - 1], kbest = k;
+  }
+  return score;
 }
 
 // Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i computed on the fly, and returns the count (blocks of
@@ -347,8 +399,10 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
   best.score = -1.0;
   bool have_best = false;
   int needed = params.max_samples;
-  std::vector<double> r2;
-  r2.reserve(static_cast<std::size_t>(n));
+  // r2: the squared residuals of a hypothesis; kept: those below the score bound (sorted); v: the
+  // score at each k of `kept`.
+  std::vector<double> r2(static_cast<std::size_t>(n)), kept(static_cast<std::size_t>(n)),
+      v(static_cast<std::size_t>(n));
   Eigen::Matrix3d s3, d3;
   const double floor2 = scale_floor * scale_floor;
   int drawn = 0;
@@ -403,26 +457,16 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
     const double bound2 = have_best ? std::cbrt((static_cast<double>(n) - 3.0) / best.score) *
                                           std::cbrt((static_cast<double>(n) - 3.0) / best.score)
                                     : std::numeric_limits<double>::infinity();
-    const Eigen::Matrix3d hr = h.linear();
-    const Eigen::Vector3d ht = h.translation();
-    r2.clear();
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const double q = std::max((hr * source.col(i) + ht - target.col(i)).squaredNorm(), floor2);
-      if (q < bound2) r2.push_back(q);
-    }
-    if (r2.size() < kMinSupport) continue;
-    std::sort(r2.begin(), r2.end());
-    double score = 0.0;
+    const std::size_t m = residualsBelow(h, source, target, floor2, bound2, r2.data(), kept.data());
+    if (m < kMinSupport) continue;
+    std::sort(kept.begin(), kept.begin() + static_cast<std::ptrdiff_t>(m));
     std::size_t kbest = kMinSupport;
-    for (std::size_t k = kMinSupport; k <= r2.size(); ++k) {
-      const double v = static_cast<double>(k - 3) / (r2[k - 1] * std::sqrt(r2[k - 1]));
-      if (v > score) score = v, kbest = k;
-    }
+    const double score = bestScore(kept.data(), m, v.data(), kbest);
     if (score <= best.score) continue;
     // New best: to be refined from the radius 2 r₍ₖ*₎, which updates the samples needed.
     best.score = score;
     best_raw = h;
-    best_radius = 2.0 * std::sqrt(r2[kbest - 1]);
+    best_radius = 2.0 * std::sqrt(kept[kbest - 1]);
     have_best = true;
     refined = false;
   }
