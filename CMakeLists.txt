@@ -44,6 +44,8 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set_source_files_properties(src/robust_start.cpp PROPERTIES
                               COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off")
   set_source_files_properties(src/rigid_fit.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
+  set_source_files_properties(src/fast_density.cpp PROPERTIES
+                              COMPILE_OPTIONS "-ffp-contract=off;-fno-trapping-math")
 endif()
 target_include_directories(kdereg_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

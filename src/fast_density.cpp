@@ -16,6 +16,7 @@
 #include "kdereg/errors.h"
 #include "parallel.h"
 #include "sampling.h"
+#include "target_clones.h"
 
 namespace kdereg {
 namespace {
@@ -77,15 +78,25 @@ bool inBox(const Scaled& u, Eigen::Index i, const double* lo, const double* hi) 
   return inBox(v, lo, hi);
 }
 
+// Grid coordinate of residual i on axis k: its position in nodes from the grid's origin.
+double gridCoordinate(const Grid& g, const Scaled& u, Eigen::Index i, int k) {
+  return (u(i, k) - g.origin[k]) * g.inv_delta;
+}
+
+// The node a ≤ n[k] − 2 of grid coordinate t ≥ 0 on axis k, and the fraction t − a.
+Eigen::Index splitCoordinate(const Grid& g, int k, double t, double& fraction) {
+  Eigen::Index a = static_cast<Eigen::Index>(t);
+  a = a > g.n[k] - 2 ? g.n[k] - 2 : a;
+  fraction = t - static_cast<double>(a);
+  return a;
+}
+
 // Cell of a scaled coordinate and fractional position; false when the 8 corners leave the grid.
 bool cell(const Grid& g, const Scaled& u, Eigen::Index i, Eigen::Index* c, double* f) {
   for (int k = 0; k < 3; ++k) {
-    const double t = (u(i, k) - g.origin[k]) * g.inv_delta;
+    const double t = gridCoordinate(g, u, i, k);
     if (!(t >= 0.0 && t < static_cast<double>(g.n[k] - 1))) return false;
-    Eigen::Index a = static_cast<Eigen::Index>(t);
-    if (a > g.n[k] - 2) a = g.n[k] - 2;
-    c[k] = a;
-    f[k] = t - static_cast<double>(a);
+    c[k] = splitCoordinate(g, k, t, f[k]);
   }
   return true;
 }
@@ -249,6 +260,47 @@ KDEREG_OMP(omp single)
   return out;
 }
 
+// Residuals per chunk of bin()'s deposits.
+constexpr Eigen::Index kDepositChunk = 512;
+
+// The fixed-point trilinear deposits of residuals [lo, hi): base[j] = the node of residual lo + j's
+// cell, q[k · kDepositChunk + j] its deposit on the k-th corner (x fastest, then y, then z), each weight w as
+// round(w · unit); zeros at node 0 for a residual outside the grid. No early exit, so that the
+// loop vectorises; every lane does the scalar operations in the scalar order.
+KDEREG_TARGET_CLONES
+void depositsOf(const Grid& g, const Scaled& u, const std::uint8_t* __restrict flags,
+                Eigen::Index lo, Eigen::Index hi, double unit, std::int64_t* __restrict base,
+                std::int64_t* __restrict q) {
+  const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
+  for (Eigen::Index i = lo; i < hi; ++i) {
+    const bool in = (flags[i] & kInGrid) != 0;
+    Eigen::Index c[3];
+    double f[3];
+#pragma GCC unroll 3
+    for (int k = 0; k < 3; ++k) {
+      // cell() of a residual in the grid, where 0 ≤ t < n − 1: the clamp changes nothing there;
+      // for the others it keeps the conversion defined (their deposits are zeroed below).
+      const double t = std::min(std::max(gridCoordinate(g, u, i, k), 0.0),
+                                static_cast<double>(g.n[k] - 1));
+      c[k] = splitCoordinate(g, k, t, f[k]);
+    }
+    const Eigen::Index j = i - lo;
+    base[j] = in ? c[2] * nxy + c[1] * nx + c[0] : 0;
+#pragma GCC unroll 2
+    for (int dz = 0; dz < 2; ++dz) {
+      const double wz = dz ? f[2] : 1.0 - f[2];
+#pragma GCC unroll 2
+      for (int dy = 0; dy < 2; ++dy) {
+        const double wyz = wz * (dy ? f[1] : 1.0 - f[1]);
+        const std::int64_t q0 = static_cast<std::int64_t>(wyz * (1.0 - f[0]) * unit + 0.5);
+        const std::int64_t q1 = static_cast<std::int64_t>(wyz * f[0] * unit + 0.5);
+        q[(4 * dz + 2 * dy) * kDepositChunk + j] = in ? q0 : 0;
+        q[(4 * dz + 2 * dy + 1) * kDepositChunk + j] = in ? q1 : 0;
+      }
+    }
+  }
+}
+
 // Deposits the trilinear weights of every residual inside the grid, in fixed point (integer
 // multiples of 2^−shift, shift = 52 for a handful of residuals down to 41 at 10⁶): integer sums do
 // not depend on their order, so the residuals are split into one contiguous index range per
@@ -282,7 +334,6 @@ void bin(const Grid& g, const Scaled& u, Eigen::Index n, const std::vector<std::
     v += q;
     std::memcpy(cell, &v, sizeof v);
   };
-  const auto quantize = [unit](double w) { return static_cast<std::int64_t>(w * unit + 0.5); };
 KDEREG_OMP(omp parallel num_threads(threads))
   {
 #ifdef _OPENMP
@@ -296,18 +347,18 @@ KDEREG_OMP(omp parallel num_threads(threads))
       alt = extra[static_cast<std::size_t>(tid - 1)].data();
     }
     const Eigen::Index b = n * tid / nt, e = n * (tid + 1) / nt;
-    Eigen::Index c[3] = {0, 0, 0};
-    double f[3] = {0.0, 0.0, 0.0};
-    for (Eigen::Index i = b; i < e; ++i) {
-      if (!(flags[static_cast<std::size_t>(i)] & kInGrid)) continue;
-      cell(g, u, i, c, f);
-      for (int dz = 0; dz < 2; ++dz) {
-        const double wz = dz ? f[2] : 1.0 - f[2];
-        for (int dy = 0; dy < 2; ++dy) {
-          const double wyz = wz * (dy ? f[1] : 1.0 - f[1]);
-          const Eigen::Index at = (c[2] + dz) * nxy + (c[1] + dy) * nx + c[0];
-          deposit(grid.data() + at, quantize(wyz * (1.0 - f[0])), alt ? alt + at : nullptr);
-          deposit(grid.data() + at + 1, quantize(wyz * f[0]), alt ? alt + at + 1 : nullptr);
+    // Per chunk: the deposits in one vector loop, then added to the nodes in a scalar loop (a
+    // residual outside the grid deposits 0 at node 0, which changes nothing).
+    std::vector<std::int64_t> base(kDepositChunk), q(8 * kDepositChunk);
+    const Eigen::Index offset[8] = {0, 1, nx, nx + 1, nxy, nxy + 1, nxy + nx, nxy + nx + 1};
+    for (Eigen::Index lo = b; lo < e; lo += kDepositChunk) {
+      const Eigen::Index hi = std::min(e, lo + kDepositChunk);
+      depositsOf(g, u, flags.data(), lo, hi, unit, base.data(), q.data());
+      for (Eigen::Index j = 0; j < hi - lo; ++j) {
+        const Eigen::Index at = base[static_cast<std::size_t>(j)];
+        for (int k = 0; k < 8; ++k) {
+          deposit(grid.data() + at + offset[k], q[static_cast<std::size_t>(k * kDepositChunk + j)],
+                  alt ? alt + at + offset[k] : nullptr);
         }
       }
     }
@@ -498,6 +549,66 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 1024))
   return static_cast<Eigen::Index>(cls.outer);
 }
 
+// Residuals per call of interpolate() (a multiple of the widest vector, 8 lanes).
+constexpr Eigen::Index kInterpolationBlock = 4096;
+
+// For every residual i in [begin, end) inside C: sums[i] = the tricubic interpolation of the
+// convolved grid at u_i, minus its own binned contribution (exact: the taps k0, k1, k2 between its
+// two binning nodes and the interpolation nodes, per axis), floored at 0, plus `self`. Returns the
+// count. Written without early exits so that the loop over i vectorises (8 residuals per AVX-512
+// vector, grid values gathered); every lane does the scalar operations in the scalar order, so
+// each clone gives the same values (the file is built with -ffp-contract=off).
+KDEREG_TARGET_CLONES
+Eigen::Index interpolate(const Grid& g, const Scaled& u, const double* __restrict grid, double k0,
+                         double k1, double k2, const std::uint8_t* __restrict flags,
+                         Eigen::Index begin, Eigen::Index end, double self,
+                         double* __restrict sums) {
+  const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
+  Eigen::Index count = 0;
+  for (Eigen::Index i = begin; i < end; ++i) {
+    const bool in = (flags[i] & kInC) != 0;
+    Eigen::Index c[3];
+    double w[3][4];
+    double own = 1.0;
+#pragma GCC unroll 3
+    for (int k = 0; k < 3; ++k) {
+      // cell() of a residual in C, whose stencil c − 1 .. c + 2 lies inside the grid: the clamp
+      // to [1, n − 3] changes nothing there; it keeps the others' reads inside the grid (their
+      // sums are kept below).
+      double x = 0.0;
+      const double t = std::min(std::max(gridCoordinate(g, u, i, k), 1.0),
+                                static_cast<double>(g.n[k] - 3));
+      c[k] = splitCoordinate(g, k, t, x);
+      // Cubic Lagrange weights on nodes c − 1 .. c + 2.
+      w[k][0] = -x * (x - 1.0) * (x - 2.0) / 6.0;
+      w[k][1] = (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0;
+      w[k][2] = -(x + 1.0) * x * (x - 2.0) / 2.0;
+      w[k][3] = (x + 1.0) * x * (x - 1.0) / 6.0;
+      // Own contribution on this axis: binned mass (1 − x, x) on nodes (c, c + 1), kernel taps
+      // between them and the interpolation nodes.
+      const double m0 = 1.0 - x, m1 = x;
+      own *= w[k][0] * (m0 * k1 + m1 * k2) + w[k][1] * (m0 * k0 + m1 * k1) +
+             w[k][2] * (m0 * k1 + m1 * k0) + w[k][3] * (m0 * k2 + m1 * k1);
+    }
+    double v = 0.0;
+#pragma GCC unroll 4
+    for (int dz = 0; dz < 4; ++dz) {
+#pragma GCC unroll 4
+      for (int dy = 0; dy < 4; ++dy) {
+        const Eigen::Index row = (c[2] - 1 + dz) * nxy + (c[1] - 1 + dy) * nx + (c[0] - 1);
+        const double line = w[0][0] * grid[row] + w[0][1] * grid[row + 1] +
+                            w[0][2] * grid[row + 2] + w[0][3] * grid[row + 3];
+        v += w[2][dz] * w[1][dy] * line;
+      }
+    }
+    const double value = std::max(v - own, 0.0) + self;
+    const double before = sums[i];
+    sums[i] = in ? value : before;
+    count += in ? 1 : 0;
+  }
+  return count;
+}
+
 }  // namespace
 
 Eigen::VectorXd densityWeightsExact(const Points& residuals, const Eigen::Vector3d& h,
@@ -621,41 +732,14 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(min : lo0, lo1, lo2) redu
     }
     convolve(g, taps, grid);
     const double k0 = taps[0], k1 = taps[1], k2 = taps[2];
-    const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
     Eigen::Index interpolated = 0;
+    const Eigen::Index blocks = (n + kInterpolationBlock - 1) / kInterpolationBlock;
 KDEREG_OMP(omp parallel for schedule(static) reduction(+ : interpolated))
-    for (Eigen::Index i = 0; i < n; ++i) {
-      if (!(flags[static_cast<std::size_t>(i)] & kInC)) continue;
-      Eigen::Index c[3] = {0, 0, 0};
-      double f[3] = {0.0, 0.0, 0.0};
-      cell(g, u, i, c, f);
-      // Cubic Lagrange weights on nodes c − 1 .. c + 2 per axis.
-      double w[3][4];
-      double self = 1.0;
-      for (int k = 0; k < 3; ++k) {
-        const double x = f[k];
-        w[k][0] = -x * (x - 1.0) * (x - 2.0) / 6.0;
-        w[k][1] = (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0;
-        w[k][2] = -(x + 1.0) * x * (x - 2.0) / 2.0;
-        w[k][3] = (x + 1.0) * x * (x - 1.0) / 6.0;
-        // Self contribution on this axis: binned mass (1 − f, f) on nodes (c, c + 1), kernel
-        // taps between them and the interpolation nodes.
-        const double m0 = 1.0 - x, m1 = x;
-        self *= w[k][0] * (m0 * k1 + m1 * k2) + w[k][1] * (m0 * k0 + m1 * k1) +
-                w[k][2] * (m0 * k1 + m1 * k0) + w[k][3] * (m0 * k2 + m1 * k1);
-      }
-      double v = 0.0;
-      for (int dz = 0; dz < 4; ++dz) {
-        for (int dy = 0; dy < 4; ++dy) {
-          const double* row =
-              grid.data() + (c[2] - 1 + dz) * nxy + (c[1] - 1 + dy) * nx + (c[0] - 1);
-          const double line = w[0][0] * row[0] + w[0][1] * row[1] + w[0][2] * row[2] +
-                              w[0][3] * row[3];
-          v += w[2][dz] * w[1][dy] * line;
-        }
-      }
-      sums(i) = std::max(v - self, 0.0) + (leave_one_out ? 0.0 : 1.0);
-      ++interpolated;
+    for (Eigen::Index blk = 0; blk < blocks; ++blk) {
+      const Eigen::Index first = blk * kInterpolationBlock;
+      interpolated += interpolate(g, u, grid.data(), k0, k1, k2, flags.data(), first,
+                                  std::min(n, first + kInterpolationBlock),
+                                  leave_one_out ? 0.0 : 1.0, sums.data());
     }
     if (stats) {
       for (int k = 0; k < 3; ++k) stats->grid_nodes[k] = g.n[k];
