@@ -43,28 +43,40 @@ Eigen::Matrix3d whitening(const Eigen::Matrix3d& cov) {
   return llt.matrixL().solve(Eigen::Matrix3d::Identity());
 }
 
+// o = m a for a 3×3 matrix m, the sums in the order Eigen 3.4 gives Matrix3d * Vector3d on SSE2
+// (its third row adds the last two products first): the loops below reproduce Eigen's values bit
+// for bit (each checked on 2·10⁷ random pairs against the expression it replaced).
+inline void multiply(const Eigen::Matrix3d& m, double a0, double a1, double a2, double& o0,
+                     double& o1, double& o2) {
+  o0 = (m(0, 0) * a0 + m(0, 1) * a1) + m(0, 2) * a2;
+  o1 = (m(1, 0) * a0 + m(1, 1) * a1) + m(1, 2) * a2;
+  o2 = m(2, 0) * a0 + (m(2, 1) * a1 + m(2, 2) * a2);
+}
+
+// e = h s − d as Eigen's (R * s + t - d).
+inline void residual(const Eigen::Matrix3d& r, const Eigen::Vector3d& t, const double* s,
+                     const double* d, double& e0, double& e1, double& e2) {
+  multiply(r, s[0], s[1], s[2], e0, e1, e2);
+  e0 = (e0 + t.x()) - d[0];
+  e1 = (e1 + t.y()) - d[1];
+  e2 = (e2 + t.z()) - d[2];
+}
+
 // The squared residuals of hypothesis h below `bound2`, into kept[0, m), in pair order; returns m.
-// q_i = max(‖h s_i − d_i‖², floor2) goes through r2 (n values) so that its loop vectorises. Its sums
-// are in the order Eigen 3.4 gives (R * s.col(i) + t - d.col(i)).squaredNorm() on SSE2 (its third
-// row adds the last two products first): the same values bit for bit, checked on 2·10⁷ random pairs
-// when this loop replaced that expression.
+// q_i = max(‖h s_i − d_i‖², floor2) (Eigen's squaredNorm() order) goes through r2 (n values) so
+// that its loop vectorises.
 KDEREG_TARGET_CLONES
 std::size_t residualsBelow(const Eigen::Isometry3d& h, const Points& s, const Points& d,
                            double floor2, double bound2, double* __restrict r2,
                            double* __restrict kept) {
-  const Eigen::Matrix3d& r = h.linear();
+  const Eigen::Matrix3d r = h.linear();
   const Eigen::Vector3d t = h.translation();
-  const double r00 = r(0, 0), r01 = r(0, 1), r02 = r(0, 2), r10 = r(1, 0), r11 = r(1, 1),
-               r12 = r(1, 2), r20 = r(2, 0), r21 = r(2, 1), r22 = r(2, 2);
   const double* __restrict ps = s.data();
   const double* __restrict pd = d.data();
   const Eigen::Index n = s.cols();
   for (Eigen::Index i = 0; i < n; ++i) {
-    const double* a = ps + 3 * i;
-    const double* b = pd + 3 * i;
-    const double ex = ((r00 * a[0] + r01 * a[1]) + r02 * a[2] + t.x()) - b[0];
-    const double ey = ((r10 * a[0] + r11 * a[1]) + r12 * a[2] + t.y()) - b[1];
-    const double ez = (r20 * a[0] + (r21 * a[1] + r22 * a[2]) + t.z()) - b[2];
+    double ex, ey, ez;
+    residual(r, t, ps + 3 * i, pd + 3 * i, ex, ey, ez);
     r2[i] = std::max(ex * ex + ey * ey + ez * ez, floor2);
   }
   std::size_t m = 0;  // branch-free: whether a residual passes depends on the hypothesis
@@ -94,21 +106,38 @@ double bestScore(const double* __restrict kept, std::size_t m, double* __restric
   return score;
 }
 
-// Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i computed on the fly, and returns the count (blocks of
+// inside[i − begin] = (‖L⁻¹ (t s_i − d_i)‖² ≤ c2) for i in [begin, end), with the values of
+// Eigen's (l_inv * (R * s.col(i) + v - d.col(i))).squaredNorm(), in a loop that vectorises.
+KDEREG_TARGET_CLONES
+void insideRule(const Eigen::Matrix3d& l_inv, const Eigen::Isometry3d& t, const Points& s,
+                const Points& d, double c2, Eigen::Index begin, Eigen::Index end,
+                unsigned char* __restrict inside) {
+  const Eigen::Matrix3d r = t.linear();
+  const Eigen::Vector3d v = t.translation();
+  const double* __restrict ps = s.data();
+  const double* __restrict pd = d.data();
+  for (Eigen::Index i = begin; i < end; ++i) {
+    double e0, e1, e2, z0, z1, z2;
+    residual(r, v, ps + 3 * i, pd + 3 * i, e0, e1, e2);
+    multiply(l_inv, e0, e1, e2, z0, z1, z2);
+    inside[i - begin] = z0 * z0 + z1 * z1 + z2 * z2 <= c2 ? 1 : 0;
+  }
+}
+
+// Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i, and returns the count (blocks of
 // detail::blockSum() write disjoint words of `accepted`).
 std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points& d,
                       const Eigen::Matrix3d& cov, double c, std::vector<bool>& accepted) {
   const Eigen::Matrix3d l_inv = whitening(cov);
-  const Eigen::Matrix3d r = t.linear();
-  const Eigen::Vector3d v = t.translation();
   const double c2 = c * c;
   const Eigen::Index n = s.cols();
   accepted.assign(static_cast<std::size_t>(n), false);
   const auto pass = [&](Eigen::Index begin, Eigen::Index end) {
+    std::vector<unsigned char> inside(static_cast<std::size_t>(end - begin));
+    insideRule(l_inv, t, s, d, c2, begin, end, inside.data());
     std::size_t count = 0;
     for (Eigen::Index i = begin; i < end; ++i) {
-      const Eigen::Vector3d z = l_inv * (r * s.col(i) + v - d.col(i));
-      if (z.squaredNorm() <= c2) {
+      if (inside[static_cast<std::size_t>(i - begin)]) {
         accepted[static_cast<std::size_t>(i)] = true;
         ++count;
       }
