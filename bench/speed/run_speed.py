@@ -277,7 +277,7 @@ def render(data, json_path):
     L.append("|---|---|---|")
     L.extend(t)
     L.append("")
-    L.append("### Where the targets stand (sessions 3–7, measured on this machine)\n")
+    L.append("### Where the targets stand (sessions 3–8, measured on this machine)\n")
     L.append("- **n = 1e6, 3 rounds / Params::icp() ≤ 1.0× PCL SVD**: session 3 reworked the binned "
              "evaluator (src/fast_density.cpp): one parallel classification pass (a flag byte per "
              "residual and the exact path's candidates with their cells), binning in fixed point with "
@@ -426,6 +426,41 @@ def render(data, json_path):
              "convolution 1–5, interpolation 17–34 ms (64 grid reads per residual, in input "
              "order); three of them, plus ≈ 25 ms of passes per estimate and, for "
              "Params::icp(), 57–67 ms of acceptance refit.")
+    L.append("- **Session 8** (A/B as in session 6; every change keeps every value: FNV hash of all "
+             "binned weights as in session 7 and of T and the weights of estimate() at n = 150, "
+             "3000, 2·10⁴ and 10⁵ for Params::icp(), Params{} and Params::paper() with 1 and 2 "
+             "threads, old vs new library; accuracy sweep and ICP basin study rerun: every result "
+             "and figure identical). The development VM is an AMD EPYC with AVX-512 (Zen 5 flags). "
+             "One macro, `KDEREG_TARGET_CLONES` (src/target_clones.h), compiles the hot loops for "
+             "SSE2, x86-64-v3 and x86-64-v4, picked at load time: the exact density's kernel rows "
+             "(now with their sum and the symmetric tail add in the same cloned function), the "
+             "consensus start's residuals and scores, the acceptance rule, the weighted fit's "
+             "moment pass, and the binned evaluator's deposits and tricubic interpolation (both "
+             "rewritten as branch-free loops over blocks, grid values gathered). Their files are "
+             "built with -ffp-contract=off (no FMA in the clones, so every clone gives the "
+             "baseline's values; the kernel rows keep theirs), and the rewritten residual loops "
+             "spell Eigen's summation order (checked bit for bit on 2·10⁷ random pairs). Exact "
+             "density at n = 250 0.066 → 0.040 ms, n = 1000 1.03 → 0.58 ms. Hand-eye n = 150 "
+             "(alternated medians): Params{} 139 → 95 µs, 3 rounds 94 → 76 µs, paper 102 → 68 µs; "
+             "the accuracy sweep's wall time 141 → 80 s, its mean time per call of the default at "
+             "n = 150 0.52 → 0.29 ms. A trap found on the way: the AVX-512 clone calling a baseline "
+             "(SSE) helper for its sum made the following SSE code slow (Params{} 172 µs against "
+             "130 with the helper inlined). At 1e6 (phase probe, bandwidth ×1): binning 14–15 → "
+             "10–11 ms, interpolation 21–30 → 17–22 ms per density call; BM_DensityBinned/1e6 "
+             "60–82 → 55–61 ms. Session 8's run of record: Params{} at n = 150 98.7 µs (met, "
+             "borderline: the VM's phase moves the same binary between 94 and 110 µs; a run an hour "
+             "earlier gave 109 µs), 3 rounds 67 µs; at 1e6 3 rounds 1.41×, Params::icp() 1.19× "
+             "PCL SVD (216 ms). There kdereg's own page faults showed: 3 rounds took 5329 faults "
+             "per call (≈ 21 MB that glibc had returned to the kernel after the previous call; "
+             "Params::icp() 1953), and with huge pages (0 faults) the same calls took 222.8 ms "
+             "instead of 305.6. Buffers kept across calls would save that, but the plugin's "
+             "estimator is shared between threads (documented as safe) and kdereg::estimate() is "
+             "a free function: a workspace in the API, not done. Tried, not "
+             "kept: splitting the grid's z planes between the threads (each thread computes every "
+             "deposit and adds those in its planes: no second grid, same values) 44.7 → 52.7 ms "
+             "(a branch on the slab per residual). At 1e6 the second thread idles in libgomp's "
+             "spin for ≈ 16 % of the CPU samples (serial binning at bandwidth ×1, serial set-up), "
+             "and the interpolation's 64 grid reads per residual in input order are memory-bound.")
     L.append("- **Params{} at 1e6** (≈ 10×): the consensus start evaluates all n residuals for each of "
              "≥ 50 samples; a subsampled preemptive score would cut it (not done). ICP uses "
              "Params::icp(), which has no consensus start; Params{} inside ICP is not a target.\n")
