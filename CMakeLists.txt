@@ -35,9 +35,10 @@ add_library(kdereg::core ALIAS kdereg_core)
 set_target_properties(kdereg_core PROPERTIES OUTPUT_NAME kdereg_core EXPORT_NAME core
                       POSITION_INDEPENDENT_CODE ON)
 target_compile_features(kdereg_core PUBLIC cxx_std_17)
-# The kernel loop (src/gaussian_kernel.h): GCC vectorises it only without trapping math; the
-# consensus start's score loop (src/robust_start.cpp) takes square roots, which GCC vectorises only
-# when they need not set errno (kdereg never reads errno). Neither option changes a value.
+# Options for the vector loops (src/target_clones.h), none of which changes a value: GCC vectorises
+# selects only without trapping math (kernel rows, binned density), square roots only when they need
+# not set errno (consensus scores; kdereg never reads errno), and -ffp-contract=off keeps FMAs out
+# of the x86-64-v3/v4 clones so that they compute the baseline's values.
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set_source_files_properties(src/gaussian_kernel.cpp PROPERTIES
                               COMPILE_OPTIONS "-fno-trapping-math")

@@ -264,9 +264,9 @@ KDEREG_OMP(omp single)
 constexpr Eigen::Index kDepositChunk = 512;
 
 // The fixed-point trilinear deposits of residuals [lo, hi): base[j] = the node of residual lo + j's
-// cell, q[k · kDepositChunk + j] its deposit on the k-th corner (x fastest, then y, then z), each weight w as
-// round(w · unit); zeros at node 0 for a residual outside the grid. No early exit, so that the
-// loop vectorises; every lane does the scalar operations in the scalar order.
+// cell, q[k · kDepositChunk + j] its deposit on the k-th corner (x fastest, then y, then z), each
+// weight w as round(w · unit); zeros at node 0 for a residual outside the grid. No early exit, so
+// that the loop vectorises; every lane does the scalar operations in the scalar order.
 KDEREG_TARGET_CLONES
 void depositsOf(const Grid& g, const Scaled& u, const std::uint8_t* __restrict flags,
                 Eigen::Index lo, Eigen::Index hi, double unit, std::int64_t* __restrict base,

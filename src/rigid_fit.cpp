@@ -144,7 +144,8 @@ void accumulateChecked(const Points& source, const Points& target, const Weight&
 // block is summed again by the checked pass, which finds and reports it (as does a sum that
 // overflowed: the checked pass then reproduces the same sums).
 template <typename Weight>
-KDEREG_TARGET_CLONES void accumulate(const Points& source, const Points& target, const Weight& weight,
+KDEREG_TARGET_CLONES
+void accumulate(const Points& source, const Points& target, const Weight& weight,
                 const Eigen::Vector3d& p0, const Eigen::Vector3d& q0, Eigen::Index begin,
                 Eigen::Index end, Moments& m) {
   const double* ps = source.data();

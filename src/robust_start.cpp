@@ -89,14 +89,18 @@ std::size_t residualsBelow(const Eigen::Isometry3d& h, const Points& s, const Po
 
 // The score max_{k ≥ kMinSupport} (k − 3) / r₍ₖ₎³ of the sorted squared residuals kept[0, m), m ≥
 // kMinSupport, and the first k that reaches it (kbest). v (m values) holds the score at each k, in
-// a loop that vectorises (int counter: SSE2 converts 32-bit integers to double, not 64-bit ones).
+// a loop that vectorises: k − 3 as a double base plus a 32-bit offset (SSE2 converts 32-bit
+// integers to double, not 64-bit ones; the sum is exact, so the values are those of k − 3).
 KDEREG_TARGET_CLONES
 double bestScore(const double* __restrict kept, std::size_t m, double* __restrict v,
                  std::size_t& kbest) {
-  const int mi = static_cast<int>(m);
-  for (int k = static_cast<int>(kMinSupport); k <= mi; ++k) {
-    const double q = kept[k - 1];
-    v[k - 1] = static_cast<double>(k - 3) / (q * std::sqrt(q));
+  constexpr std::size_t kSpan = std::size_t(1) << 30;
+  for (std::size_t k0 = kMinSupport; k0 <= m; k0 += kSpan) {
+    const int len = static_cast<int>(std::min(kSpan, m - k0 + 1));
+    const double base = static_cast<double>(k0 - 3);
+    const double* q = kept + (k0 - 1);
+    double* out = v + (k0 - 1);
+    for (int j = 0; j < len; ++j) out[j] = (base + j) / (q[j] * std::sqrt(q[j]));
   }
   double score = 0.0;
   kbest = kMinSupport;
@@ -428,10 +432,9 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
   best.score = -1.0;
   bool have_best = false;
   int needed = params.max_samples;
-  // r2: the squared residuals of a hypothesis; kept: those below the score bound (sorted); v: the
-  // score at each k of `kept`.
-  std::vector<double> r2(static_cast<std::size_t>(n)), kept(static_cast<std::size_t>(n)),
-      v(static_cast<std::size_t>(n));
+  // r2: the squared residuals of a hypothesis, then the score at each k of `kept`; kept: those
+  // below the score bound (sorted).
+  std::vector<double> r2(static_cast<std::size_t>(n)), kept(static_cast<std::size_t>(n));
   Eigen::Matrix3d s3, d3;
   const double floor2 = scale_floor * scale_floor;
   int drawn = 0;
@@ -490,7 +493,7 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
     if (m < kMinSupport) continue;
     std::sort(kept.begin(), kept.begin() + static_cast<std::ptrdiff_t>(m));
     std::size_t kbest = kMinSupport;
-    const double score = bestScore(kept.data(), m, v.data(), kbest);
+    const double score = bestScore(kept.data(), m, r2.data(), kbest);
     if (score <= best.score) continue;
     // New best: to be refined from the radius 2 r₍ₖ*₎, which updates the samples needed.
     best.score = score;
