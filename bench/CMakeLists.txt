@@ -37,6 +37,9 @@ if(KDEREG_BUILD_PCL)
   if(benchmark_FOUND)
     add_executable(speed_bench speed/speed_bench.cpp)
     target_link_libraries(speed_bench PRIVATE kdereg::pcl benchmark::benchmark)
+    if(KDEREG_USE_OPENMP AND OpenMP_CXX_FOUND)  # the floor reference uses both cores too
+      target_link_libraries(speed_bench PRIVATE OpenMP::OpenMP_CXX)
+    endif()
     target_compile_definitions(speed_bench PRIVATE
       KDEREG_SPEED_DATA_DIR="${PROJECT_SOURCE_DIR}/data/pcl")
     kdereg_set_warnings(speed_bench)

@@ -112,6 +112,7 @@ def render(data, json_path):
         ("BM_KdeRounds3Exact", "kdereg 3 rounds (exact KDE)"),
         ("BM_KdeDefault", "kdereg Params{} (point-pair defaults)"),
         ("BM_KdeIcpPreset", "kdereg Params::icp() (plugin default)"),
+        ("BM_FloorRounds3", "floor: least work of 3 rounds (reference, not an estimator)"),
     ]
     L = []
     L.append("# Benchmarks (issue 5: speed)\n")
@@ -134,7 +135,14 @@ def render(data, json_path):
              "i.e. the paper's iteration LSE → 3 × (residuals → bandwidth → density → weighted LSE) with "
              "`DensityEvaluator::Auto`. `Params{}` (the point-pair defaults) adds the accuracy "
              "study's consensus start and acceptance refit (robust_start.h); `Params::icp()` "
-             "(TransformationEstimationKDE's default) has the refit but no consensus start, and a 2× bandwidth.\n")
+             "(TransformationEstimationKDE's default) has the refit but no consensus start, and a 2× bandwidth.")
+    L.append("- `floor` (bench/speed/floor_estimator.h, session 9): not an estimator but the least work "
+             "of the 1e6 target's computation, to bound it: the clouds read in place (float), a "
+             "least-squares pass, then per round one pass counting every residual at its nearest node "
+             "of a 64³ grid, a separable 13-tap Gaussian on the grid, and one pass computing every "
+             "residual again with its node's density as weight into the weighted moments (7 passes "
+             "over the pairs; vectorised, both cores, any summation order). It has no bandwidth rule, "
+             "no outlier path, no interpolation, no validation and no thread-count determinism.\n")
 
     L.append("## Estimators against PCL's TransformationEstimationSVD\n")
     L.append("Time (ratio to PCL SVD in the same run) · peak B/pair · rotation error (deg)\n")
@@ -251,6 +259,10 @@ def render(data, json_path):
         t.append(f"| n = 1e6, Params::icp() (plugin default: 3 rounds + refit) ≤ 1.0× PCL SVD | {ri:.2f}× | {ok(ri <= 1.0)} |")
     if r0 is not None:
         t.append(f"| n = 1e6, max_iterations = 0 ≤ 0.2× PCL SVD | {r0:.2f}× | {ok(r0 <= 0.2)} |")
+    rf = ratio("BM_FloorRounds3/1000000", "BM_PclSVD/1000000")
+    if rf is not None and r3 is not None:
+        t.append(f"| (bound) n = 1e6, floor of 3 rounds / PCL SVD; 3 rounds / floor | {rf:.2f}×; "
+                 f"{r3 / rf:.1f}× | reference |")
     for key, label in (("BM_KdeRounds3", "3 rounds"), ("BM_KdeLeastSquares", "max_iterations = 0"),
                        ("BM_KdeDefault", "Params{}"), ("BM_KdeIcpPreset", "Params::icp()")):
         s = slope(m, key, 10000, 1000000)
@@ -277,7 +289,7 @@ def render(data, json_path):
     L.append("|---|---|---|")
     L.extend(t)
     L.append("")
-    L.append("### Where the targets stand (sessions 3–8, measured on this machine)\n")
+    L.append("### Where the targets stand (sessions 3–9, measured on this machine)\n")
     L.append("- **n = 1e6, 3 rounds / Params::icp() ≤ 1.0× PCL SVD**: session 3 reworked the binned "
              "evaluator (src/fast_density.cpp): one parallel classification pass (a flag byte per "
              "residual and the exact path's candidates with their cells), binning in fixed point with "
@@ -461,6 +473,28 @@ def render(data, json_path):
              "(a branch on the slab per residual). At 1e6 the second thread idles in libgomp's "
              "spin for ≈ 16 % of the CPU samples (serial binning at bandwidth ×1, serial set-up), "
              "and the interpolation's 64 grid reads per residual in input order are memory-bound.")
+    fl, pc, k3, ki = (m.get(f"{k}/1000000") for k in ("BM_FloorRounds3", "BM_PclSVD",
+                                                       "BM_KdeRounds3", "BM_KdeIcpPreset"))
+    if fl and pc and k3 and ki:
+        L.append("- **Session 9: the floor, and why the 1e6 target is left to a decision.** This run "
+                 f"(a fresh machine of the same kind): PCL SVD {fmt_ms(pc['ms'])} with "
+                 f"{pc.get('faults_per_call', 0):.0f} page faults per call, where session 8's VM took "
+                 "216 ms with the same faults: PCL's time at 1e6 is mostly its 24 MB of fresh matrices, "
+                 "so the target's ratio follows the host's page-fault cost (3 rounds 1.41× there, "
+                 f"{k3['ms'] / pc['ms']:.2f}× here, for the same code). The floor row bounds what any "
+                 f"implementation could reach: {fmt_ms(fl['ms'])} = {fl['ms'] / pc['ms']:.2f}× PCL SVD, "
+                 "for seven vectorised passes over the pairs on both cores and a nearest-node density "
+                 "(which would miss the 1% weight-error target; the tricubic interpolation that meets "
+                 "it reads 64 grid nodes per residual instead of 1). kdereg's 3 rounds take "
+                 f"{k3['ms'] / fl['ms']:.1f}× the floor and Params::icp() {ki['ms'] / fl['ms']:.1f}×: "
+                 "the bandwidth rule, the bulk box and the exact path for gross errors, the tricubic "
+                 "interpolation, the fixed-point (thread-count independent) binning, the double copy of "
+                 "the input and its validation. Meeting ≤ 1.0× here would need the whole large-n path "
+                 f"within {pc['ms'] / fl['ms']:.2f}× of the floor, i.e. a different design (float "
+                 "pairs read in place, residuals recomputed inside the binning and the interpolation "
+                 "passes, the weighted moments accumulated in the interpolation pass), which changes "
+                 "the core's 3×N double interface and every large-n value: a team decision, not a "
+                 "speed-up, so issue 5 is reported blocked on it (closing note of session 9).")
     L.append("- **Params{} at 1e6** (≈ 10×): the consensus start evaluates all n residuals for each of "
              "≥ 50 samples; a subsampled preemptive score would cut it (not done). ICP uses "
              "Params::icp(), which has no consensus start; Params{} inside ICP is not a target.\n")
@@ -479,13 +513,14 @@ def plot(m, path):
         if "/" not in name:
             continue
         key, n = name.split("/", 1)
-        if key.startswith("BM_Pcl") or key.startswith("BM_Kde"):
+        if key.startswith("BM_Pcl") or key.startswith("BM_Kde") or key.startswith("BM_Floor"):
             series[key].append((int(n), e["ms"]))
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
     labels = {"BM_PclSVD": "PCL SVD", "BM_KdeLeastSquares": "kdereg max_iterations=0",
               "BM_KdeRounds3": "kdereg 3 rounds (fast weights)",
               "BM_KdeRounds3Exact": "kdereg 3 rounds (exact KDE)",
-              "BM_KdeDefault": "kdereg Params{}"}
+              "BM_KdeDefault": "kdereg Params{}", "BM_KdeIcpPreset": "kdereg Params::icp()",
+              "BM_FloorRounds3": "floor (reference: least work of 3 rounds)"}
     for key, pts in sorted(series.items()):
         pts.sort()
         ax[0].loglog([p[0] for p in pts], [p[1] for p in pts], "o-", label=labels.get(key, key))

@@ -29,6 +29,7 @@
 
 #include "kdereg/estimator.h"
 #include "kdereg/fast_density.h"
+#include "floor_estimator.h"
 #include "icp_setup.h"
 
 // ------------------------------------------------------------------ heap accounting
@@ -187,6 +188,13 @@ void BM_KdeRounds3Exact(benchmark::State& state) {
 void BM_KdeDefault(benchmark::State& state) { runEstimator(state, KDE(kdereg::Params())); }
 // The plugin's default (TransformationEstimationKDE()): Params::icp().
 void BM_KdeIcpPreset(benchmark::State& state) { runEstimator(state, KDE(kdereg::Params::icp())); }
+// Reference, not an estimator: the least work of "3 rounds with fast weights" (floor_estimator.h).
+struct Floor {
+  void estimateRigidTransformation(const Cloud& s, const Cloud& t, Eigen::Matrix4f& out) const {
+    out = floor_ref::estimate(s, t, 3);
+  }
+};
+void BM_FloorRounds3(benchmark::State& state) { runEstimator(state, Floor()); }
 
 void sizes(benchmark::internal::Benchmark* b, long max_n) {
   for (long n : {100L, 1000L, 10000L, 100000L, 1000000L}) {
@@ -201,6 +209,7 @@ BENCHMARK(BM_KdeRounds3)->Apply([](auto* b) { sizes(b, 1000000); });
 BENCHMARK(BM_KdeRounds3Exact)->Apply([](auto* b) { sizes(b, 10000); });
 BENCHMARK(BM_KdeDefault)->Apply([](auto* b) { sizes(b, 1000000); });
 BENCHMARK(BM_KdeIcpPreset)->Apply([](auto* b) { sizes(b, 1000000); });
+BENCHMARK(BM_FloorRounds3)->Apply([](auto* b) { sizes(b, 1000000); });
 
 // ------------------------------------------------------------------ hand-eye scale (core API)
 void BM_HandEye150(benchmark::State& state) {
