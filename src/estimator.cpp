@@ -123,8 +123,17 @@ Result estimate(const Points& source, const Points& target, const Params& params
   // Count the finite pairs; the index map back to input order is only built when some are
   // skipped, and when none is the caller's matrices are used without a copy.
   Eigen::Index m = 0;
-  for (Eigen::Index i = 0; i < n; ++i) {
-    if (source.col(i).allFinite() && target.col(i).allFinite()) {
+  const auto finitePair = [&](Eigen::Index i) {
+    return source.col(i).allFinite() && target.col(i).allFinite();
+  };
+  if (prior.size() == 0 && n >= detail::kPassBlock) {
+    // An integer count: the same for any thread count (with a prior the loop below also reports
+    // the first bad prior weight, in index order).
+KDEREG_OMP(omp parallel for schedule(static) reduction(+ : m))
+    for (Eigen::Index i = 0; i < n; ++i) m += finitePair(i) ? 1 : 0;
+  } else {
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (!finitePair(i)) continue;
       if (prior.size() != 0 && (!std::isfinite(prior(i)) || prior(i) < 0.0)) {
         std::ostringstream msg;
         msg << "kdereg::estimate: prior weight " << i << " is " << prior(i)

@@ -137,12 +137,18 @@ void accumulateChecked(const Points& source, const Points& target, const Weight&
   }
 }
 
+// Four doubles as one vector (GCC/Clang vector extension): each lane is an ordinary IEEE double,
+// and with -ffp-contract=off (this file) a lane's a * b + c is the scalar product then sum.
+typedef double Lanes __attribute__((vector_size(32)));
+
 // The moments of pairs [begin, end) into m (zero on entry). The fast pass checks only the weights
-// and takes the coordinates unchecked, in scalar sums (the same products and order as the checked
-// pass for Σw, Σwp, Σwq and Σwpqᵀ; Σwppᵀ and Σwqqᵀ by their upper triangles, mirrored); a
-// non-finite coordinate of a pair with positive weight makes its sums non-finite, and then the
-// block is summed again by the checked pass, which finds and reports it (as does a sum that
-// overflowed: the checked pass then reproduces the same sums).
+// and takes the coordinates unchecked; a non-finite coordinate of a pair with positive weight
+// makes its sums non-finite, and then the block is summed again by the checked pass, which finds
+// and reports it (as does a sum that overflowed: the checked pass then reproduces the same sums).
+// The 28 sums (Σw, Σwp, Σwq, the upper triangles of Σwppᵀ and Σwqqᵀ, Σwpqᵀ) sit in 7 vectors of
+// 4 lanes, one sum per lane: every sum still adds the same product, pair after pair, as the
+// checked pass (with wp = w·p and wq = w·q formed first, and Σw adding w·1 = w), so the values are
+// those of 28 scalar sums, while each pair costs 7 vector products and adds instead of 28 of each.
 template <typename Weight>
 KDEREG_TARGET_CLONES
 void accumulate(const Points& source, const Points& target, const Weight& weight,
@@ -152,11 +158,11 @@ void accumulate(const Points& source, const Points& target, const Weight& weight
   const double* pt = target.data();
   const double p0x = p0.x(), p0y = p0.y(), p0z = p0.z();
   const double q0x = q0.x(), q0y = q0.y(), q0z = q0.z();
-  double sw = 0.0, spx = 0.0, spy = 0.0, spz = 0.0, sqx = 0.0, sqy = 0.0, sqz = 0.0;
-  double pxx = 0.0, pxy = 0.0, pxz = 0.0, pyy = 0.0, pyz = 0.0, pzz = 0.0;
-  double qxx = 0.0, qxy = 0.0, qxz = 0.0, qyy = 0.0, qyz = 0.0, qzz = 0.0;
-  double cxx = 0.0, cxy = 0.0, cxz = 0.0, cyx = 0.0, cyy = 0.0, cyz = 0.0, czx = 0.0,
-         czy = 0.0, czz = 0.0;
+  // a0 = [Σw, Σwpx, Σwpy, Σwpz]   a1 = [Σwqx, Σwqy, Σwqz, Σwpx·px]
+  // a2 = [Σwpx·py, Σwpx·pz, Σwpy·py, Σwpy·pz]   a3 = [Σwpz·pz, Σwqx·qx, Σwqx·qy, Σwqx·qz]
+  // a4 = [Σwqy·qy, Σwqy·qz, Σwqz·qz, Σwpx·qx]   a5 = [Σwpx·qy, Σwpx·qz, Σwpy·qx, Σwpy·qy]
+  // a6 = [Σwpy·qz, Σwpz·qx, Σwpz·qy, Σwpz·qz]
+  Lanes a0 = {0, 0, 0, 0}, a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0;
   Eigen::Index positive = 0;
   bool bad_weight = false;
   for (Eigen::Index i = begin; i < end; ++i) {
@@ -173,25 +179,24 @@ void accumulate(const Points& source, const Points& target, const Weight& weight
     const double wpx = w * px, wpy = w * py, wpz = w * pz;
     const double wqx = w * qx, wqy = w * qy, wqz = w * qz;
     ++positive;
-    sw += w;
-    spx += wpx, spy += wpy, spz += wpz;
-    sqx += wqx, sqy += wqy, sqz += wqz;
-    pxx += wpx * px, pxy += wpx * py, pxz += wpx * pz;
-    pyy += wpy * py, pyz += wpy * pz, pzz += wpz * pz;
-    qxx += wqx * qx, qxy += wqx * qy, qxz += wqx * qz;
-    qyy += wqy * qy, qyz += wqy * qz, qzz += wqz * qz;
-    cxx += wpx * qx, cxy += wpx * qy, cxz += wpx * qz;
-    cyx += wpy * qx, cyy += wpy * qy, cyz += wpy * qz;
-    czx += wpz * qx, czy += wpz * qy, czz += wpz * qz;
+    a0 += Lanes{w, w, w, w} * Lanes{1.0, px, py, pz};
+    a1 += Lanes{w, w, w, wpx} * Lanes{qx, qy, qz, px};
+    a2 += Lanes{wpx, wpx, wpy, wpy} * Lanes{py, pz, py, pz};
+    a3 += Lanes{wpz, wqx, wqx, wqx} * Lanes{pz, qx, qy, qz};
+    a4 += Lanes{wqy, wqy, wqz, wpx} * Lanes{qy, qz, qz, qx};
+    a5 += Lanes{wpx, wpx, wpy, wpy} * Lanes{qy, qz, qx, qy};
+    a6 += Lanes{wpy, wpz, wpz, wpz} * Lanes{qz, qx, qy, qz};
   }
-  m.sw = sw;
-  m.sp << spx, spy, spz;
-  m.sq << sqx, sqy, sqz;
+  m.sw = a0[0];
+  m.sp << a0[1], a0[2], a0[3];
+  m.sq << a1[0], a1[1], a1[2];
+  const double pxx = a1[3], pxy = a2[0], pxz = a2[1], pyy = a2[2], pyz = a2[3], pzz = a3[0];
+  const double qxx = a3[1], qxy = a3[2], qxz = a3[3], qyy = a4[0], qyz = a4[1], qzz = a4[2];
   m.spp << pxx, pxy, pxz, pxy, pyy, pyz, pxz, pyz, pzz;
   m.sqq << qxx, qxy, qxz, qxy, qyy, qyz, qxz, qyz, qzz;
-  m.spq << cxx, cxy, cxz, cyx, cyy, cyz, czx, czy, czz;
+  m.spq << a4[3], a5[0], a5[1], a5[2], a5[3], a6[0], a6[1], a6[2], a6[3];
   m.positive = positive;
-  const bool finite = std::isfinite(sw) && m.sp.allFinite() && m.sq.allFinite() &&
+  const bool finite = std::isfinite(m.sw) && m.sp.allFinite() && m.sq.allFinite() &&
                       m.spp.allFinite() && m.sqq.allFinite() && m.spq.allFinite();
   if (!bad_weight && finite) return;
   m = Moments();

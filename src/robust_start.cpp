@@ -188,9 +188,16 @@ Eigen::Matrix3d shrink(const Eigen::Matrix3d& s, std::size_t m, const Acceptance
 void acceptedWeights(const std::vector<bool>& accepted, const Eigen::VectorXd& prior,
                      Eigen::VectorXd& w) {
   w.resize(static_cast<Eigen::Index>(accepted.size()));
-  for (Eigen::Index i = 0; i < w.size(); ++i) {
+  const auto fill = [&](Eigen::Index i) {
     w(i) = accepted[static_cast<std::size_t>(i)] ? (prior.size() ? prior(i) : 1.0) : 0.0;
+  };
+  // Every output on its own, so the thread count changes no value; threads from one block up.
+  if (w.size() < detail::kPassBlock) {
+    for (Eigen::Index i = 0; i < w.size(); ++i) fill(i);
+    return;
   }
+KDEREG_OMP(omp parallel for schedule(static, detail::kPassBlock))
+  for (Eigen::Index i = 0; i < w.size(); ++i) fill(i);
 }
 
 // Accept by the rule with Σ = cov0, refit on the accepted pairs, re-estimate Σ; repeat.
