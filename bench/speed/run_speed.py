@@ -174,7 +174,13 @@ def render(data, json_path):
         L.append(f"Second invocation, same binary, right after the first: `{huge['command']}`. With "
                  "`glibc.malloc.hugetlb=1` glibc asks the kernel for 2 MiB pages for its heap, so a "
                  "call that touches fresh memory takes one fault per 2 MiB instead of per 4 KiB "
-                 "(on this VM a fault costs ≈ 14 µs; on bare metal far less).\n")
+                 "(what a fault costs depends on the host: ≈ 14 µs on the AMD EPYC VM of sessions 3–8, "
+                 "see the next line for this run).\n")
+        pa, pb = m.get("BM_PclSVD/1000000"), hm.get("BM_PclSVD/1000000")
+        if pa and pb and pa.get("faults_per_call", 0) > pb.get("faults_per_call", 0):
+            per = (pa["ms"] - pb["ms"]) / (pa["faults_per_call"] - pb["faults_per_call"]) * 1000.0
+            L.append(f"In this run PCL SVD's {pa['faults_per_call']:.0f} faults per call cost "
+                     f"{pa['ms'] - pb['ms']:.1f} ms, ≈ {per:.1f} µs each.\n")
         L.append("| estimator | default heap | faults/call | huge pages | faults/call |")
         L.append("|---|---|---|---|---|")
         for key, label in methods:
@@ -289,7 +295,12 @@ def render(data, json_path):
     L.append("|---|---|---|")
     L.extend(t)
     L.append("")
-    L.append("### Where the targets stand (sessions 3–9, measured on this machine)\n")
+    L.append("### Where the targets stand (sessions 3–9)\n")
+    L.append("Sessions 3–8 measured on an AMD EPYC VM (Zen 5, AVX-512) whose page faults cost ≈ 14 µs "
+             "each; session 9 on an Intel Xeon VM (AVX-512, 2 MiB L2 per core, 480 MiB L3) where they "
+             "cost ≈ 1.2–1.4 µs (two runs). PCL's SVD estimator and PCL's ICP are dominated by fresh memory at large n, "
+             "so the ratios of the targets moved between the two hosts with no change of kdereg (see the "
+             "session 9 bullet).\n")
     L.append("- **n = 1e6, 3 rounds / Params::icp() ≤ 1.0× PCL SVD**: session 3 reworked the binned "
              "evaluator (src/fast_density.cpp): one parallel classification pass (a flag byte per "
              "residual and the exact path's candidates with their cells), binning in fixed point with "
@@ -476,25 +487,53 @@ def render(data, json_path):
     fl, pc, k3, ki = (m.get(f"{k}/1000000") for k in ("BM_FloorRounds3", "BM_PclSVD",
                                                        "BM_KdeRounds3", "BM_KdeIcpPreset"))
     if fl and pc and k3 and ki:
-        L.append("- **Session 9: the floor, and why the 1e6 target is left to a decision.** This run "
-                 f"(a fresh machine of the same kind): PCL SVD {fmt_ms(pc['ms'])} with "
-                 f"{pc.get('faults_per_call', 0):.0f} page faults per call, where session 8's VM took "
-                 "216 ms with the same faults: PCL's time at 1e6 is mostly its 24 MB of fresh matrices, "
-                 "so the target's ratio follows the host's page-fault cost (3 rounds 1.41× there, "
-                 f"{k3['ms'] / pc['ms']:.2f}× here, for the same code). The floor row bounds what any "
-                 f"implementation could reach: {fmt_ms(fl['ms'])} = {fl['ms'] / pc['ms']:.2f}× PCL SVD, "
-                 "for seven vectorised passes over the pairs on both cores and a nearest-node density "
-                 "(which would miss the 1% weight-error target; the tricubic interpolation that meets "
-                 "it reads 64 grid nodes per residual instead of 1). kdereg's 3 rounds take "
+        he0, he2 = m.get("BM_HandEye150/0"), m.get("BM_HandEye150/2")
+        ip0, ip1 = m.get("BM_IcpPaired/0"), m.get("BM_IcpPaired/1")
+        isvd = m.get("BM_IcpSVD")
+        ls = m.get("BM_KdeLeastSquares/1000000")
+        L.append("- **Session 9: a second host, the floor, and why the remaining targets wait for a "
+                 "decision.** (1) **The host changed** (an Intel Xeon VM instead of session 8's AMD EPYC), "
+                 f"and with it the baseline: PCL SVD at 1e6 {fmt_ms(pc['ms'])} here with "
+                 f"{pc.get('faults_per_call', 0):.0f} page faults per call, 216 ms with the same faults "
+                 f"there; ICP with PCL's SVD {fmt_ms(isvd['ms']) if isvd else '?'} here, 6884 ms there. "
+                 "The run of record of session 8's code on this host (the first run of this session) gave: "
+                 "1e6 3 rounds 6.74×, Params::icp() 6.91×, max_iterations = 0 0.77×, n = 150 Params{} "
+                 "118 µs, ICP paired 1.38× / 1.47× / 2.18× — where session 8's host gave 1.41×, 1.19×, "
+                 "0.11×, 98.7 µs and 1.06× / 1.11× / 1.24×. The ICP and n = 150 targets that were met "
+                 "there are missed here, for the same code: the targets' status is a property of the "
+                 "host as much as of kdereg. "
+                 "(2) **Changes, every value unchanged** (FNV hash of fitRigid and estimate() for four "
+                 "presets, n = 5 to 4·10⁵, 1 and 2 threads, old vs new; rigid_fit.cpp also built for "
+                 "x86-64, v3 and v4 alone: old = new for each): the weighted fit's 28 moment sums "
+                 "in 7 four-lane vectors, each lane the same product in the same order as its scalar "
+                 "sum (the scalar loop ran at ≈ 18 ns per pair on this Xeon, compute-bound); the "
+                 "block passes deal their blocks round-robin (ICP's 1.66·10⁵ pairs are 11 blocks, and the "
+                 "contiguous split gave one thread 6 of them: 98k against 68k pairs); the accepted "
+                 "pairs' weights and estimate()'s count of finite pairs on both threads. A/B (old and "
+                 "new binaries alternated, medians): max_iterations = 0 at 1e6 35.2 → 29.0 ms, "
+                 "icp_replay (the 10 calls of the cturtle ICP, Params::icp()) 555–701 → 524–588 ms, "
+                 "n = 150 unchanged (113 µs). "
+                 f"This run: max_iterations = 0 {fmt_ms(ls['ms']) if ls else '?'}, n = 150 Params{{}} "
+                 f"{he0['ms'] * 1000:.0f} µs and 3 rounds {he2['ms'] * 1000:.0f} µs, ICP paired "
+                 f"{ip0['ratio']:.2f}× / {ip1['ratio']:.2f}×. " if he0 and he2 and ip0 and ip1 and 'ratio' in ip0 and 'ratio' in ip1 else "")
+        L.append("- **Session 9: the floor** (bench/speed/floor_estimator.h, the table's last column) "
+                 "bounds what any implementation of the 1e6 target's computation could reach here: "
+                 f"{fmt_ms(fl['ms'])} = {fl['ms'] / pc['ms']:.2f}× PCL SVD, for seven vectorised passes "
+                 "over the pairs on both cores and a nearest-node density (which would miss the 1% "
+                 "weight-error target; the tricubic interpolation that meets it reads 64 grid nodes per "
+                 "residual instead of 1). kdereg's 3 rounds take "
                  f"{k3['ms'] / fl['ms']:.1f}× the floor and Params::icp() {ki['ms'] / fl['ms']:.1f}×: "
                  "the bandwidth rule, the bulk box and the exact path for gross errors, the tricubic "
                  "interpolation, the fixed-point (thread-count independent) binning, the double copy of "
-                 "the input and its validation. Meeting ≤ 1.0× here would need the whole large-n path "
-                 f"within {pc['ms'] / fl['ms']:.2f}× of the floor, i.e. a different design (float "
-                 "pairs read in place, residuals recomputed inside the binning and the interpolation "
-                 "passes, the weighted moments accumulated in the interpolation pass), which changes "
-                 "the core's 3×N double interface and every large-n value: a team decision, not a "
-                 "speed-up, so issue 5 is reported blocked on it (closing note of session 9).")
+                 "the input and its validation. Meeting ≤ 1.0× here needs the whole large-n path "
+                 f"within {pc['ms'] / fl['ms']:.2f}× of the floor, and max_iterations = 0 ≤ 0.2× needs "
+                 f"≤ {0.2 * pc['ms']:.1f} ms, about two passes over the pairs, where the plugin's copy into "
+                 "3×N doubles, the finite-pair count, the fit, the target spread and the residual norms "
+                 "are five: a different design of the large-n path (float pairs read in place, residuals "
+                 "recomputed inside the binning and interpolation passes, moments accumulated in the "
+                 "interpolation pass, per-pair outputs on request), which changes the core's 3×N double "
+                 "interface and every large-n value — a team decision, not a speed-up. Issue 5 is "
+                 "reported blocked on it and on the choice of reference host (closing note of session 9).")
     L.append("- **Params{} at 1e6** (≈ 10×): the consensus start evaluates all n residuals for each of "
              "≥ 50 samples; a subsampled preemptive score would cut it (not done). ICP uses "
              "Params::icp(), which has no consensus start; Params{} inside ICP is not a target.\n")
