@@ -616,18 +616,20 @@ Eigen::VectorXd densityWeightsExact(const Points& residuals, const Eigen::Vector
   checkArgs(residuals, h, leave_one_out, "densityWeightsExact");
   const Eigen::Index n = residuals.cols();
   // Scaled residuals as three contiguous rows, so that a row of kernel values is one vector loop
-  // (detail::gaussianKernelRowSum).
-  const Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor> u =
-      h.cwiseInverse().asDiagonal() * residuals;
+  // (detail::gaussianKernelRowSum), each row padded with kKernelPad zeros for its whole vectors.
+  Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor> u =
+      Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>::Zero(3, n + detail::kKernelPad);
+  u.leftCols(n) = h.cwiseInverse().asDiagonal() * residuals;
   const double* x = u.row(0).data();
   const double* y = u.row(1).data();
   const double* z = u.row(2).data();
   Eigen::VectorXd f(n);
   const double self = leave_one_out ? 0.0 : 1.0;
+  const auto row_buffer = static_cast<std::size_t>(n + detail::kKernelPad);
   if (n < kParallelExactRows) {
     // Symmetric sum: each kernel value once, added to both rows.
     f.setConstant(self);
-    std::vector<double> k(static_cast<std::size_t>(n));
+    std::vector<double> k(row_buffer);
     for (Eigen::Index i = 0; i + 1 < n; ++i) {
       const Eigen::Index m = n - i - 1;
       f(i) += detail::gaussianKernelRowSum(x + i + 1, y + i + 1, z + i + 1, m, x[i], y[i], z[i],
@@ -636,7 +638,7 @@ Eigen::VectorXd densityWeightsExact(const Points& residuals, const Eigen::Vector
   } else {
 KDEREG_OMP(omp parallel)
     {
-      std::vector<double> k(static_cast<std::size_t>(n));
+      std::vector<double> k(row_buffer);
 KDEREG_OMP(omp for schedule(dynamic, 32))
       for (Eigen::Index i = 0; i < n; ++i) {
         // Row i without its own kernel, as two runs: j < i and j > i.

@@ -71,9 +71,14 @@ inline double gaussianKernel(double q) {
   return q < kMaxQ ? p * scale : 0.0;
 }
 
+// Padding of gaussianKernelRowSum()'s arrays: the widest vector (AVX-512, 8 doubles).
+inline constexpr std::ptrdiff_t kKernelPad = 8;
+
 // out[j] = gaussianKernel(‖(x[j], y[j], z[j]) − (xi, yi, zi)‖²) for j < count, and add_to[j] +=
 // out[j] unless add_to is null; returns Σ out[j] in a fixed order (four interleaved partial sums,
 // then pairwise), the same for every thread count. out and add_to must not overlap the inputs.
+// x, y, z must be readable (finite values) and out writable up to count rounded up to a multiple
+// of kKernelPad: the kernel loop runs in whole vectors and leaves junk in out[count..].
 double gaussianKernelRowSum(const double* x, const double* y, const double* z, std::ptrdiff_t count,
                             double xi, double yi, double zi, double* out, double* add_to);
 
