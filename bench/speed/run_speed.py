@@ -521,7 +521,11 @@ def render(data, json_path):
                  "branch on zero weights in the moment pass (n = 150 Params{} 109 → 115 µs). "
                  f"This run: max_iterations = 0 {fmt_ms(ls['ms']) if ls else '?'}, n = 150 Params{{}} "
                  f"{he0['ms'] * 1000:.0f} µs and 3 rounds {he2['ms'] * 1000:.0f} µs, ICP paired "
-                 f"{ip0['ratio']:.2f}× / {ip1['ratio']:.2f}×. " if he0 and he2 and ip0 and ip1 and 'ratio' in ip0 and 'ratio' in ip1 else "")
+                 f"{ip0['ratio']:.2f}× / {ip1['ratio']:.2f}×. Three runs of record in this session "
+                 "(the first on session 8's code, the others on this session's two stages) gave n = 150 "
+                 "Params{} 118, 108 and 122 µs, 3 rounds 73, 70 and 69 µs, ICP paired Params::icp() "
+                 "1.47×, 1.42× and 1.45×: the VM's phase moves a run by ±7 %, more than any one change "
+                 "of this session. " if he0 and he2 and ip0 and ip1 and 'ratio' in ip0 and 'ratio' in ip1 else "")
         L.append("- **Session 9: the floor** (bench/speed/floor_estimator.h, the table's last column) "
                  "bounds what any implementation of the 1e6 target's computation could reach here: "
                  f"{fmt_ms(fl['ms'])} = {fl['ms'] / pc['ms']:.2f}× PCL SVD, for seven vectorised passes "
