@@ -32,10 +32,10 @@ auto blockSum(Eigen::Index begin, Eigen::Index end, const Pass& pass, const Add&
   const Eigen::Index blocks = (end - begin + kPassBlock - 1) / kPassBlock;
   if (blocks <= 1) return pass(begin, end);
   std::vector<decltype(pass(begin, end))> part(static_cast<std::size_t>(blocks));
-  // Blocks dealt round-robin: with the short last block on the thread that has one block fewer
-  // where the count is odd, the threads' shares differ by less than a block (a contiguous split
-  // gave 6 of 11 blocks to one thread: 98k against 68k pairs at ICP's 1.66·10⁵). Which thread sums
-  // a block changes no value.
+  // Blocks dealt round-robin, so two threads' shares differ by at most one block: ICP's 1.66·10⁵
+  // pairs are 11 blocks, 5 full ones plus the short last against 5 full, where the contiguous
+  // split gave one thread 6 full blocks (98k pairs against 68k). Which thread sums a block changes
+  // no value.
 KDEREG_OMP(omp parallel for schedule(static, 1))
   for (Eigen::Index b = 0; b < blocks; ++b) {
     const Eigen::Index lo = begin + b * kPassBlock;
