@@ -160,7 +160,7 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(+ : m))
     s_used.resize(3, m);
     d_used.resize(3, m);
     for (Eigen::Index i = 0; i < n; ++i) {
-      if (!source.col(i).allFinite() || !target.col(i).allFinite()) continue;
+      if (!finitePair(i)) continue;
       s_used.col(static_cast<Eigen::Index>(used.size())) = source.col(i);
       d_used.col(static_cast<Eigen::Index>(used.size())) = target.col(i);
       used.push_back(i);

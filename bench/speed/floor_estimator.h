@@ -6,8 +6,8 @@
 // target's computation be at all on this machine, compared with PCL's SVD in the same run?
 //
 // What it does, on PCL clouds read in place (no copy, float input, double accumulators, OpenMP):
-//   1. least squares: one pass of weighted moments (Σw, Σw p, Σw q, Σw p qᵀ, Σw p pᵀ, Σw q qᵀ),
-//      Kabsch on the 3×3 cross-covariance;
+//   1. least squares: one pass of weighted moments (Σw, Σw p, Σw q, Σw p qᵀ, Σw ‖p‖², Σw ‖q‖²),
+//      Kabsch on the 3×3 cross-covariance (the two norms give the fit's RMS, hence the grid's box);
 //   2. per round: pass A computes every residual e_i = R p_i + t − q_i and counts it in the node
 //      nearest to it of a 64³ grid over ±4 RMS (per-thread counts, summed); the counts are
 //      convolved with a 13-tap sampled Gaussian per axis; pass B computes every residual again,
@@ -59,7 +59,11 @@ struct Pose {
   float scale = 1.0f;  // nodes per unit
 };
 
-static inline int nodeOf(float ex, float ey, float ez, const Pose& x) {
+// The node nearest to the residual e = R s + t − d of the pair (s, d) (clamped to the grid).
+static inline int residualNode(const float* s, const float* d, const Pose& x) {
+  const float ex = x.r[0] * s[0] + x.r[1] * s[1] + x.r[2] * s[2] + x.t[0] - d[0];
+  const float ey = x.r[3] * s[0] + x.r[4] * s[1] + x.r[5] * s[2] + x.t[1] - d[1];
+  const float ez = x.r[6] * s[0] + x.r[7] * s[1] + x.r[8] * s[2] + x.t[2] - d[2];
   const int cx = std::clamp(static_cast<int>((ex + x.half) * x.scale), 0, kNodes - 1);
   const int cy = std::clamp(static_cast<int>((ey + x.half) * x.scale), 0, kNodes - 1);
   const int cz = std::clamp(static_cast<int>((ez + x.half) * x.scale), 0, kNodes - 1);
@@ -70,17 +74,13 @@ static inline int nodeOf(float ex, float ey, float ez, const Pose& x) {
 static FLOOR_CLONES void countNodes(const float* ps, const float* pt, std::size_t b, std::size_t e,
                                     const Pose& x, std::int32_t* counts) {
   for (std::size_t i = b; i < e; ++i) {
-    const float* s = ps + kStride * i;
-    const float* d = pt + kStride * i;
-    const float ex = x.r[0] * s[0] + x.r[1] * s[1] + x.r[2] * s[2] + x.t[0] - d[0];
-    const float ey = x.r[3] * s[0] + x.r[4] * s[1] + x.r[5] * s[2] + x.t[1] - d[1];
-    const float ez = x.r[6] * s[0] + x.r[7] * s[1] + x.r[8] * s[2] + x.t[2] - d[2];
-    ++counts[nodeOf(ex, ey, ez, x)];
+    ++counts[residualNode(ps + kStride * i, pt + kStride * i, x)];
   }
 }
 
 // Pass B (and the least-squares pass, on a one-node grid of 1 with a zero scale): weighted
-// moments, the weight of a pair being the density at its residual's node. Vectorised reductions (any order: a floor).
+// moments, the weight of a pair being the density at its residual's node. Vectorised reductions
+// (any order: a floor).
 static FLOOR_CLONES void weightedMoments(const float* ps, const float* pt, std::size_t b,
                                          std::size_t e, const Pose& x, const double* grid,
                                          Moments& out) {
@@ -91,10 +91,7 @@ static FLOOR_CLONES void weightedMoments(const float* ps, const float* pt, std::
   for (std::size_t i = b; i < e; ++i) {
     const float* s = ps + kStride * i;
     const float* d = pt + kStride * i;
-    const float ex = x.r[0] * s[0] + x.r[1] * s[1] + x.r[2] * s[2] + x.t[0] - d[0];
-    const float ey = x.r[3] * s[0] + x.r[4] * s[1] + x.r[5] * s[2] + x.t[1] - d[1];
-    const float ez = x.r[6] * s[0] + x.r[7] * s[1] + x.r[8] * s[2] + x.t[2] - d[2];
-    const double w = grid[nodeOf(ex, ey, ez, x)];
+    const double w = grid[residualNode(s, d, x)];
     const double a0 = s[0], a1 = s[1], a2 = s[2], c0 = d[0], c1 = d[1], c2 = d[2];
     const double w0 = w * a0, w1 = w * a1, w2 = w * a2;
     sw += w;
