@@ -8,6 +8,7 @@
 
 #include "kdereg/errors.h"
 #include "kdereg/fast_density.h"
+#include "bandwidth.h"
 #include "sampling.h"
 
 namespace kdereg {
@@ -158,24 +159,44 @@ double isotropicScale(const Points& e, double floor, std::vector<double>& buffer
 
 }  // namespace
 
-Eigen::Vector3d selectBandwidth(const Points& residuals, const DensityParams& params,
-                                double scale_floor) {
+namespace {
+
+void checkBandwidthParams(const DensityParams& params) {
   if (!std::isfinite(params.bandwidth) || params.bandwidth < 0.0) {
     std::ostringstream msg;
     msg << "kdereg: bandwidth " << params.bandwidth << " is invalid; use a positive value, or 0"
         << " to choose it from the data";
     throw InvalidInput(msg.str());
   }
-  if (params.bandwidth > 0.0) return Eigen::Vector3d::Constant(params.bandwidth);
+  if (params.bandwidth > 0.0) return;
   if (!(params.bandwidth_scale > 0.0) || !std::isfinite(params.bandwidth_scale)) {
     std::ostringstream msg;
     msg << "kdereg: bandwidth_scale " << params.bandwidth_scale << " must be finite and > 0";
     throw InvalidInput(msg.str());
   }
-  const Eigen::Index n = residuals.cols();
-  if (n < 1) throw InvalidInput("kdereg: no residuals to choose a bandwidth from");
+}
+
+// The rule's scale on the residuals e (all of them or a subsample) times Scott's factor for n.
+Eigen::Vector3d ruleBandwidth(const Points& e, Eigen::Index n, const DensityParams& params,
+                              double scale_floor) {
   std::vector<double> buffer;
   const double scott = params.bandwidth_scale * std::pow(static_cast<double>(n), -1.0 / 7.0);
+  if (params.rule == BandwidthRule::RobustScottIsotropic) {
+    return Eigen::Vector3d::Constant(isotropicScale(e, scale_floor, buffer) * scott);
+  }
+  Eigen::Vector3d sigma;
+  for (int k = 0; k < 3; ++k) sigma(k) = robustScale(e, k, scale_floor, buffer);
+  return sigma * scott;
+}
+
+}  // namespace
+
+Eigen::Vector3d selectBandwidth(const Points& residuals, const DensityParams& params,
+                                double scale_floor) {
+  checkBandwidthParams(params);
+  if (params.bandwidth > 0.0) return Eigen::Vector3d::Constant(params.bandwidth);
+  const Eigen::Index n = residuals.cols();
+  if (n < 1) throw InvalidInput("kdereg: no residuals to choose a bandwidth from");
   // From 2·kBandwidthSample residuals on, the scale comes from one residual per window of
   // stride = n / kBandwidthSample (sampling.h): a deterministic subsample of 16384 to 32767.
   Points sample;
@@ -186,14 +207,22 @@ Eigen::Vector3d selectBandwidth(const Points& residuals, const DensityParams& pa
       sample.col(j) = residuals.col(detail::jitteredIndex(j, stride, n));
     }
   }
-  const Points& e = sample.cols() > 0 ? sample : residuals;
-  if (params.rule == BandwidthRule::RobustScottIsotropic) {
-    return Eigen::Vector3d::Constant(isotropicScale(e, scale_floor, buffer) * scott);
-  }
-  Eigen::Vector3d sigma;
-  for (int k = 0; k < 3; ++k) sigma(k) = robustScale(e, k, scale_floor, buffer);
-  return sigma * scott;
+  return ruleBandwidth(sample.cols() > 0 ? sample : residuals, n, params, scale_floor);
 }
+
+namespace detail {
+
+Eigen::Vector3d bandwidthOfSample(const Points& sample, Eigen::Index n,
+                                  const DensityParams& params, double scale_floor) {
+  checkBandwidthParams(params);
+  if (params.bandwidth > 0.0) return Eigen::Vector3d::Constant(params.bandwidth);
+  if (sample.cols() < 1 || n < 1) {
+    throw InvalidInput("kdereg: no residuals to choose a bandwidth from");
+  }
+  return ruleBandwidth(sample, n, params, scale_floor);
+}
+
+}  // namespace detail
 
 Eigen::VectorXd densityWeights(const Points& residuals, const Eigen::Vector3d& h,
                                bool leave_one_out) {

@@ -7,12 +7,13 @@
 
 #include "kdereg/errors.h"
 #include "kdereg/fast_density.h"
+#include "estimator_detail.h"
 #include "parallel.h"
 
 namespace kdereg {
-namespace {
+namespace detail {
 
-void validate(const Params& p) {
+void validateParams(const Params& p) {
   std::ostringstream msg;
   if (p.max_iterations < 0) {
     msg << "kdereg: max_iterations is " << p.max_iterations << ", must be >= 0";
@@ -31,6 +32,10 @@ void validate(const Params& p) {
   }
   throw InvalidInput(msg.str());
 }
+
+}  // namespace detail
+
+namespace {
 
 // w_i = min(1, f_i / (c · median f)); the median of n values by partial sort (upper median).
 void capWeights(Eigen::VectorXd& f, double c) {
@@ -106,7 +111,16 @@ const char* toString(Termination t) {
 
 Result estimate(const Points& source, const Points& target, const Params& params,
                 const Eigen::VectorXd& prior) {
-  validate(params);
+  detail::validateParams(params);
+  if (target.cols() != source.cols() || (prior.size() != 0 && prior.size() != source.cols())) {
+    return detail::estimatePoints(source, target, params, prior);  // reports the mismatch
+  }
+  return estimate(PairView::of(source, target, prior), params);
+}
+
+Result detail::estimatePoints(const Points& source, const Points& target, const Params& params,
+                              const Eigen::VectorXd& prior) {
+  validateParams(params);
   const Eigen::Index n = source.cols();
   if (target.cols() != n) {
     std::ostringstream msg;

@@ -10,6 +10,7 @@
 
 #include "kdereg/errors.h"
 #include "parallel.h"
+#include "rigid_moments.h"
 #include "target_clones.h"
 
 namespace kdereg {
@@ -76,6 +77,35 @@ void checkTriangle(const Eigen::Matrix3d& r, const Eigen::Vector3d& normal,
 }
 
 }  // namespace
+
+namespace detail {
+
+Eigen::Isometry3d rigidFromMoments(const PairMoments& m, const Eigen::Vector3d& p0,
+                                   const Eigen::Vector3d& q0, double degeneracy_ratio) {
+  const double sw = m.sw;
+  const Eigen::Vector3d mp = m.sp / sw;
+  const Eigen::Vector3d mq = m.sq / sw;
+  const Eigen::Matrix3d cov_p = m.spp / sw - mp * mp.transpose();
+  const Eigen::Matrix3d cov_q = m.sqq / sw - mq * mq.transpose();
+  const Eigen::Matrix3d cross = m.spq / sw - mp * mq.transpose();
+  const Eigen::Vector3d centroid_p = p0 + mp;
+  const Eigen::Vector3d centroid_q = q0 + mq;
+  checkSpread(cov_p, centroid_p, degeneracy_ratio, "source");
+  checkSpread(cov_q, centroid_q, degeneracy_ratio, "target");
+
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(cross, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Matrix3d& u = svd.matrixU();
+  const Eigen::Matrix3d& v = svd.matrixV();
+  Eigen::Vector3d d(1.0, 1.0, (v * u.transpose()).determinant() < 0.0 ? -1.0 : 1.0);
+  const Eigen::Matrix3d r = v * d.asDiagonal() * u.transpose();
+
+  Eigen::Isometry3d result = Eigen::Isometry3d::Identity();
+  result.linear() = r;
+  result.translation() = centroid_q - r * centroid_p;
+  return result;
+}
+
+}  // namespace detail
 
 namespace {
 
@@ -263,26 +293,14 @@ Eigen::Isometry3d fitImpl(const Points& source, const Points& target, const Weig
   if (!(sw > 0.0) || !std::isfinite(sw)) {
     throw DegenerateInput("kdereg::fitRigid: the weights sum to " + std::to_string(sw));
   }
-  const Eigen::Vector3d mp = total.sp / sw;
-  const Eigen::Vector3d mq = total.sq / sw;
-  const Eigen::Matrix3d cov_p = total.spp / sw - mp * mp.transpose();
-  const Eigen::Matrix3d cov_q = total.sqq / sw - mq * mq.transpose();
-  const Eigen::Matrix3d cross = total.spq / sw - mp * mq.transpose();
-  const Eigen::Vector3d centroid_p = p0 + mp;
-  const Eigen::Vector3d centroid_q = q0 + mq;
-  checkSpread(cov_p, centroid_p, degeneracy_ratio, "source");
-  checkSpread(cov_q, centroid_q, degeneracy_ratio, "target");
-
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(cross, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Eigen::Matrix3d& u = svd.matrixU();
-  const Eigen::Matrix3d& v = svd.matrixV();
-  Eigen::Vector3d d(1.0, 1.0, (v * u.transpose()).determinant() < 0.0 ? -1.0 : 1.0);
-  const Eigen::Matrix3d r = v * d.asDiagonal() * u.transpose();
-
-  Eigen::Isometry3d result = Eigen::Isometry3d::Identity();
-  result.linear() = r;
-  result.translation() = centroid_q - r * centroid_p;
-  return result;
+  detail::PairMoments pm;
+  pm.sw = sw;
+  pm.sp = total.sp;
+  pm.sq = total.sq;
+  pm.spp = total.spp;
+  pm.sqq = total.sqq;
+  pm.spq = total.spq;
+  return detail::rigidFromMoments(pm, p0, q0, degeneracy_ratio);
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <random>
 #include <sstream>
 
+#include "acceptance_rule.h"
 #include "kdereg/errors.h"
 #include "parallel.h"
 #include "target_clones.h"
@@ -18,14 +19,10 @@ namespace {
 // origin by chance outscores a true hypothesis with few inliers (measured: 90% outliers, n = 150).
 constexpr std::size_t kMinSupport = 6;
 
-// P(χ²₃ ≤ x) and P(χ²₅ ≤ x) via P(k + 2, x) = P(k, x) − (x/2)^{k/2} e^{−x/2} / Γ(k/2 + 1).
-double chi3Cdf(double x) {
-  return std::erf(std::sqrt(0.5 * x)) - std::sqrt(2.0 * x / M_PI) * std::exp(-0.5 * x);
-}
-double chi5Cdf(double x) {
-  constexpr double kGamma2_5 = 1.329340388179137;  // Γ(5/2)
-  return chi3Cdf(x) - std::pow(0.5 * x, 1.5) * std::exp(-0.5 * x) / kGamma2_5;
-}
+using detail::chi3Cdf;
+using detail::chi5Cdf;
+using detail::settledChanges;
+using detail::shrink;
 
 void checkPairs(const Points& source, const Points& target, const Eigen::VectorXd& v,
                 const char* what, const char* fn) {
@@ -171,19 +168,6 @@ Eigen::Matrix3d acceptedScatter(const Eigen::Isometry3d& t, const Points& s, con
                           [](Eigen::Matrix3d& a, const Eigen::Matrix3d& b) { a += b; });
 }
 
-// Small-sample corrections of the accepted pairs' residual covariance S (m pairs): the fit's 6
-// parameters take 6 of the 3m residual degrees of freedom (factor m / (m − 2)), and S is shrunk
-// towards (tr S / 3) I with weight min(1, k / m), k = shrinkage_pairs: a 3×3 covariance from m
-// pairs has a smallest eigenvalue of about (1 − sqrt(3/m))² of the true one (0.38 at m = 20), which
-// would reject inliers along that axis.
-Eigen::Matrix3d shrink(const Eigen::Matrix3d& s, std::size_t m, const AcceptanceParams& p) {
-  if (p.shrinkage_pairs <= 0.0 || m <= 2) return s;
-  const double md = static_cast<double>(m);
-  const Eigen::Matrix3d dof = s * (md / (md - 2.0));
-  const double rho = std::min(1.0, p.shrinkage_pairs / md);
-  return (1.0 - rho) * dof + rho * (dof.trace() / 3.0) * Eigen::Matrix3d::Identity();
-}
-
 // w_i = prior_i (1 without a prior) for accepted pairs, 0 for rejected ones.
 void acceptedWeights(const std::vector<bool>& accepted, const Eigen::VectorXd& prior,
                      Eigen::VectorXd& w) {
@@ -230,7 +214,9 @@ AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::I
     out.covariance = cov;
     out.rounds = round + 1;
     out.accepted_count = applyRule(next, s, d, cov, c, out.accepted);
-    if (out.accepted == prev) {
+    std::size_t changed = 0;
+    for (std::size_t i = 0; i < prev.size(); ++i) changed += prev[i] != out.accepted[i] ? 1 : 0;
+    if (changed <= settledChanges(p, out.accepted_count)) {
       out.converged = true;
       break;
     }
@@ -349,11 +335,13 @@ void adaptiveLossFit(const Points& s, const Points& d, double floor, double dege
 
 void validate(const AcceptanceParams& p, double floor) {
   if (!(p.threshold > 0.0) || !std::isfinite(p.threshold) || p.max_rounds < 1 || !(floor > 0.0) ||
-      !(p.shrinkage_pairs >= 0.0) || !std::isfinite(p.shrinkage_pairs)) {
+      !(p.shrinkage_pairs >= 0.0) || !std::isfinite(p.shrinkage_pairs) ||
+      !(p.settled_fraction >= 0.0 && p.settled_fraction < 1.0)) {
     std::ostringstream msg;
     msg << "kdereg::refitAccepted: threshold " << p.threshold << " must be > 0, max_rounds "
         << p.max_rounds << " >= 1, shrinkage_pairs " << p.shrinkage_pairs
-        << " >= 0 and scale_floor " << floor << " > 0";
+        << " >= 0, settled_fraction " << p.settled_fraction << " in [0, 1) and scale_floor "
+        << floor << " > 0";
     throw InvalidInput(msg.str());
   }
 }

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "kdereg/density.h"
+#include "kdereg/pair_view.h"
 #include "kdereg/rigid_fit.h"
 #include "kdereg/robust_start.h"
 
@@ -135,5 +136,22 @@ struct Result {
 /// \throws DegenerateInput coincident/collinear points, all weights zero
 Result estimate(const Points& source, const Points& target, const Params& params = Params{},
                 const Eigen::VectorXd& prior = Eigen::VectorXd());
+
+/// \brief estimate() on pairs read in place (pair_view.h): float or double coordinates at any
+/// stride, optionally through index lists, with optional priors. The same estimator; the
+/// 3×N overload above is this function on PairView::of(source, target, prior).
+///
+/// From 2000 usable pairs on (kBinnedDensityMinResiduals), for settings without the consensus
+/// start, the adaptive final loss and weight capping (Params::icp(), Params::paper(), any
+/// max_iterations = 0), every step is a pass over the pairs that recomputes the residuals instead
+/// of storing them: no copy of the pairs, O(1) passes per round, about 18 bytes of memory per pair
+/// (the per-pair outputs of Result and one state byte) plus the density grid. The density there is
+/// evaluated with trilinear instead of tricubic interpolation, and residuals outside the grid only
+/// meet each other (docs/ARCHITECTURE.md, "Large-n passes"). Other settings, and fewer pairs, copy
+/// the pairs into 3×N doubles and take the general path.
+/// \throws InvalidInput as above, and for a view without coordinates, strides below 3, or an
+///         index outside its cloud (PairView::source_points / target_points)
+/// \throws DegenerateInput as above
+Result estimate(const PairView& pairs, const Params& params = Params{});
 
 }  // namespace kdereg

@@ -59,8 +59,16 @@ struct AcceptanceParams {
   /// Sessions 2–3 had chosen 4.59 over 4.03 (111 against 102 of 120 checks, before the adaptive
   /// loss).
   double threshold = kDefaultAcceptanceRadius;
-  /// Accept/refit rounds at most; the rounds stop as soon as the accepted set repeats.
+  /// Accept/refit rounds at most; the rounds stop as soon as the accepted set repeats, up to
+  /// `settled_fraction`.
   int max_rounds = 10;
+  /// A round whose decisions differ from the previous round's in at most ⌊settled_fraction ·
+  /// accepted⌋ pairs ends the rounds (below 10⁴ accepted pairs: only an exact repeat). At 10⁶ pairs
+  /// the set keeps changing by a few pairs on the rule's boundary for several rounds, each moving
+  /// the fit by about 10⁻³ of the noise scale: measured 274, 40, 2, 0 changes after the first
+  /// round (10% gross errors, Params::icp()), i.e. two passes over the pairs saved. Must be in
+  /// [0, 1).
+  double settled_fraction = 1e-4;
   /// Small-sample correction k of Σ (0 = off): Σ is scaled by m/(m − 2) for the 6 fitted
   /// parameters and shrunk towards (tr Σ / 3) I with weight min(1, k/m), m the accepted pairs. A
   /// 3×3 covariance from few pairs underestimates its smallest axis (about 0.38× at m = 20), so
@@ -139,7 +147,8 @@ struct AcceptanceResult {
   /// that defines the rule e_iᵀ Σ⁻¹ e_i ≤ threshold².
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
   int rounds = 0;
-  /// True when the accepted set repeated (a fixed point of the rule) within max_rounds.
+  /// True when the accepted set repeated (a fixed point of the rule, up to
+  /// AcceptanceParams::settled_fraction) within max_rounds.
   bool converged = false;
   /// Loss of the final fit (AcceptanceParams::adaptive_loss) and its tuning constant (Huber's k or
   /// Tukey's c; 0 for least squares).

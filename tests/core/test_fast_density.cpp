@@ -73,11 +73,13 @@ TEST_P(BinnedVsExact, WeightsWithinOnePercentOfTheMaximum) {
 }
 
 // The resulting transforms: < 1e-5 rad and < 1e-3 of the noise scale apart, for the paper's
-// density iteration (where the weights enter the fit directly) and for the defaults.
+// density iteration (where the weights enter the fit directly), the defaults, and the ICP preset.
+// Binned weights with the paper's and the ICP preset take the large-n passes (estimate(const
+// PairView&)), whose density is trilinear and leaves residuals outside the grid unsummed.
 TEST_P(BinnedVsExact, TransformsAgree) {
   const Case c = GetParam();
   const Pairs p = makePairs(6, 10000, c.outliers);
-  for (Params params : {Params::paper(), Params()}) {
+  for (Params params : {Params::paper(), Params(), Params::icp()}) {
     params.density.leave_one_out = c.leave_one_out;
     params.density.evaluator = DensityEvaluator::Exact;
     const Result exact = estimate(p.source, p.target, params);

@@ -117,10 +117,11 @@ class TransformationEstimationKDE
   std::string getLastError() const;
 
  private:
-  /// Common path of the four overloads: pairs (src(i), tgt(i), prior(i)) for i < n.
-  template <typename SourceAt, typename TargetAt, typename PriorAt>
-  void run(std::size_t n, SourceAt src, TargetAt tgt, PriorAt prior, bool use_prior,
-           Matrix4& transformation_matrix, const char* overload) const;
+  // Estimates from the pairs read in place through `view` (its clouds still to be set) and keeps
+  // the result; errors become PCL_ERROR / PCL_WARN and an identity output.
+  void run(kdereg::PairView view, const pcl::PointCloud<PointSource>& cloud_src,
+           const pcl::PointCloud<PointTarget>& cloud_tgt, Matrix4& transformation_matrix,
+           const char* overload) const;
   void fail(const std::string& message, Matrix4& transformation_matrix,
             bool degenerate = false) const;
 

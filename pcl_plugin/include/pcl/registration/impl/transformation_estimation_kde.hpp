@@ -6,7 +6,10 @@
 #include <pcl/console/print.h>
 #include <pcl/registration/transformation_estimation_kde.h>
 
+#include <cstdint>
 #include <exception>
+#include <type_traits>
+#include <vector>
 #include <sstream>
 
 #include "kdereg/errors.h"
@@ -14,25 +17,66 @@
 namespace pcl {
 namespace registration {
 
+static_assert(std::is_same<pcl::index_t, std::int32_t>::value,
+              "TransformationEstimationKDE reads PCL's indices in place as 32-bit integers");
+
+namespace detail_kde {
+
+// x, y, z of a cloud's points as (first coordinate, stride in floats), when they are three
+// consecutive floats at a fixed stride (every PCL point type with PCL_ADD_POINT4D); else false.
+template <typename PointT>
+bool xyzLayout(const pcl::PointCloud<PointT>& cloud, const float*& base, std::ptrdiff_t& stride) {
+  if (sizeof(PointT) % sizeof(float) != 0) return false;
+  stride = static_cast<std::ptrdiff_t>(sizeof(PointT) / sizeof(float));
+  if (cloud.empty()) {
+    base = nullptr;
+    return stride >= 3;
+  }
+  const PointT& p = cloud[0];
+  base = &p.x;
+  return &p.y == base + 1 && &p.z == base + 2 && stride >= 3;
+}
+
+}  // namespace detail_kde
+
 template <typename PointSource, typename PointTarget, typename Scalar>
-template <typename SourceAt, typename TargetAt, typename PriorAt>
 void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::run(
-    std::size_t n, SourceAt src, TargetAt tgt, PriorAt prior, bool use_prior,
-    Matrix4& transformation_matrix, const char* overload) const {
+    kdereg::PairView view, const pcl::PointCloud<PointSource>& cloud_src,
+    const pcl::PointCloud<PointTarget>& cloud_tgt, Matrix4& transformation_matrix,
+    const char* overload) const {
   try {
-    kdereg::Points s(3, static_cast<Eigen::Index>(n));
-    kdereg::Points d(3, static_cast<Eigen::Index>(n));
-    Eigen::VectorXd w;
-    if (use_prior) w.resize(static_cast<Eigen::Index>(n));
-    for (std::size_t i = 0; i < n; ++i) {
-      const auto k = static_cast<Eigen::Index>(i);
-      const PointSource& ps = src(i);
-      const PointTarget& pt = tgt(i);
-      s.col(k) << ps.x, ps.y, ps.z;
-      d.col(k) << pt.x, pt.y, pt.z;
-      if (use_prior) w(k) = prior(i);
+    // The pairs are read in place (no copy) when both clouds keep x, y, z as consecutive floats;
+    // otherwise they are copied into 4-float rows once.
+    std::vector<float> src_copy, tgt_copy;
+    const float* src = nullptr;
+    const float* tgt = nullptr;
+    std::ptrdiff_t src_stride = 4, tgt_stride = 4;
+    if (!detail_kde::xyzLayout(cloud_src, src, src_stride)) {
+      src_copy.resize(4 * cloud_src.size());
+      for (std::size_t i = 0; i < cloud_src.size(); ++i) {
+        src_copy[4 * i] = cloud_src[i].x, src_copy[4 * i + 1] = cloud_src[i].y,
+        src_copy[4 * i + 2] = cloud_src[i].z;
+      }
+      src = src_copy.data();
+      src_stride = 4;
     }
-    kdereg::Result result = kdereg::estimate(s, d, params_, w);
+    if (!detail_kde::xyzLayout(cloud_tgt, tgt, tgt_stride)) {
+      tgt_copy.resize(4 * cloud_tgt.size());
+      for (std::size_t i = 0; i < cloud_tgt.size(); ++i) {
+        tgt_copy[4 * i] = cloud_tgt[i].x, tgt_copy[4 * i + 1] = cloud_tgt[i].y,
+        tgt_copy[4 * i + 2] = cloud_tgt[i].z;
+      }
+      tgt = tgt_copy.data();
+      tgt_stride = 4;
+    }
+    view.type = kdereg::PairView::Type::Float;
+    view.source = src;
+    view.target = tgt;
+    view.source_stride = src_stride;
+    view.target_stride = tgt_stride;
+    view.source_points = cloud_src.size();
+    view.target_points = cloud_tgt.size();
+    kdereg::Result result = kdereg::estimate(view, params_);
     transformation_matrix = result.T_target_source.matrix().template cast<Scalar>();
     const std::lock_guard<std::mutex> lock(mutex_);
     last_ = std::move(result);
@@ -73,10 +117,9 @@ void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::estimateRigi
     fail(msg.str(), transformation_matrix);
     return;
   }
-  run(
-      cloud_src.size(), [&](std::size_t i) -> const PointSource& { return cloud_src[i]; },
-      [&](std::size_t i) -> const PointTarget& { return cloud_tgt[i]; },
-      [](std::size_t) { return 1.0; }, false, transformation_matrix, "(clouds)");
+  kdereg::PairView view;
+  view.size = cloud_src.size();
+  run(view, cloud_src, cloud_tgt, transformation_matrix, "(clouds)");
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
@@ -102,11 +145,10 @@ void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::estimateRigi
     fail(msg.str(), transformation_matrix);
     return;
   }
-  run(
-      indices_src.size(),
-      [&](std::size_t i) -> const PointSource& { return cloud_src[indices_src[i]]; },
-      [&](std::size_t i) -> const PointTarget& { return cloud_tgt[i]; },
-      [](std::size_t) { return 1.0; }, false, transformation_matrix, "(indices)");
+  kdereg::PairView view;
+  view.size = indices_src.size();
+  view.source_index = indices_src.data();
+  run(view, cloud_src, cloud_tgt, transformation_matrix, "(indices)");
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
@@ -138,11 +180,11 @@ void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::estimateRigi
     fail(msg.str(), transformation_matrix);
     return;
   }
-  run(
-      indices_src.size(),
-      [&](std::size_t i) -> const PointSource& { return cloud_src[indices_src[i]]; },
-      [&](std::size_t i) -> const PointTarget& { return cloud_tgt[indices_tgt[i]]; },
-      [](std::size_t) { return 1.0; }, false, transformation_matrix, "(two indices)");
+  kdereg::PairView view;
+  view.size = indices_src.size();
+  view.source_index = indices_src.data();
+  view.target_index = indices_tgt.data();
+  run(view, cloud_src, cloud_tgt, transformation_matrix, "(two indices)");
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
@@ -162,16 +204,25 @@ void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::estimateRigi
       return;
     }
   }
-  run(
-      correspondences.size(),
-      [&](std::size_t i) -> const PointSource& {
-        return cloud_src[static_cast<std::size_t>(correspondences[i].index_query)];
-      },
-      [&](std::size_t i) -> const PointTarget& {
-        return cloud_tgt[static_cast<std::size_t>(correspondences[i].index_match)];
-      },
-      [&](std::size_t i) { return static_cast<double>(correspondences[i].weight); },
-      use_correspondence_weights_, transformation_matrix, "(correspondences)");
+  // Indices and weights read in place: the fields sit at a fixed stride in the vector.
+  static_assert(sizeof(pcl::Correspondence) % sizeof(std::int32_t) == 0 &&
+                    sizeof(pcl::Correspondence) % sizeof(float) == 0,
+                "pcl::Correspondence must be a whole number of 4-byte words");
+  kdereg::PairView view;
+  view.size = correspondences.size();
+  if (!correspondences.empty()) {
+    const std::ptrdiff_t words =
+        static_cast<std::ptrdiff_t>(sizeof(pcl::Correspondence) / sizeof(std::int32_t));
+    view.source_index = &correspondences[0].index_query;
+    view.target_index = &correspondences[0].index_match;
+    view.source_index_stride = words;
+    view.target_index_stride = words;
+    if (use_correspondence_weights_) {
+      view.prior = &correspondences[0].weight;
+      view.prior_stride = words;
+    }
+  }
+  run(view, cloud_src, cloud_tgt, transformation_matrix, "(correspondences)");
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>

@@ -1,0 +1,43 @@
+#pragma once
+/// \file pair_view.h
+/// \brief A read-only view of point pairs where they already are: float or double coordinates at a
+/// fixed stride (PCL's point layout, Eigen's 3×N matrices), optionally through index lists (PCL's
+/// indices or correspondences), with optional per-pair prior weights. estimate(const PairView&)
+/// reads the pairs through it without copying them.
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <cstdint>
+
+namespace kdereg {
+
+/// \brief Pairs (source_k, target_k), k = 0..size−1, read in place.
+///
+/// Pair k is source point a = (source_index ? source_index[k · source_index_stride] : k) and
+/// target point b likewise; point a's coordinates are source[a · source_stride + 0..2] (x, y, z).
+/// Strides are in elements of the coordinate type (4 for pcl::PointXYZ's x, y, z, pad; 3 for a
+/// Matrix3Xd). The prior weight of pair k is prior[k · prior_stride] (same type as the
+/// coordinates). The view owns nothing: the memory must outlive the call that reads it.
+struct PairView {
+  enum class Type { Float, Double };
+  Type type = Type::Double;
+  std::size_t size = 0;                     ///< pairs
+  const void* source = nullptr;             ///< first coordinate of source point 0
+  const void* target = nullptr;             ///< first coordinate of target point 0
+  std::ptrdiff_t source_stride = 3;         ///< elements between consecutive source points
+  std::ptrdiff_t target_stride = 3;
+  std::size_t source_points = 0;            ///< points at `source` (bounds of source_index)
+  std::size_t target_points = 0;
+  const std::int32_t* source_index = nullptr;  ///< optional: source point of each pair
+  const std::int32_t* target_index = nullptr;  ///< optional: target point of each pair
+  std::ptrdiff_t source_index_stride = 1;      ///< int32 elements between consecutive indices
+  std::ptrdiff_t target_index_stride = 1;
+  const void* prior = nullptr;              ///< optional: one weight ≥ 0 per pair
+  std::ptrdiff_t prior_stride = 1;
+
+  /// \brief Pairs source.col(k) ↔ target.col(k) (and prior(k) when `prior` is not empty).
+  static PairView of(const Eigen::Matrix3Xd& source, const Eigen::Matrix3Xd& target,
+                     const Eigen::VectorXd& prior = Eigen::VectorXd());
+};
+
+}  // namespace kdereg

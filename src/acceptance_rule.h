@@ -1,0 +1,41 @@
+#pragma once
+// The acceptance rule's constants, shared by refitAccepted() and the large-n passes of
+// estimate(const PairView&). Private to src/.
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+
+#include "kdereg/robust_start.h"
+
+namespace kdereg::detail {
+
+// P(χ²₃ ≤ x) and P(χ²₅ ≤ x) via P(k + 2, x) = P(k, x) − (x/2)^{k/2} e^{−x/2} / Γ(k/2 + 1).
+inline double chi3Cdf(double x) {
+  return std::erf(std::sqrt(0.5 * x)) - std::sqrt(2.0 * x / M_PI) * std::exp(-0.5 * x);
+}
+inline double chi5Cdf(double x) {
+  constexpr double kGamma2_5 = 1.329340388179137;  // Γ(5/2)
+  return chi3Cdf(x) - std::pow(0.5 * x, 1.5) * std::exp(-0.5 * x) / kGamma2_5;
+}
+
+// Small-sample corrections of the accepted pairs' residual covariance S (m pairs): the fit's 6
+// parameters take 6 of the 3m residual degrees of freedom (factor m / (m − 2)), and S is shrunk
+// towards (tr S / 3) I with weight min(1, k / m), k = shrinkage_pairs: a 3×3 covariance from m
+// pairs has a smallest eigenvalue of about (1 − sqrt(3/m))² of the true one (0.38 at m = 20), which
+// would reject inliers along that axis.
+inline Eigen::Matrix3d shrink(const Eigen::Matrix3d& s, std::size_t m, const AcceptanceParams& p) {
+  if (p.shrinkage_pairs <= 0.0 || m <= 2) return s;
+  const double md = static_cast<double>(m);
+  const Eigen::Matrix3d dof = s * (md / (md - 2.0));
+  const double rho = std::min(1.0, p.shrinkage_pairs / md);
+  return (1.0 - rho) * dof + rho * (dof.trace() / 3.0) * Eigen::Matrix3d::Identity();
+}
+
+// Changed decisions up to which a round of the rule counts as settled: ⌊settled_fraction ·
+// accepted⌋ (0, an exact repeat, below 1 / settled_fraction accepted pairs).
+inline std::size_t settledChanges(const AcceptanceParams& p, std::size_t accepted) {
+  return static_cast<std::size_t>(std::floor(p.settled_fraction * static_cast<double>(accepted)));
+}
+
+}  // namespace kdereg::detail

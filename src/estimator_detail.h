@@ -1,0 +1,18 @@
+#pragma once
+// The general path of estimate() and its parameter check, shared by estimator.cpp and
+// pair_estimator.cpp (the large-n passes hand other settings and small sets to it). Private to src/.
+#include <Eigen/Core>
+
+#include "kdereg/estimator.h"
+
+namespace kdereg::detail {
+
+// InvalidInput for out-of-range Params fields.
+void validateParams(const Params& p);
+
+// estimate() on 3×N doubles: least squares, consensus start, density rounds (exact or binned
+// density), acceptance refit, as docs/ARCHITECTURE.md's data flow.
+Result estimatePoints(const Points& source, const Points& target, const Params& params,
+                      const Eigen::VectorXd& prior);
+
+}  // namespace kdereg::detail

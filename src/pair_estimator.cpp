@@ -1,0 +1,1200 @@
+// estimate(const PairView&): the estimator on pairs read in place. From
+// kStreamMinPairs usable pairs on (and for the settings it covers, see streamable()) every step is
+// a pass over the pairs that recomputes the residuals instead of storing them:
+//   pass 0       validity of each pair (one state byte), least-squares moments;
+//   per round    a bandwidth from a deterministic subsample of residuals; pass A bins the
+//                residuals (linear binning, fixed point) on a grid over their bulk and collects the
+//                few outside it; the grid is convolved with the Gaussian; the outside residuals
+//                are summed exactly among themselves (cell list); pass B interpolates each
+//                residual's density (trilinear, its own kernel removed), and accumulates the
+//                weighted moments of the next fit and the moments of the acceptance rule's start;
+//   acceptance   one pass per round: the rule, the moments of the refit on the accepted pairs and
+//                of their residual covariance under the refit, the residual norms and flags.
+// Below kStreamMinPairs, and for the consensus start, the adaptive final loss and weight capping,
+// the pairs are copied into 3×N doubles and estimated by the general path (estimator.cpp).
+// Determinism: every floating-point sum is taken per block of detail::kPassBlock pairs and the
+// blocks are added in order; the grid is summed in fixed point; so the thread count changes no
+// value.
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+#include <sstream>
+#include <vector>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#include "acceptance_rule.h"
+#include "bandwidth.h"
+#include "estimator_detail.h"
+#include "kdereg/errors.h"
+#include "kdereg/estimator.h"
+#include "kdereg/fast_density.h"
+#include "parallel.h"
+#include "rigid_moments.h"
+#include "sampling.h"
+#include "target_clones.h"
+
+namespace kdereg {
+
+PairView PairView::of(const Eigen::Matrix3Xd& source, const Eigen::Matrix3Xd& target,
+                      const Eigen::VectorXd& prior) {
+  PairView v;
+  v.type = Type::Double;
+  v.size = static_cast<std::size_t>(source.cols());
+  v.source = source.data();
+  v.target = target.data();
+  v.source_stride = 3;
+  v.target_stride = 3;
+  v.source_points = static_cast<std::size_t>(source.cols());
+  v.target_points = static_cast<std::size_t>(target.cols());
+  if (prior.size() != 0) v.prior = prior.data();
+  return v;
+}
+
+namespace {
+
+using Index = std::ptrdiff_t;
+using detail::kPassBlock;
+
+// Usable pairs from which the passes run (the binned density's own switch point).
+constexpr Index kStreamMinPairs = kBinnedDensityMinResiduals;
+constexpr std::uint8_t kUsable = 1;
+constexpr std::uint8_t kAccepted = 2;
+// Grid: nodes per bandwidth, kernel cut-off in bandwidths, bulk box in robust σ, box growth
+// quantile, node budget per pair (as BinnedDensityOptions' defaults).
+constexpr double kCellsPerBandwidth = 1.5;
+constexpr double kTruncation = 4.0;
+constexpr double kBulkExtent = 4.0;
+constexpr double kGrowTail = 0.005;
+constexpr Index kMaxGridNodes = Index(1) << 22;
+// Residuals the bandwidth rule and the grid's box are taken from: 4096 to 8191 (the scale's
+// relative error is about 1/sqrt(4096) = 1.6%, well inside the rule's own uncertainty), so that
+// the medians cost the same at any n.
+constexpr Index kStreamSample = 4096;
+constexpr double kMadToSigma = 1.482602218505602;
+constexpr double kFixedPoint = 4294967296.0;  // 2³²: grid deposits in fixed point
+
+// The pairs of a view as typed pointers.
+template <typename S>
+struct Typed {
+  const S* src;
+  const S* tgt;
+  Index ss, ts;
+  const std::int32_t* si;
+  const std::int32_t* ti;
+  Index sis, tis;
+  const S* prior;
+  Index ps;
+
+  explicit Typed(const PairView& v)
+      : src(static_cast<const S*>(v.source)), tgt(static_cast<const S*>(v.target)),
+        ss(v.source_stride), ts(v.target_stride), si(v.source_index), ti(v.target_index),
+        sis(v.source_index_stride), tis(v.target_index_stride),
+        prior(static_cast<const S*>(v.prior)), ps(v.prior_stride) {}
+  const S* s(Index k) const { return src + (si ? static_cast<Index>(si[k * sis]) : k) * ss; }
+  const S* d(Index k) const { return tgt + (ti ? static_cast<Index>(ti[k * tis]) : k) * ts; }
+  double w(Index k) const { return prior ? static_cast<double>(prior[k * ps]) : 1.0; }
+};
+
+// The current transform, and the pair's coordinates relative to the reference pair.
+struct Pose {
+  double r[9];
+  double t[3];
+  explicit Pose(const Eigen::Isometry3d& x) {
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < 3; ++b) r[3 * a + b] = x.linear()(a, b);
+      t[a] = x.translation()(a);
+    }
+  }
+  void residual(const double* s, const double* d, double* e) const {
+    e[0] = r[0] * s[0] + r[1] * s[1] + r[2] * s[2] + t[0] - d[0];
+    e[1] = r[3] * s[0] + r[4] * s[1] + r[5] * s[2] + t[1] - d[1];
+    e[2] = r[6] * s[0] + r[7] * s[1] + r[8] * s[2] + t[2] - d[2];
+  }
+};
+
+template <typename S>
+inline void load(const Typed<S>& v, Index k, double* s, double* d) {
+  const S* a = v.s(k);
+  const S* b = v.d(k);
+  s[0] = a[0], s[1] = a[1], s[2] = a[2];
+  d[0] = b[0], d[1] = b[1], d[2] = b[2];
+}
+
+// Weighted moments of the fit (about the reference pair) and the unweighted sums of the target
+// spread.
+struct Fit {
+  double v[28] = {};  // Σw, Σwp (3), Σwq (3), Σwppᵀ (6, upper), Σwqqᵀ (6), Σwpqᵀ (9)
+  void add(double w, const double* p, const double* q) {
+    v[0] += w;
+    const double wp[3] = {w * p[0], w * p[1], w * p[2]};
+    const double wq[3] = {w * q[0], w * q[1], w * q[2]};
+    v[1] += wp[0], v[2] += wp[1], v[3] += wp[2];
+    v[4] += wq[0], v[5] += wq[1], v[6] += wq[2];
+    v[7] += wp[0] * p[0], v[8] += wp[0] * p[1], v[9] += wp[0] * p[2];
+    v[10] += wp[1] * p[1], v[11] += wp[1] * p[2], v[12] += wp[2] * p[2];
+    v[13] += wq[0] * q[0], v[14] += wq[0] * q[1], v[15] += wq[0] * q[2];
+    v[16] += wq[1] * q[1], v[17] += wq[1] * q[2], v[18] += wq[2] * q[2];
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < 3; ++b) v[19 + 3 * a + b] += wp[a] * q[b];
+    }
+  }
+  void add(const Fit& o) {
+    for (int k = 0; k < 28; ++k) v[k] += o.v[k];
+  }
+  detail::PairMoments moments() const {
+    detail::PairMoments m;
+    m.sw = v[0];
+    m.sp << v[1], v[2], v[3];
+    m.sq << v[4], v[5], v[6];
+    m.spp << v[7], v[8], v[9], v[8], v[10], v[11], v[9], v[11], v[12];
+    m.sqq << v[13], v[14], v[15], v[14], v[16], v[17], v[15], v[17], v[18];
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < 3; ++b) m.spq(a, b) = v[19 + 3 * a + b];
+    }
+    return m;
+  }
+};
+
+// Unweighted moments of a selected set that give its residual scatter under any other transform:
+// with e_i the residual under the pass' transform (R, t) and p_i = s_i − p0, the residual under
+// (R', t') is e_i + D p_i + c, D = R' − R, c = D p0 + t' − t, so
+//   Σ e' e'ᵀ = See + (Sep Dᵀ + se cᵀ) + (…)ᵀ + D Spp Dᵀ + D sp cᵀ + c spᵀ Dᵀ + N c cᵀ.
+// Every term is formed from residuals and from the (small) change D, so no large sums cancel.
+struct Scatter {
+  double v[28] = {};  // N, Σe (3), Σeeᵀ (6, upper), Σepᵀ (9), Σp (3), Σppᵀ (6, upper)
+  void add(const double* e, const double* p) {
+    v[0] += 1.0;
+    v[1] += e[0], v[2] += e[1], v[3] += e[2];
+    v[4] += e[0] * e[0], v[5] += e[0] * e[1], v[6] += e[0] * e[2];
+    v[7] += e[1] * e[1], v[8] += e[1] * e[2], v[9] += e[2] * e[2];
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < 3; ++b) v[10 + 3 * a + b] += e[a] * p[b];
+    }
+    v[19] += p[0], v[20] += p[1], v[21] += p[2];
+    v[22] += p[0] * p[0], v[23] += p[0] * p[1], v[24] += p[0] * p[2];
+    v[25] += p[1] * p[1], v[26] += p[1] * p[2], v[27] += p[2] * p[2];
+  }
+  void add(const Scatter& o) {
+    for (int k = 0; k < 28; ++k) v[k] += o.v[k];
+  }
+  std::size_t count() const { return static_cast<std::size_t>(v[0]); }
+  // Σ e' e'ᵀ of the set under `next`, its residuals e having been taken under `now`.
+  Eigen::Matrix3d under(const Eigen::Isometry3d& now, const Eigen::Isometry3d& next,
+                        const Eigen::Vector3d& p0) const {
+    const Eigen::Matrix3d d = next.linear() - now.linear();
+    const Eigen::Vector3d c = d * p0 + next.translation() - now.translation();
+    Eigen::Matrix3d see, sep, spp;
+    see << v[4], v[5], v[6], v[5], v[7], v[8], v[6], v[8], v[9];
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < 3; ++b) sep(a, b) = v[10 + 3 * a + b];
+    }
+    spp << v[22], v[23], v[24], v[23], v[25], v[26], v[24], v[26], v[27];
+    const Eigen::Vector3d se(v[1], v[2], v[3]);
+    const Eigen::Vector3d sp(v[19], v[20], v[21]);
+    const Eigen::Matrix3d cross = sep * d.transpose() + se * c.transpose();
+    const Eigen::Matrix3d mixed = d * sp * c.transpose();
+    return see + cross + cross.transpose() + d * spp * d.transpose() + mixed +
+           mixed.transpose() + v[0] * c * c.transpose();
+  }
+};
+
+// The result of pass 0.
+struct Validity {
+  Fit fit;
+  double count = 0.0;            // usable pairs
+  double sq[3] = {0, 0, 0};      // Σ q over usable pairs (target spread)
+  double sqq = 0.0;              // Σ ‖q‖²
+  double max_prior = 0.0;
+  Index bad_index = -1;          // first pair with an index out of range
+  Index bad_prior = -1;          // first usable pair with a negative or non-finite prior
+  void add(const Validity& o) {
+    fit.add(o.fit);
+    count += o.count;
+    for (int k = 0; k < 3; ++k) sq[k] += o.sq[k];
+    sqq += o.sqq;
+    max_prior = std::max(max_prior, o.max_prior);
+    if (bad_index < 0) bad_index = o.bad_index;
+    if (bad_prior < 0) bad_prior = o.bad_prior;
+  }
+};
+
+// The density grid of one round: spacing, origin, node counts, the convolved values.
+struct Grid {
+  double lo[3] = {0, 0, 0};
+  double inv[3] = {1, 1, 1};  // nodes per unit length
+  Index n[3] = {0, 0, 0};
+  Index nodes() const { return n[0] * n[1] * n[2]; }
+  // Grid coordinates of e and whether linear binning keeps it inside.
+  bool coordinates(const double* e, double* g) const {
+    bool inside = true;
+    for (int k = 0; k < 3; ++k) {
+      g[k] = (e[k] - lo[k]) * inv[k];
+      inside = inside && g[k] >= 0.0 && g[k] < static_cast<double>(n[k] - 1);
+    }
+    return inside;
+  }
+};
+
+double median(std::vector<double>& v) {
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+double quantile(std::vector<double>& v, double q) {
+  const auto at = v.begin() + static_cast<std::ptrdiff_t>(
+                                  std::floor(q * static_cast<double>(v.size() - 1)));
+  std::nth_element(v.begin(), at, v.end());
+  return *at;
+}
+
+// The grid of a round from the sampled residuals (at most 4096 of them): per axis the box median
+// ± kBulkExtent robust σ (1.4826 MAD), grown to the kGrowTail quantiles where that keeps at most one
+// node per pair, shrunk about its centre where even the MAD box exceeds kMaxGridNodes; then a
+// margin of the kernel's cut-off on every side.
+Grid gridFor(const Points& sample, const Eigen::Vector3d& h, Index m) {
+  Grid g;
+  const Index budget = std::min<Index>(m, kMaxGridNodes);
+  double box[2][3], grown[2][3];
+  const Index step = std::max<Index>(1, sample.cols() / 4096);
+  std::vector<double> v(static_cast<std::size_t>((sample.cols() + step - 1) / step));
+  for (int k = 0; k < 3; ++k) {
+    for (std::size_t j = 0; j < v.size(); ++j) v[j] = sample(k, static_cast<Index>(j) * step);
+    const double med = median(v);
+    const double lo_q = quantile(v, kGrowTail);
+    const double hi_q = quantile(v, 1.0 - kGrowTail);
+    for (double& x : v) x = std::abs(x - med);
+    const double sigma = std::max(kMadToSigma * median(v), h(k));
+    box[0][k] = med - kBulkExtent * sigma;
+    box[1][k] = med + kBulkExtent * sigma;
+    grown[0][k] = std::min(box[0][k], lo_q);
+    grown[1][k] = std::max(box[1][k], hi_q);
+  }
+  const double margin = kTruncation;  // bandwidths
+  const auto nodesOf = [&](const double (*b)[3], Index* out) {
+    double total = 1.0;
+    for (int k = 0; k < 3; ++k) {
+      const double span = (b[1][k] - b[0][k]) / h(k) + 2.0 * margin;
+      out[k] = static_cast<Index>(std::ceil(span * kCellsPerBandwidth)) + 2;
+      total *= static_cast<double>(out[k]);
+    }
+    return total;
+  };
+  Index count[3];
+  const double (*chosen)[3] = grown;
+  if (nodesOf(grown, count) > static_cast<double>(budget)) chosen = box;
+  double lo[3], hi[3];
+  for (int k = 0; k < 3; ++k) lo[k] = chosen[0][k], hi[k] = chosen[1][k];
+  double total = nodesOf(chosen, count);
+  if (total > static_cast<double>(kMaxGridNodes)) {
+    // Shrink about the centre: the grid keeps the densest part, the rest takes the exact path.
+    const double f = std::cbrt(static_cast<double>(kMaxGridNodes) / total);
+    for (int k = 0; k < 3; ++k) {
+      const double c = 0.5 * (lo[k] + hi[k]);
+      const double half = 0.5 * (hi[k] - lo[k]) * f;
+      lo[k] = c - half;
+      hi[k] = c + half;
+    }
+  }
+  for (int k = 0; k < 3; ++k) {
+    const double spacing = h(k) / kCellsPerBandwidth;
+    g.inv[k] = 1.0 / spacing;
+    g.lo[k] = lo[k] - margin * h(k) - spacing;
+    g.n[k] = std::max<Index>(
+        2, static_cast<Index>(std::ceil((hi[k] - lo[k] + 2.0 * margin * h(k)) / spacing)) + 3);
+  }
+  return g;
+}
+
+// Separable convolution of the binned counts with the sampled Gaussian of variance h² − Δ²/3 per
+// axis (linear binning and linear interpolation each add Δ²/6), scaled to keep the kernel's mass,
+// cut off at kTruncation bandwidths. Values are in units of one residual's peak kernel.
+struct Taps {
+  std::vector<double> g[3];
+};
+Taps tapsFor(const Grid& grid, const Eigen::Vector3d& h) {
+  Taps t;
+  for (int k = 0; k < 3; ++k) {
+    const double spacing = 1.0 / grid.inv[k];
+    const double hg2 = std::max(h(k) * h(k) - spacing * spacing / 3.0, 0.25 * h(k) * h(k));
+    const double scale = h(k) / std::sqrt(hg2);
+    const int reach = static_cast<int>(std::ceil(kTruncation * h(k) / spacing));
+    t.g[k].resize(static_cast<std::size_t>(reach + 1));
+    for (int j = 0; j <= reach; ++j) {
+      const double x = j * spacing;
+      t.g[k][static_cast<std::size_t>(j)] = scale * std::exp(-0.5 * x * x / hg2);
+    }
+  }
+  return t;
+}
+
+void convolveAxis(double* grid, const Grid& g, int axis, const std::vector<double>& taps,
+                  std::vector<double>& line_in, std::vector<double>& line_out) {
+  const Index n0 = g.n[0], n1 = g.n[1], n2 = g.n[2];
+  const Index len = g.n[axis];
+  const Index stride = axis == 0 ? 1 : (axis == 1 ? n0 : n0 * n1);
+  const Index lines = g.nodes() / len;
+  const int reach = static_cast<int>(taps.size()) - 1;
+  (void)n2;
+KDEREG_OMP(omp parallel for schedule(static) firstprivate(line_in, line_out))
+  for (Index l = 0; l < lines; ++l) {
+    Index base;
+    if (axis == 0) {
+      base = l * n0;
+    } else if (axis == 1) {
+      base = (l / n0) * n0 * n1 + (l % n0);
+    } else {
+      base = l;
+    }
+    line_in.resize(static_cast<std::size_t>(len + 2 * reach));
+    line_out.resize(static_cast<std::size_t>(len));
+    std::fill(line_in.begin(), line_in.end(), 0.0);
+    bool any = false;
+    for (Index i = 0; i < len; ++i) {
+      const double x = grid[base + i * stride];
+      line_in[static_cast<std::size_t>(i + reach)] = x;
+      any = any || x != 0.0;
+    }
+    if (!any) continue;
+    const double* in = line_in.data() + reach;
+    for (Index i = 0; i < len; ++i) {
+      double s = taps[0] * in[i];
+      for (int j = 1; j <= reach; ++j) s += taps[static_cast<std::size_t>(j)] * (in[i - j] + in[i + j]);
+      line_out[static_cast<std::size_t>(i)] = s;
+    }
+    for (Index i = 0; i < len; ++i) {
+      grid[base + i * stride] = line_out[static_cast<std::size_t>(i)];
+    }
+  }
+}
+
+// Buffers kept across the estimates of one calling thread, so that a registration calling the
+// estimator once per iteration does not fault in fresh pages each time (page faults cost 1–14 µs
+// each on the hosts measured, docs/BENCHMARKS.md). They only grow; what one call leaves is what
+// the next reuses.
+struct Workspace {
+  std::vector<std::uint8_t> state;
+  std::vector<std::vector<std::int64_t>> counts;
+};
+Workspace& workspace() {
+  static thread_local Workspace w;
+  return w;
+}
+
+// Pairs of one block are handled in chunks of kChunk: loaded (relative to the reference pair) into
+// arrays, then residuals, weights and moment sums as loops over the arrays that vectorise (the
+// moment sums in vector lanes; their order is fixed by the chunk, so the thread count changes no
+// value, while machines with other vector widths differ in the last bits).
+constexpr int kChunk = 256;
+struct Chunk {
+  alignas(64) double p[3][kChunk];
+  alignas(64) double q[3][kChunk];
+  alignas(64) double e[3][kChunk];
+  alignas(64) double w[kChunk];    // weight of each pair in the sums (0: not summed)
+  alignas(64) double sel[kChunk];  // 1 for the pairs of the selected set's scatter
+  int len = 0;
+};
+
+// e = R p + c0 − q, c0 = R p0 + t − q0: the residual from coordinates relative to (p0, q0).
+KDEREG_TARGET_CLONES
+void chunkResiduals(Chunk& c, const double* rot, const double* off) {
+  // Locals, so that the stores into c cannot alias the transform's entries.
+  const double r0 = rot[0], r1 = rot[1], r2 = rot[2], r3 = rot[3], r4 = rot[4], r5 = rot[5],
+               r6 = rot[6], r7 = rot[7], r8 = rot[8], o0 = off[0], o1 = off[1], o2 = off[2];
+  const int len = c.len;
+  for (int i = 0; i < len; ++i) {
+    const double a = c.p[0][i], b = c.p[1][i], d = c.p[2][i];
+    c.e[0][i] = r0 * a + r1 * b + r2 * d + o0 - c.q[0][i];
+    c.e[1][i] = r3 * a + r4 * b + r5 * d + o1 - c.q[1][i];
+    c.e[2][i] = r6 * a + r7 * b + r8 * d + o2 - c.q[2][i];
+  }
+}
+
+// Fit moments Σ w (1, p, q, ppᵀ, qqᵀ, pqᵀ) of a chunk added to v (Fit::v's layout).
+KDEREG_TARGET_CLONES
+void chunkFit(const Chunk& c, double* v) {
+  const int len = c.len;
+  double a0 = 0, a1 = 0, a2 = 0, a3 = 0, a4 = 0, a5 = 0, a6 = 0, a7 = 0, a8 = 0, a9 = 0, a10 = 0,
+         a11 = 0, a12 = 0, a13 = 0, a14 = 0, a15 = 0, a16 = 0, a17 = 0, a18 = 0, a19 = 0, a20 = 0,
+         a21 = 0, a22 = 0, a23 = 0, a24 = 0, a25 = 0, a26 = 0, a27 = 0;
+#pragma omp simd reduction(+ : a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, \
+                               a15, a16, a17, a18, a19, a20, a21, a22, a23, a24, a25, a26, a27)
+  for (int i = 0; i < len; ++i) {
+    const double w = c.w[i];
+    const double px = c.p[0][i], py = c.p[1][i], pz = c.p[2][i];
+    const double qx = c.q[0][i], qy = c.q[1][i], qz = c.q[2][i];
+    const double wpx = w * px, wpy = w * py, wpz = w * pz;
+    const double wqx = w * qx, wqy = w * qy, wqz = w * qz;
+    a0 += w;
+    a1 += wpx, a2 += wpy, a3 += wpz;
+    a4 += wqx, a5 += wqy, a6 += wqz;
+    a7 += wpx * px, a8 += wpx * py, a9 += wpx * pz, a10 += wpy * py, a11 += wpy * pz;
+    a12 += wpz * pz;
+    a13 += wqx * qx, a14 += wqx * qy, a15 += wqx * qz, a16 += wqy * qy, a17 += wqy * qz;
+    a18 += wqz * qz;
+    a19 += wpx * qx, a20 += wpx * qy, a21 += wpx * qz;
+    a22 += wpy * qx, a23 += wpy * qy, a24 += wpy * qz;
+    a25 += wpz * qx, a26 += wpz * qy, a27 += wpz * qz;
+  }
+  const double a[28] = {a0,  a1,  a2,  a3,  a4,  a5,  a6,  a7,  a8,  a9,  a10, a11, a12, a13,
+                        a14, a15, a16, a17, a18, a19, a20, a21, a22, a23, a24, a25, a26, a27};
+  for (int k = 0; k < 28; ++k) v[k] += a[k];
+}
+
+// Scatter moments Σ sel (1, e, eeᵀ, epᵀ, p, ppᵀ) of a chunk added to v (Scatter::v's layout).
+KDEREG_TARGET_CLONES
+void chunkScatter(const Chunk& c, double* v) {
+  const int len = c.len;
+  double a0 = 0, a1 = 0, a2 = 0, a3 = 0, a4 = 0, a5 = 0, a6 = 0, a7 = 0, a8 = 0, a9 = 0, a10 = 0,
+         a11 = 0, a12 = 0, a13 = 0, a14 = 0, a15 = 0, a16 = 0, a17 = 0, a18 = 0, a19 = 0, a20 = 0,
+         a21 = 0, a22 = 0, a23 = 0, a24 = 0, a25 = 0, a26 = 0, a27 = 0;
+#pragma omp simd reduction(+ : a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, \
+                               a15, a16, a17, a18, a19, a20, a21, a22, a23, a24, a25, a26, a27)
+  for (int i = 0; i < len; ++i) {
+    const double s = c.sel[i];
+    const double px = c.p[0][i], py = c.p[1][i], pz = c.p[2][i];
+    const double ex = c.e[0][i], ey = c.e[1][i], ez = c.e[2][i];
+    const double sx = s * ex, sy = s * ey, sz = s * ez;
+    const double spx = s * px, spy = s * py, spz = s * pz;
+    a0 += s;
+    a1 += sx, a2 += sy, a3 += sz;
+    a4 += sx * ex, a5 += sx * ey, a6 += sx * ez, a7 += sy * ey, a8 += sy * ez, a9 += sz * ez;
+    a10 += sx * px, a11 += sx * py, a12 += sx * pz;
+    a13 += sy * px, a14 += sy * py, a15 += sy * pz;
+    a16 += sz * px, a17 += sz * py, a18 += sz * pz;
+    a19 += spx, a20 += spy, a21 += spz;
+    a22 += spx * px, a23 += spx * py, a24 += spx * pz, a25 += spy * py, a26 += spy * pz;
+    a27 += spz * pz;
+  }
+  const double a[28] = {a0,  a1,  a2,  a3,  a4,  a5,  a6,  a7,  a8,  a9,  a10, a11, a12, a13,
+                        a14, a15, a16, a17, a18, a19, a20, a21, a22, a23, a24, a25, a26, a27};
+  for (int k = 0; k < 28; ++k) v[k] += a[k];
+}
+
+// The acceptance rule on a chunk: now = (eᵀ Σ⁻¹ e ≤ c2) for usable pairs, w = now · prior,
+// sel = now, the residual norms (NaN for pairs that are not usable), and into sums[0..4] the
+// changed decisions against `was`, the accepted count, Σ r² (usable), Σ w and Σ w r².
+KDEREG_TARGET_CLONES
+void chunkRule(Chunk& c, const double* inv, double c2, const double* usable, const double* prior,
+               const double* was, double* now, double* norms, double* sums) {
+  double changed = 0, accepted = 0, sr2 = 0, sw = 0, swr2 = 0;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double i0 = inv[0], i1 = inv[1], i2 = inv[2], i3 = inv[3], i4 = inv[4], i5 = inv[5];
+  const int len = c.len;
+#pragma omp simd reduction(+ : changed, accepted, sr2, sw, swr2)
+  for (int i = 0; i < len; ++i) {
+    const double ex = c.e[0][i], ey = c.e[1][i], ez = c.e[2][i];
+    const double q2 = i0 * ex * ex + i3 * ey * ey + i5 * ez * ez +
+                      2.0 * (i1 * ex * ey + i2 * ex * ez + i4 * ey * ez);
+    const double u = usable[i];
+    const double acc = (q2 <= c2 ? 1.0 : 0.0) * u;
+    const double r2 = (ex * ex + ey * ey + ez * ez) * u;
+    now[i] = acc;
+    c.sel[i] = acc;
+    const double w = acc * prior[i];
+    c.w[i] = w;
+    norms[i] = u != 0.0 ? std::sqrt(r2) : nan;
+    changed += acc != was[i] ? 1.0 : 0.0;
+    accepted += acc;
+    sr2 += r2;
+    sw += w;
+    swr2 += w * r2;
+  }
+  sums[0] += changed, sums[1] += accepted, sums[2] += sr2, sums[3] += sw, sums[4] += swr2;
+}
+
+// Grid cells of a chunk's residuals: the node index of the cell's lower corner and the fractional
+// position per axis; cell = −1 for residuals outside the grid and for pairs with w = 0. Grid
+// coordinates are clamped to [−1, top] before the conversion, so it stays in range; indices fit in
+// 32 bits (kMaxGridNodes).
+struct Cells {
+  alignas(64) std::int32_t cell[kChunk];
+  alignas(64) double f[3][kChunk];
+};
+KDEREG_TARGET_CLONES
+void chunkCells(const Chunk& c, const double* lo, const double* inv, const double* top,
+                std::int32_t n0, std::int32_t n01, Cells& out) {
+  const double l0 = lo[0], l1 = lo[1], l2 = lo[2], v0 = inv[0], v1 = inv[1], v2 = inv[2];
+  const double t0 = top[0], t1 = top[1], t2 = top[2];
+  const int len = c.len;
+  for (int i = 0; i < len; ++i) {
+    const double gx = std::min(std::max((c.e[0][i] - l0) * v0, -1.0), t0);
+    const double gy = std::min(std::max((c.e[1][i] - l1) * v1, -1.0), t1);
+    const double gz = std::min(std::max((c.e[2][i] - l2) * v2, -1.0), t2);
+    const int inside = (c.w[i] != 0.0) & (gx >= 0.0) & (gx < t0) & (gy >= 0.0) & (gy < t1) &
+                       (gz >= 0.0) & (gz < t2);
+    const std::int32_t ix = static_cast<std::int32_t>(gx), iy = static_cast<std::int32_t>(gy),
+                       iz = static_cast<std::int32_t>(gz);
+    out.f[0][i] = gx - static_cast<double>(ix);
+    out.f[1][i] = gy - static_cast<double>(iy);
+    out.f[2][i] = gz - static_cast<double>(iz);
+    out.cell[i] = inside ? ix + iy * n0 + iz * n01 : -1;
+  }
+}
+
+// Trilinear interpolation of the grid at a chunk's residuals minus their own binned kernel (the
+// self term that linear binning then interpolation put in: per axis g0 ((1 − f)² + f²) +
+// 2 f (1 − f) g1), plus `self_add`; `self_add` alone for residuals outside the grid. Times the
+// prior: w = f · prior.
+KDEREG_TARGET_CLONES
+void chunkDensity(Chunk& c, const Cells& cells, const double* __restrict grid, std::int32_t n0,
+                  std::int32_t n01, const double* g0, const double* g1, double self_add,
+                  const double* prior) {
+  const double a0 = g0[0], a1 = g0[1], a2 = g0[2], b0 = g1[0], b1 = g1[1], b2 = g1[2];
+  const int len = c.len;
+  for (int i = 0; i < len; ++i) {
+    const std::int32_t at = cells.cell[i];
+    const bool inside = at >= 0;
+    const std::int32_t a = inside ? at : 0;
+    const double fx = cells.f[0][i], fy = cells.f[1][i], fz = cells.f[2][i];
+    const double* v0 = grid + a;
+    const double* v1 = v0 + n01;
+    const double x00 = v0[0] + fx * (v0[1] - v0[0]);
+    const double x10 = v0[n0] + fx * (v0[n0 + 1] - v0[n0]);
+    const double x01 = v1[0] + fx * (v1[1] - v1[0]);
+    const double x11 = v1[n0] + fx * (v1[n0 + 1] - v1[n0]);
+    const double y0 = x00 + fy * (x10 - x00);
+    const double y1 = x01 + fy * (x11 - x01);
+    const double interp = y0 + fz * (y1 - y0);
+    const double own = (a0 * ((1 - fx) * (1 - fx) + fx * fx) + 2 * fx * (1 - fx) * b0) *
+                       (a1 * ((1 - fy) * (1 - fy) + fy * fy) + 2 * fy * (1 - fy) * b1) *
+                       (a2 * ((1 - fz) * (1 - fz) + fz * fz) + 2 * fz * (1 - fz) * b2);
+    const double f = (inside ? std::max(interp - own, 0.0) : 0.0) + self_add;
+    c.w[i] = c.w[i] != 0.0 ? f * prior[i] : 0.0;
+  }
+}
+
+// Pairs [k0, k0 + len) at fixed strides (no index lists), relative to the reference pair, in one
+// loop that vectorises: coordinates of pairs that are not usable are loaded but replaced by 0, and
+// w = 1 marks the usable ones.
+#define KDEREG_LOAD_STRIDED(NAME, S)                                                            \
+  KDEREG_TARGET_CLONES                                                                          \
+  void NAME(const S* __restrict src, Index ss, const S* __restrict tgt, Index ts,               \
+            const std::uint8_t* __restrict state, Index k0, int len, const double* ref,         \
+            Chunk& c) {                                                                         \
+    const double p0 = ref[0], p1 = ref[1], p2 = ref[2], q0 = ref[3], q1 = ref[4], q2 = ref[5]; \
+    for (int i = 0; i < len; ++i) {                                                             \
+      const Index k = k0 + i;                                                                   \
+      const bool u = (state[k] & kUsable) != 0;                                                 \
+      const S* a = src + k * ss;                                                                \
+      const S* b = tgt + k * ts;                                                                \
+      c.p[0][i] = u ? static_cast<double>(a[0]) - p0 : 0.0;                                     \
+      c.p[1][i] = u ? static_cast<double>(a[1]) - p1 : 0.0;                                     \
+      c.p[2][i] = u ? static_cast<double>(a[2]) - p2 : 0.0;                                     \
+      c.q[0][i] = u ? static_cast<double>(b[0]) - q0 : 0.0;                                     \
+      c.q[1][i] = u ? static_cast<double>(b[1]) - q1 : 0.0;                                     \
+      c.q[2][i] = u ? static_cast<double>(b[2]) - q2 : 0.0;                                     \
+      c.w[i] = u ? 1.0 : 0.0;                                                                   \
+    }                                                                                           \
+    c.len = len;                                                                                \
+  }
+KDEREG_LOAD_STRIDED(loadStrided, float)
+KDEREG_LOAD_STRIDED(loadStrided, double)
+#undef KDEREG_LOAD_STRIDED
+
+// Everything one estimate on a typed view needs across its passes.
+template <typename S>
+class Passes {
+ public:
+  Passes(const PairView& view, const Params& params)
+      : v_(view), params_(params), n_(static_cast<Index>(view.size)),
+        ws_(workspace()), state_(ws_.state), counts_(ws_.counts) {
+    state_.assign(view.size, 0);
+    blocks_ = (n_ + kPassBlock - 1) / kPassBlock;
+  }
+
+  // Pass 0: state bytes, least-squares moments, the target spread's sums, the first bad index
+  // or prior.
+  Validity validate(const PairView& view) {
+    const auto inRange = [&](Index k) {
+      if (v_.si) {
+        const std::int32_t a = v_.si[k * v_.sis];
+        if (a < 0 || static_cast<std::size_t>(a) >= view.source_points) return false;
+      }
+      if (v_.ti) {
+        const std::int32_t b = v_.ti[k * v_.tis];
+        if (b < 0 || static_cast<std::size_t>(b) >= view.target_points) return false;
+      }
+      return true;
+    };
+    const auto finite = [](const double* s, const double* d) {
+      return std::isfinite(s[0]) && std::isfinite(s[1]) && std::isfinite(s[2]) &&
+             std::isfinite(d[0]) && std::isfinite(d[1]) && std::isfinite(d[2]);
+    };
+    // Reference pair: the first usable one (its coordinates are the offset of all moments).
+    for (Index k = 0; k < n_; ++k) {
+      if (!inRange(k)) break;
+      double s[3], d[3];
+      load(v_, k, s, d);
+      if (finite(s, d)) {
+        for (int a = 0; a < 3; ++a) p0_[a] = s[a], q0_[a] = d[a];
+        break;
+      }
+    }
+    return blocks([&](Index b, Index e) {
+      Validity out;
+      Chunk c;
+      for (Index k0 = b; k0 < e; k0 += kChunk) {
+        c.len = static_cast<int>(std::min<Index>(kChunk, e - k0));
+        for (int i = 0; i < c.len; ++i) {
+          const Index k = k0 + i;
+          c.w[i] = 0.0;
+          for (int a = 0; a < 3; ++a) c.p[a][i] = 0.0, c.q[a][i] = 0.0;
+          if (!inRange(k)) {
+            if (out.bad_index < 0) out.bad_index = k;
+            continue;
+          }
+          double s[3], d[3];
+          load(v_, k, s, d);
+          if (!finite(s, d)) continue;
+          const double w = v_.w(k);
+          if (!(w >= 0.0) || !std::isfinite(w)) {
+            if (out.bad_prior < 0) out.bad_prior = k;
+            continue;
+          }
+          state_[static_cast<std::size_t>(k)] = kUsable;
+          for (int a = 0; a < 3; ++a) c.p[a][i] = s[a] - p0_[a], c.q[a][i] = d[a] - q0_[a];
+          out.count += 1.0;
+          for (int a = 0; a < 3; ++a) out.sq[a] += c.q[a][i];
+          out.sqq += c.q[0][i] * c.q[0][i] + c.q[1][i] * c.q[1][i] + c.q[2][i] * c.q[2][i];
+          out.max_prior = std::max(out.max_prior, w);
+          c.w[i] = w;
+        }
+        chunkFit(c, out.fit.v);
+      }
+      return out;
+    });
+  }
+
+  // Residuals of a deterministic subsample (one per window of n / kStreamSample pairs, at a
+  // pseudo-random offset: sampling.h) under t; all of them below 2 · kStreamSample pairs.
+  Points sampleResiduals(const Eigen::Isometry3d& t, Index m) const {
+    const Pose x(t);
+    std::vector<Index> picks;
+    if (m >= 2 * kStreamSample) {
+      const Index stride = n_ / kStreamSample;
+      const Index count = (n_ + stride - 1) / stride;
+      picks.reserve(static_cast<std::size_t>(count));
+      for (Index j = 0; j < count; ++j) {
+        const Index k = detail::jitteredIndex(j, stride, n_);
+        if (state_[static_cast<std::size_t>(k)] & kUsable) picks.push_back(k);
+      }
+    } else {
+      picks.reserve(static_cast<std::size_t>(m));
+      for (Index k = 0; k < n_; ++k) {
+        if (state_[static_cast<std::size_t>(k)] & kUsable) picks.push_back(k);
+      }
+    }
+    Points e(3, static_cast<Index>(picks.size()));
+    for (std::size_t j = 0; j < picks.size(); ++j) {
+      double s[3], d[3];
+      load(v_, picks[j], s, d);
+      x.residual(s, d, e.col(static_cast<Index>(j)).data());
+    }
+    return e;
+  }
+
+  // One density round from transform t: the weighted fit's moments, the acceptance start's
+  // moments of the pairs with weight ≥ cut · (bound on the largest weight), the largest weight.
+  struct Round {
+    Fit fit;
+    Scatter selected;
+    double max_weight = 0.0;
+  };
+  Round densityRound(const Eigen::Isometry3d& t, const Points& sample, const Eigen::Vector3d& h,
+                     Index m, double max_prior, double cut, double* weights_out) {
+    Grid g = gridFor(sample, h, m);
+    const Index nodes = g.nodes();
+    double r[9], c0[3];
+    relativePose(t, r, c0);
+    // Pass A: linear binning into one fixed-point grid per thread; the residuals outside the grid
+    // per block, in pair order.
+    int threads = 1;
+#ifdef _OPENMP
+    threads = blocks_ > 1 ? omp_get_max_threads() : 1;
+#endif
+    counts_.resize(static_cast<std::size_t>(threads));
+    for (auto& cn : counts_) cn.assign(static_cast<std::size_t>(nodes), 0);
+    const std::int32_t n0 = static_cast<std::int32_t>(g.n[0]);
+    const std::int32_t n01 = static_cast<std::int32_t>(g.n[0] * g.n[1]);
+    const double top[3] = {static_cast<double>(g.n[0] - 1), static_cast<double>(g.n[1] - 1),
+                           static_cast<double>(g.n[2] - 1)};
+    forBlocks([&](Index, Index b, Index e, int tid) {
+      std::int64_t* cnt = counts_[static_cast<std::size_t>(tid)].data();
+      Chunk c;
+      Cells cells;
+      for (Index k0 = b; k0 < e; k0 += kChunk) {
+        loadChunk(k0, std::min<Index>(kChunk, e - k0), c);
+        chunkResiduals(c, r, c0);
+        chunkCells(c, g.lo, g.inv, top, n0, n01, cells);
+        for (int i = 0; i < c.len; ++i) {
+          if (cells.cell[i] < 0) continue;
+          const double fx = cells.f[0][i], fy = cells.f[1][i], fz = cells.f[2][i];
+          const double yz[4] = {(1.0 - fy) * (1.0 - fz), fy * (1.0 - fz), (1.0 - fy) * fz,
+                                fy * fz};
+          std::int64_t* at = cnt + cells.cell[i];
+          for (int j = 0; j < 4; ++j) {
+            std::int64_t* row = at + (j & 1) * n0 + (j >> 1) * n01;
+            row[0] += static_cast<std::int64_t>((1.0 - fx) * yz[j] * kFixedPoint + 0.5);
+            row[1] += static_cast<std::int64_t>(fx * yz[j] * kFixedPoint + 0.5);
+          }
+        }
+      }
+    });
+    // The threads' counts summed (exactly, in integers) into the first grid, whose storage then
+    // holds the values as doubles.
+    std::int64_t* total = counts_[0].data();
+    double* values = reinterpret_cast<double*>(total);
+    static_assert(sizeof(double) == sizeof(std::int64_t), "grid values reuse the counts");
+    {
+      const auto& cs = counts_;
+      const int nt = threads;
+KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
+      for (Index j = 0; j < nodes; ++j) {
+        std::int64_t sum = total[j];
+        for (int cc = 1; cc < nt; ++cc) sum += cs[static_cast<std::size_t>(cc)][static_cast<std::size_t>(j)];
+        const double val_j = static_cast<double>(sum) / kFixedPoint;
+        std::memcpy(values + j, &val_j, sizeof val_j);
+      }
+    }
+    const Taps taps = tapsFor(g, h);
+    std::vector<double> line_in, line_out;
+    for (int axis = 0; axis < 3; ++axis) {
+      convolveAxis(values, g, axis, taps.g[axis], line_in, line_out);
+    }
+    double grid_max = 0.0;
+    for (Index j = 0; j < nodes; ++j) grid_max = std::max(grid_max, values[j]);
+    const bool loo = params_.density.leave_one_out;
+    const double self_add = loo ? 0.0 : 1.0;
+    const double cut_weight = cut * (grid_max + self_add) * max_prior;
+    const double g0[3] = {taps.g[0][0], taps.g[1][0], taps.g[2][0]};
+    const double g1[3] = {taps.g[0].size() > 1 ? taps.g[0][1] : 0.0,
+                          taps.g[1].size() > 1 ? taps.g[1][1] : 0.0,
+                          taps.g[2].size() > 1 ? taps.g[2][1] : 0.0};
+    // Pass B.
+    return blocksIndexed([&](Index, Index b, Index e) {
+      Round out;
+      Chunk c;
+      Cells cells;
+      alignas(64) double prior[kChunk];
+      for (Index k0 = b; k0 < e; k0 += kChunk) {
+        loadChunk(k0, std::min<Index>(kChunk, e - k0), c);
+        chunkResiduals(c, r, c0);
+        chunkCells(c, g.lo, g.inv, top, n0, n01, cells);
+        for (int i = 0; i < c.len; ++i) prior[i] = v_.prior ? v_.w(k0 + i) : 1.0;
+        chunkDensity(c, cells, values, n0, n01, g0, g1, self_add, prior);
+        double mx = out.max_weight;
+        for (int i = 0; i < c.len; ++i) {
+          mx = std::max(mx, c.w[i]);
+          c.sel[i] = c.w[i] >= cut_weight && c.w[i] > 0.0 ? 1.0 : 0.0;
+        }
+        out.max_weight = mx;
+        if (weights_out) std::copy(c.w, c.w + c.len, weights_out + k0);
+        chunkFit(c, out.fit.v);
+        chunkScatter(c, out.selected.v);
+      }
+      return out;
+    }, [](Round& a, const Round& o) {
+      a.fit.add(o.fit);
+      a.selected.add(o.selected);
+      a.max_weight = std::max(a.max_weight, o.max_weight);
+    });
+  }
+
+  // One round of the acceptance rule under t with Σ⁻¹ = `inv`: flags, residual norms, the refit's
+  // moments on the accepted pairs (times the prior) and their scatter moments.
+  struct Rule {
+    Fit fit;
+    Scatter scatter;
+    double changed = 0.0;
+    double accepted = 0.0;
+    double sum_r2 = 0.0;    // Σ r² over usable pairs
+    double sum_wr2 = 0.0;   // Σ w r² over accepted pairs (w = prior)
+    double sum_w = 0.0;
+  };
+  Rule rule(const Eigen::Isometry3d& t, const Eigen::Matrix3d& inv, double c2, double* norms) {
+    double r[9], c0[3];
+    relativePose(t, r, c0);
+    const double iv[6] = {inv(0, 0), inv(0, 1), inv(0, 2), inv(1, 1), inv(1, 2), inv(2, 2)};
+    return blocksIndexed([&](Index, Index b, Index e) {
+      Rule out;
+      Chunk c;
+      alignas(64) double usable[kChunk], prior[kChunk], was[kChunk], now[kChunk];
+      for (Index k0 = b; k0 < e; k0 += kChunk) {
+        loadChunk(k0, std::min<Index>(kChunk, e - k0), c);
+        chunkResiduals(c, r, c0);
+        for (int i = 0; i < c.len; ++i) {
+          const std::uint8_t st = state_[static_cast<std::size_t>(k0 + i)];
+          usable[i] = (st & kUsable) ? 1.0 : 0.0;
+          prior[i] = (st & kUsable) && v_.prior ? v_.w(k0 + i) : usable[i];
+          was[i] = (st & kAccepted) ? 1.0 : 0.0;
+        }
+        double sums[5] = {0, 0, 0, 0, 0};
+        chunkRule(c, iv, c2, usable, prior, was, now, norms + k0, sums);
+        out.changed += sums[0];
+        out.accepted += sums[1];
+        out.sum_r2 += sums[2];
+        out.sum_w += sums[3];
+        out.sum_wr2 += sums[4];
+        for (int i = 0; i < c.len; ++i) {
+          std::uint8_t& st = state_[static_cast<std::size_t>(k0 + i)];
+          st = static_cast<std::uint8_t>((st & kUsable) | (now[i] != 0.0 ? kAccepted : 0));
+        }
+        chunkFit(c, out.fit.v);
+        chunkScatter(c, out.scatter.v);
+      }
+      return out;
+    }, [](Rule& a, const Rule& o) {
+      a.fit.add(o.fit);
+      a.scatter.add(o.scatter);
+      a.changed += o.changed;
+      a.accepted += o.accepted;
+      a.sum_r2 += o.sum_r2;
+      a.sum_wr2 += o.sum_wr2;
+      a.sum_w += o.sum_w;
+    });
+  }
+
+  // Residual norms under t, and Σ r², Σ w r², Σ w with w = weights.
+  struct Norms {
+    double sum_r2 = 0.0, sum_wr2 = 0.0, sum_w = 0.0;
+  };
+  Norms norms(const Eigen::Isometry3d& t, const double* weights, double* out_norms) {
+    double r[9], c0[3];
+    relativePose(t, r, c0);
+    return blocksIndexed([&](Index, Index b, Index e) {
+      Norms out;
+      Chunk c;
+      for (Index k0 = b; k0 < e; k0 += kChunk) {
+        loadChunk(k0, std::min<Index>(kChunk, e - k0), c);
+        chunkResiduals(c, r, c0);
+        for (int i = 0; i < c.len; ++i) {
+          if (c.w[i] == 0.0) continue;
+          const Index k = k0 + i;
+          const double r2 = c.e[0][i] * c.e[0][i] + c.e[1][i] * c.e[1][i] + c.e[2][i] * c.e[2][i];
+          out_norms[k] = std::sqrt(r2);
+          out.sum_r2 += r2;
+          out.sum_wr2 += weights[k] * r2;
+          out.sum_w += weights[k];
+        }
+      }
+      return out;
+    }, [](Norms& a, const Norms& o) {
+      a.sum_r2 += o.sum_r2;
+      a.sum_wr2 += o.sum_wr2;
+      a.sum_w += o.sum_w;
+    });
+  }
+
+  const std::vector<std::uint8_t>& state() const { return state_; }
+  Eigen::Vector3d p0() const { return Eigen::Vector3d(p0_[0], p0_[1], p0_[2]); }
+  Eigen::Vector3d q0() const { return Eigen::Vector3d(q0_[0], q0_[1], q0_[2]); }
+  double prior(Index k) const { return v_.w(k); }
+
+ private:
+  // Pairs [k0, k0 + len) relative to the reference pair; w = 1 for usable pairs, 0 (and zero
+  // coordinates) for the others.
+  void loadChunk(Index k0, Index len, Chunk& c) const {
+    if (!v_.si && !v_.ti) {
+      const double ref[6] = {p0_[0], p0_[1], p0_[2], q0_[0], q0_[1], q0_[2]};
+      loadStrided(v_.src, v_.ss, v_.tgt, v_.ts, state_.data(), k0, static_cast<int>(len), ref, c);
+      return;
+    }
+    c.len = static_cast<int>(len);
+    for (int i = 0; i < c.len; ++i) {
+      const Index k = k0 + i;
+      if (!(state_[static_cast<std::size_t>(k)] & kUsable)) {
+        for (int a = 0; a < 3; ++a) c.p[a][i] = 0.0, c.q[a][i] = 0.0;
+        c.w[i] = 0.0;
+        continue;
+      }
+      const S* s = v_.s(k);
+      const S* d = v_.d(k);
+      for (int a = 0; a < 3; ++a) {
+        c.p[a][i] = static_cast<double>(s[a]) - p0_[a];
+        c.q[a][i] = static_cast<double>(d[a]) - q0_[a];
+      }
+      c.w[i] = 1.0;
+    }
+  }
+  // R and c0 = R p0 + t − q0 of the residual from relative coordinates.
+  void relativePose(const Eigen::Isometry3d& t, double* r, double* c0) const {
+    const Eigen::Matrix3d& rot = t.linear();
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < 3; ++b) r[3 * a + b] = rot(a, b);
+    }
+    const Eigen::Vector3d c = rot * Eigen::Vector3d(p0_[0], p0_[1], p0_[2]) + t.translation() -
+                              Eigen::Vector3d(q0_[0], q0_[1], q0_[2]);
+    for (int a = 0; a < 3; ++a) c0[a] = c(a);
+  }
+  template <typename Pass>
+  auto blocks(const Pass& pass) {
+    return detail::blockSum(0, n_, pass, [](auto& a, const auto& b) { a.add(b); });
+  }
+  // pass(block, begin, end) per block, results added in block order.
+  template <typename Pass, typename Add>
+  auto blocksIndexed(const Pass& pass, const Add& add) {
+    using R = decltype(pass(Index(0), Index(0), Index(0)));
+    if (blocks_ <= 1) return pass(0, 0, n_);
+    std::vector<R> part(static_cast<std::size_t>(blocks_));
+KDEREG_OMP(omp parallel for schedule(static, 1))
+    for (Index blk = 0; blk < blocks_; ++blk) {
+      const Index lo = blk * kPassBlock;
+      part[static_cast<std::size_t>(blk)] = pass(blk, lo, std::min(n_, lo + kPassBlock));
+    }
+    R sum = part[0];
+    for (std::size_t blk = 1; blk < part.size(); ++blk) add(sum, part[blk]);
+    return sum;
+  }
+  // fn(block, begin, end, thread) per block.
+  template <typename Fn>
+  void forBlocks(const Fn& fn) {
+    if (blocks_ <= 1) {
+      fn(0, 0, n_, 0);
+      return;
+    }
+KDEREG_OMP(omp parallel for schedule(static, 1))
+    for (Index blk = 0; blk < blocks_; ++blk) {
+      int tid = 0;
+#ifdef _OPENMP
+      tid = omp_get_thread_num();
+#endif
+      const Index lo = blk * kPassBlock;
+      fn(blk, lo, std::min(n_, lo + kPassBlock), tid);
+    }
+  }
+
+  Typed<S> v_;
+  const Params& params_;
+  Index n_;
+  Index blocks_ = 0;
+  Workspace& ws_;
+  std::vector<std::uint8_t>& state_;
+  std::vector<std::vector<std::int64_t>>& counts_;
+  double p0_[3] = {0, 0, 0}, q0_[3] = {0, 0, 0};
+};
+
+// The settings the passes cover; the others go to the general path.
+bool streamable(const Params& p) {
+  if (p.max_iterations == 0) return true;
+  return !p.consensus.enabled && p.weight_cap == 0.0 &&
+         p.density.evaluator != DensityEvaluator::Exact &&
+         !(p.acceptance.enabled && p.acceptance.adaptive_loss);
+}
+
+void validateView(const PairView& v) {
+  std::ostringstream msg;
+  if (v.size > 0 && (v.source == nullptr || v.target == nullptr)) {
+    msg << "kdereg::estimate: the pair view has " << v.size << " pairs but no coordinates";
+  } else if (v.source_stride < 3 || v.target_stride < 3) {
+    msg << "kdereg::estimate: point strides " << v.source_stride << " and " << v.target_stride
+        << " must be at least 3 (x, y, z)";
+  } else if ((v.source_index && v.source_index_stride < 1) ||
+             (v.target_index && v.target_index_stride < 1) || (v.prior && v.prior_stride < 1)) {
+    msg << "kdereg::estimate: index and prior strides must be at least 1";
+  } else if (v.size > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()) * 4) {
+    msg << "kdereg::estimate: " << v.size << " pairs are too many";
+  } else {
+    return;
+  }
+  throw InvalidInput(msg.str());
+}
+
+// The general path on a copy of the view's pairs (out-of-range indices are errors).
+template <typename S>
+Result generalPath(const PairView& view, const Params& params) {
+  const Typed<S> v(view);
+  const Index n = static_cast<Index>(view.size);
+  Points s(3, n), d(3, n);
+  Eigen::VectorXd w;
+  if (view.prior) w.resize(n);
+  for (Index k = 0; k < n; ++k) {
+    const std::int32_t a = v.si ? v.si[k * v.sis] : 0;
+    const std::int32_t b = v.ti ? v.ti[k * v.tis] : 0;
+    if ((v.si && (a < 0 || static_cast<std::size_t>(a) >= view.source_points)) ||
+        (v.ti && (b < 0 || static_cast<std::size_t>(b) >= view.target_points))) {
+      std::ostringstream msg;
+      msg << "kdereg::estimate: pair " << k << " indexes point " << (v.si ? a : k) << " -> "
+          << (v.ti ? b : k) << ", outside the " << view.source_points << " source and "
+          << view.target_points << " target points";
+      throw InvalidInput(msg.str());
+    }
+    const S* ps = v.s(k);
+    const S* pd = v.d(k);
+    s.col(k) << ps[0], ps[1], ps[2];
+    d.col(k) << pd[0], pd[1], pd[2];
+    if (view.prior) w(k) = v.w(k);
+  }
+  return detail::estimatePoints(s, d, params, w);
+}
+
+template <typename S>
+Result streamPath(const PairView& view, const Params& params) {
+  Passes<S> passes(view, params);
+  const Validity valid = passes.validate(view);
+  const Index n = static_cast<Index>(view.size);
+  if (valid.bad_index >= 0 || valid.bad_prior >= 0 || valid.count < kStreamMinPairs ||
+      !streamable(params)) {
+    // Errors are reported, and small sets estimated, by the general path, as for 3×N input.
+    return generalPath<S>(view, params);
+  }
+  const Index m = static_cast<Index>(valid.count);
+  Result result;
+  result.used_pairs = static_cast<std::size_t>(m);
+  result.skipped_nonfinite = static_cast<std::size_t>(n - m);
+  const Eigen::Vector3d p0 = passes.p0(), q0 = passes.q0();
+  if (!(valid.fit.v[0] > 0.0)) throw DegenerateInput("kdereg::estimate: all prior weights are zero");
+  Eigen::Isometry3d t = detail::rigidFromMoments(valid.fit.moments(), p0, q0, params.degeneracy_ratio);
+  const double md = static_cast<double>(m);
+  const Eigen::Vector3d mean_q(valid.sq[0] / md, valid.sq[1] / md, valid.sq[2] / md);
+  const double target_spread = std::sqrt(std::max(valid.sqq / md - mean_q.squaredNorm(), 0.0));
+  const double scale_floor = 1e-9 * target_spread;
+
+  result.weights = Eigen::VectorXd::Zero(n);
+  result.residuals = Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
+  const auto& state = passes.state();
+
+  const bool rounds = params.max_iterations > 0 && m >= params.min_pairs_for_density;
+  result.termination = params.max_iterations == 0 ? Termination::LeastSquares
+                                                  : (rounds ? Termination::MaxIterations
+                                                            : Termination::TooFewPairs);
+  result.converged = !rounds;
+  const bool accept = params.acceptance.enabled && rounds;
+  const double c = params.acceptance.threshold;
+  const double cut = std::exp(-0.5 * c * c);
+  typename Passes<S>::Round last;
+  // Without the acceptance refit the weights are the last successful round's: written to scratch,
+  // swapped in when the round's fit succeeds.
+  Eigen::VectorXd scratch;
+  if (!accept && rounds) scratch = Eigen::VectorXd::Zero(n);
+  Eigen::Isometry3d last_from = t;  // the transform the last round's residuals were taken under
+  bool have_round = false;
+  if (rounds) {
+    for (int it = 0; it < params.max_iterations; ++it) {
+      const Points sample = passes.sampleResiduals(t, m);
+      const Eigen::Vector3d h = detail::bandwidthOfSample(sample, m, params.density, scale_floor);
+      typename Passes<S>::Round round = passes.densityRound(
+          t, sample, h, m, valid.max_prior, cut, accept ? nullptr : scratch.data());
+      if (!(round.max_weight > 0.0) || !std::isfinite(round.max_weight)) {
+        std::ostringstream msg;
+        msg << "kdereg::estimate: all density weights are zero in round " << it + 1
+            << " (bandwidth " << h.transpose() << "): every residual is isolated; use a larger"
+            << " bandwidth or 0 for automatic";
+        throw DegenerateInput(msg.str());
+      }
+      Eigen::Isometry3d next;
+      try {
+        next = detail::rigidFromMoments(round.fit.moments(), p0, q0, params.degeneracy_ratio);
+      } catch (const DegenerateInput&) {
+        result.termination = Termination::DegenerateWeights;
+        break;
+      }
+      result.bandwidths.push_back(h);
+      result.iterations = it + 1;
+      last = round;
+      last_from = t;
+      have_round = true;
+      if (!accept) result.weights.swap(scratch);
+      const double dr = rotationAngle(next, t);
+      const double dt = (next.translation() - t.translation()).norm();
+      t = next;
+      const bool small = dr < params.tolerance && dt <= params.tolerance * target_spread;
+      result.converged = small;
+      if (small && params.early_stop) {
+        result.termination = Termination::Converged;
+        break;
+      }
+    }
+  }
+
+  if (accept && have_round) {
+    const AcceptanceParams& ap = params.acceptance;
+    const double c2 = c * c;
+    const double kappa = detail::chi5Cdf(c2) / detail::chi3Cdf(c2);
+    const Eigen::Matrix3d reg = scale_floor * scale_floor * Eigen::Matrix3d::Identity();
+    const std::size_t sel = last.selected.count();
+    Eigen::Matrix3d cov;
+    if (sel >= 3) {
+      cov = detail::shrink(
+                last.selected.under(last_from, t, p0) / (static_cast<double>(sel) * kappa), sel,
+                ap) + reg;
+    } else {
+      // No pair reached the cut (the largest weight is only bounded, not known, in the pass):
+      // start from a covariance that accepts the bulk, 100 last bandwidths wide.
+      const double wide = 100.0 * result.bandwidths.back().maxCoeff();
+      cov = Eigen::Matrix3d::Identity() * wide * wide + reg;
+    }
+    for (int round = 0; round <= ap.max_rounds; ++round) {
+
+      const Eigen::Matrix3d inv = cov.inverse();
+      const typename Passes<S>::Rule r = passes.rule(t, inv, c2, result.residuals.data());
+      result.accepted_count = static_cast<std::size_t>(r.accepted);
+      result.residual_covariance = cov;
+      result.rms = std::sqrt(r.sum_r2 / md);
+      result.weighted_rms = r.sum_w > 0.0 ? std::sqrt(r.sum_wr2 / r.sum_w) : 0.0;
+      if (round > 0 && r.changed <= static_cast<double>(detail::settledChanges(
+                                         ap, static_cast<std::size_t>(r.accepted)))) {
+        break;
+      }
+      if (round == ap.max_rounds || r.accepted < 3.0 || !(r.fit.v[0] > 0.0)) break;
+      Eigen::Isometry3d next;
+      try {
+        next = detail::rigidFromMoments(r.fit.moments(), p0, q0, params.degeneracy_ratio);
+      } catch (const DegenerateInput&) {
+        break;
+      }
+      const std::size_t acc = r.scatter.count();
+      cov = detail::shrink(r.scatter.under(t, next, p0) / (static_cast<double>(acc) * kappa), acc,
+                           ap) + reg;
+      t = next;
+    }
+    result.accepted.assign(static_cast<std::size_t>(n), false);
+    double wmax = 0.0;
+    for (Index k = 0; k < n; ++k) {
+      if (state[static_cast<std::size_t>(k)] & kAccepted) {
+        result.accepted[static_cast<std::size_t>(k)] = true;
+        result.weights(k) = passes.prior(k);
+        wmax = std::max(wmax, result.weights(k));
+      }
+    }
+    if (!(wmax > 0.0)) {  // the rule accepted nothing with a positive prior
+      for (Index k = 0; k < n; ++k) {
+        if (state[static_cast<std::size_t>(k)] & kUsable) result.weights(k) = passes.prior(k);
+      }
+      wmax = result.weights.maxCoeff();
+      const auto sums = passes.norms(t, result.weights.data(), result.residuals.data());
+      result.weighted_rms = std::sqrt(sums.sum_wr2 / sums.sum_w);
+    }
+    result.weights /= wmax;
+  } else {
+    if (!have_round) {
+      for (Index k = 0; k < n; ++k) {
+        if (state[static_cast<std::size_t>(k)] & kUsable) result.weights(k) = passes.prior(k);
+      }
+    }
+    const auto sums = passes.norms(t, result.weights.data(), result.residuals.data());
+    result.rms = std::sqrt(sums.sum_r2 / md);
+    result.weighted_rms = std::sqrt(sums.sum_wr2 / sums.sum_w);
+    result.weights /= result.weights.maxCoeff();
+  }
+  result.T_target_source = t;
+  return result;
+}
+
+}  // namespace
+
+Result estimate(const PairView& pairs, const Params& params) {
+  detail::validateParams(params);
+  validateView(pairs);
+  if (pairs.type == PairView::Type::Float) return streamPath<float>(pairs, params);
+  return streamPath<double>(pairs, params);
+}
+
+}  // namespace kdereg
