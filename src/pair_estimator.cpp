@@ -20,8 +20,6 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
-#include <cstdio>
-#include <cstdlib>
 #include <limits>
 #include <sstream>
 #include <vector>
