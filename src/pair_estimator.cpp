@@ -22,6 +22,7 @@
 #include <cstring>
 #include <limits>
 #include <sstream>
+#include <type_traits>
 #include <vector>
 
 #ifdef _OPENMP
@@ -407,6 +408,7 @@ void chunkResiduals(Chunk& c, const double* rot, const double* off) {
   const double r0 = rot[0], r1 = rot[1], r2 = rot[2], r3 = rot[3], r4 = rot[4], r5 = rot[5],
                r6 = rot[6], r7 = rot[7], r8 = rot[8], o0 = off[0], o1 = off[1], o2 = off[2];
   const int len = c.len;
+#pragma omp simd
   for (int i = 0; i < len; ++i) {
     const double a = c.p[0][i], b = c.p[1][i], d = c.p[2][i];
     c.e[0][i] = r0 * a + r1 * b + r2 * d + o0 - c.q[0][i];
@@ -521,19 +523,23 @@ void chunkCells(const Chunk& c, const double* lo, const double* inv, const doubl
                 std::int32_t n0, std::int32_t n01, Cells& out) {
   const double l0 = lo[0], l1 = lo[1], l2 = lo[2], v0 = inv[0], v1 = inv[1], v2 = inv[2];
   const double t0 = top[0], t1 = top[1], t2 = top[2];
+  const double m0 = n0, m01 = n01;
   const int len = c.len;
+  // All in double (the node index is exact below 2^53), as GCC vectorises it.
+#pragma omp simd
   for (int i = 0; i < len; ++i) {
-    const double gx = std::min(std::max((c.e[0][i] - l0) * v0, -1.0), t0);
-    const double gy = std::min(std::max((c.e[1][i] - l1) * v1, -1.0), t1);
-    const double gz = std::min(std::max((c.e[2][i] - l2) * v2, -1.0), t2);
-    const int inside = (c.w[i] != 0.0) & (gx >= 0.0) & (gx < t0) & (gy >= 0.0) & (gy < t1) &
-                       (gz >= 0.0) & (gz < t2);
-    const std::int32_t ix = static_cast<std::int32_t>(gx), iy = static_cast<std::int32_t>(gy),
-                       iz = static_cast<std::int32_t>(gz);
-    out.f[0][i] = gx - static_cast<double>(ix);
-    out.f[1][i] = gy - static_cast<double>(iy);
-    out.f[2][i] = gz - static_cast<double>(iz);
-    out.cell[i] = inside ? ix + iy * n0 + iz * n01 : -1;
+    double gx = (c.e[0][i] - l0) * v0, gy = (c.e[1][i] - l1) * v1, gz = (c.e[2][i] - l2) * v2;
+    gx = gx < -1.0 ? -1.0 : (gx > t0 ? t0 : gx);
+    gy = gy < -1.0 ? -1.0 : (gy > t1 ? t1 : gy);
+    gz = gz < -1.0 ? -1.0 : (gz > t2 ? t2 : gz);
+    const double inside = (c.w[i] != 0.0 ? 1.0 : 0.0) * (gx >= 0.0 ? 1.0 : 0.0) *
+                          (gx < t0 ? 1.0 : 0.0) * (gy >= 0.0 ? 1.0 : 0.0) *
+                          (gy < t1 ? 1.0 : 0.0) * (gz >= 0.0 ? 1.0 : 0.0) * (gz < t2 ? 1.0 : 0.0);
+    const double ix = std::trunc(gx), iy = std::trunc(gy), iz = std::trunc(gz);
+    out.f[0][i] = gx - ix;
+    out.f[1][i] = gy - iy;
+    out.f[2][i] = gz - iz;
+    out.cell[i] = static_cast<std::int32_t>(inside != 0.0 ? ix + iy * m0 + iz * m01 : -1.0);
   }
 }
 
@@ -547,54 +553,69 @@ void chunkDensity(Chunk& c, const Cells& cells, const double* __restrict grid, s
                   const double* prior) {
   const double a0 = g0[0], a1 = g0[1], a2 = g0[2], b0 = g1[0], b1 = g1[1], b2 = g1[2];
   const int len = c.len;
+#pragma omp simd
   for (int i = 0; i < len; ++i) {
     const std::int32_t at = cells.cell[i];
-    const bool inside = at >= 0;
-    const std::int32_t a = inside ? at : 0;
+    const double inside = at >= 0 ? 1.0 : 0.0;
+    const std::int32_t a = at & ~(at >> 31);  // max(at, 0): node 0 for residuals outside
     const double fx = cells.f[0][i], fy = cells.f[1][i], fz = cells.f[2][i];
-    const double* v0 = grid + a;
-    const double* v1 = v0 + n01;
-    const double x00 = v0[0] + fx * (v0[1] - v0[0]);
-    const double x10 = v0[n0] + fx * (v0[n0 + 1] - v0[n0]);
-    const double x01 = v1[0] + fx * (v1[1] - v1[0]);
-    const double x11 = v1[n0] + fx * (v1[n0 + 1] - v1[n0]);
+    const double v000 = grid[a], v100 = grid[a + 1], v010 = grid[a + n0];
+    const double v110 = grid[a + n0 + 1], v001 = grid[a + n01], v101 = grid[a + n01 + 1];
+    const double v011 = grid[a + n01 + n0], v111 = grid[a + n01 + n0 + 1];
+    const double x00 = v000 + fx * (v100 - v000);
+    const double x10 = v010 + fx * (v110 - v010);
+    const double x01 = v001 + fx * (v101 - v001);
+    const double x11 = v011 + fx * (v111 - v011);
     const double y0 = x00 + fy * (x10 - x00);
     const double y1 = x01 + fy * (x11 - x01);
     const double interp = y0 + fz * (y1 - y0);
     const double own = (a0 * ((1 - fx) * (1 - fx) + fx * fx) + 2 * fx * (1 - fx) * b0) *
                        (a1 * ((1 - fy) * (1 - fy) + fy * fy) + 2 * fy * (1 - fy) * b1) *
                        (a2 * ((1 - fz) * (1 - fz) + fz * fz) + 2 * fz * (1 - fz) * b2);
-    const double f = (inside ? std::max(interp - own, 0.0) : 0.0) + self_add;
+    const double d = interp - own;
+    const double f = inside * (d > 0.0 ? d : 0.0) + self_add;
     c.w[i] = c.w[i] != 0.0 ? f * prior[i] : 0.0;
   }
 }
 
-// Pairs [k0, k0 + len) at fixed strides (no index lists), relative to the reference pair, in one
-// loop that vectorises: coordinates of pairs that are not usable are loaded but replaced by 0, and
-// w = 1 marks the usable ones.
-#define KDEREG_LOAD_STRIDED(NAME, S)                                                            \
+// Pairs at fixed strides (no index lists), relative to the reference pair, in loops that
+// vectorise: all coordinates are loaded, then those of pairs that are not usable are replaced by 0
+// (a select: they may be NaN), and w = 1 marks the usable ones. One function per common stride
+// (PCL's 4- and 8-float points, Eigen's 3×N doubles), so the compiler sees a constant stride.
+#define KDEREG_LOAD_STRIDED(NAME, S, SS, TS)                                                    \
   KDEREG_TARGET_CLONES                                                                          \
-  void NAME(const S* __restrict src, Index ss, const S* __restrict tgt, Index ts,               \
-            const std::uint8_t* __restrict state, Index k0, int len, const double* ref,         \
-            Chunk& c) {                                                                         \
+  void NAME(const S* __restrict a0, const S* __restrict b0, const std::uint8_t* __restrict st, \
+            int len, const double* ref, Chunk& c) {                                             \
     const double p0 = ref[0], p1 = ref[1], p2 = ref[2], q0 = ref[3], q1 = ref[4], q2 = ref[5]; \
-    for (int i = 0; i < len; ++i) {                                                             \
-      const Index k = k0 + i;                                                                   \
-      const bool u = (state[k] & kUsable) != 0;                                                 \
-      const S* a = src + k * ss;                                                                \
-      const S* b = tgt + k * ts;                                                                \
-      c.p[0][i] = u ? static_cast<double>(a[0]) - p0 : 0.0;                                     \
-      c.p[1][i] = u ? static_cast<double>(a[1]) - p1 : 0.0;                                     \
-      c.p[2][i] = u ? static_cast<double>(a[2]) - p2 : 0.0;                                     \
-      c.q[0][i] = u ? static_cast<double>(b[0]) - q0 : 0.0;                                     \
-      c.q[1][i] = u ? static_cast<double>(b[1]) - q1 : 0.0;                                     \
-      c.q[2][i] = u ? static_cast<double>(b[2]) - q2 : 0.0;                                     \
-      c.w[i] = u ? 1.0 : 0.0;                                                                   \
+    _Pragma("omp simd") for (int i = 0; i < len; ++i) {                                         \
+      c.p[0][i] = static_cast<double>(a0[SS * i]) - p0;                                         \
+      c.p[1][i] = static_cast<double>(a0[SS * i + 1]) - p1;                                     \
+      c.p[2][i] = static_cast<double>(a0[SS * i + 2]) - p2;                                     \
+      c.q[0][i] = static_cast<double>(b0[TS * i]) - q0;                                         \
+      c.q[1][i] = static_cast<double>(b0[TS * i + 1]) - q1;                                     \
+      c.q[2][i] = static_cast<double>(b0[TS * i + 2]) - q2;                                     \
     }                                                                                           \
-    c.len = len;                                                                                \
+    keepUsable(st, len, c);                                                                     \
   }
-KDEREG_LOAD_STRIDED(loadStrided, float)
-KDEREG_LOAD_STRIDED(loadStrided, double)
+
+KDEREG_TARGET_CLONES
+void keepUsable(const std::uint8_t* __restrict st, int len, Chunk& c) {
+#pragma omp simd
+  for (int i = 0; i < len; ++i) {
+    const bool ok = (st[i] & kUsable) != 0;
+    c.p[0][i] = ok ? c.p[0][i] : 0.0;
+    c.p[1][i] = ok ? c.p[1][i] : 0.0;
+    c.p[2][i] = ok ? c.p[2][i] : 0.0;
+    c.q[0][i] = ok ? c.q[0][i] : 0.0;
+    c.q[1][i] = ok ? c.q[1][i] : 0.0;
+    c.q[2][i] = ok ? c.q[2][i] : 0.0;
+    c.w[i] = ok ? 1.0 : 0.0;
+  }
+  c.len = len;
+}
+KDEREG_LOAD_STRIDED(loadFloat4, float, 4, 4)
+KDEREG_LOAD_STRIDED(loadFloat8, float, 8, 8)
+KDEREG_LOAD_STRIDED(loadDouble3, double, 3, 3)
 #undef KDEREG_LOAD_STRIDED
 
 // Everything one estimate on a typed view needs across its passes.
@@ -874,8 +895,11 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
         loadChunk(k0, std::min<Index>(kChunk, e - k0), c);
         chunkResiduals(c, r, c0);
         for (int i = 0; i < c.len; ++i) {
-          if (c.w[i] == 0.0) continue;
           const Index k = k0 + i;
+          if (c.w[i] == 0.0) {
+            out_norms[k] = std::numeric_limits<double>::quiet_NaN();
+            continue;
+          }
           const double r2 = c.e[0][i] * c.e[0][i] + c.e[1][i] * c.e[1][i] + c.e[2][i] * c.e[2][i];
           out_norms[k] = std::sqrt(r2);
           out.sum_r2 += r2;
@@ -900,10 +924,18 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
   // Pairs [k0, k0 + len) relative to the reference pair; w = 1 for usable pairs, 0 (and zero
   // coordinates) for the others.
   void loadChunk(Index k0, Index len, Chunk& c) const {
-    if (!v_.si && !v_.ti) {
+    if (!v_.si && !v_.ti && v_.ss == v_.ts) {
       const double ref[6] = {p0_[0], p0_[1], p0_[2], q0_[0], q0_[1], q0_[2]};
-      loadStrided(v_.src, v_.ss, v_.tgt, v_.ts, state_.data(), k0, static_cast<int>(len), ref, c);
-      return;
+      const S* a = v_.src + k0 * v_.ss;
+      const S* b = v_.tgt + k0 * v_.ts;
+      const std::uint8_t* st = state_.data() + k0;
+      const int n = static_cast<int>(len);
+      if constexpr (std::is_same<S, float>::value) {
+        if (v_.ss == 4) return loadFloat4(a, b, st, n, ref, c);
+        if (v_.ss == 8) return loadFloat8(a, b, st, n, ref, c);
+      } else {
+        if (v_.ss == 3) return loadDouble3(a, b, st, n, ref, c);
+      }
     }
     c.len = static_cast<int>(len);
     for (int i = 0; i < c.len; ++i) {
@@ -1034,17 +1066,31 @@ Result generalPath(const PairView& view, const Params& params) {
 }
 
 template <typename S>
-Result streamPath(const PairView& view, const Params& params) {
+void streamPath(const PairView& view, const Params& params, Result& result) {
   Passes<S> passes(view, params);
   const Validity valid = passes.validate(view);
   const Index n = static_cast<Index>(view.size);
   if (valid.bad_index >= 0 || valid.bad_prior >= 0 || valid.count < kStreamMinPairs ||
       !streamable(params)) {
     // Errors are reported, and small sets estimated, by the general path, as for 3×N input.
-    return generalPath<S>(view, params);
+    result = generalPath<S>(view, params);
+    return;
   }
   const Index m = static_cast<Index>(valid.count);
-  Result result;
+  // Every field is set below; the per-pair vectors keep their storage when their size matches
+  // (every entry is written).
+  {
+    Eigen::VectorXd weights = std::move(result.weights), residuals = std::move(result.residuals);
+    std::vector<bool> accepted = std::move(result.accepted);
+    std::vector<Eigen::Vector3d> bandwidths = std::move(result.bandwidths);
+    result = Result{};
+    result.weights = std::move(weights);
+    result.residuals = std::move(residuals);
+    result.accepted = std::move(accepted);
+    result.accepted.clear();
+    result.bandwidths = std::move(bandwidths);
+    result.bandwidths.clear();
+  }
   result.used_pairs = static_cast<std::size_t>(m);
   result.skipped_nonfinite = static_cast<std::size_t>(n - m);
   const Eigen::Vector3d p0 = passes.p0(), q0 = passes.q0();
@@ -1055,8 +1101,8 @@ Result streamPath(const PairView& view, const Params& params) {
   const double target_spread = std::sqrt(std::max(valid.sqq / md - mean_q.squaredNorm(), 0.0));
   const double scale_floor = 1e-9 * target_spread;
 
-  result.weights = Eigen::VectorXd::Zero(n);
-  result.residuals = Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
+  result.weights.resize(n);
+  result.residuals.resize(n);
   const auto& state = passes.state();
 
   const bool rounds = params.max_iterations > 0 && m >= params.min_pairs_for_density;
@@ -1156,15 +1202,14 @@ Result streamPath(const PairView& view, const Params& params) {
     result.accepted.assign(static_cast<std::size_t>(n), false);
     double wmax = 0.0;
     for (Index k = 0; k < n; ++k) {
-      if (state[static_cast<std::size_t>(k)] & kAccepted) {
-        result.accepted[static_cast<std::size_t>(k)] = true;
-        result.weights(k) = passes.prior(k);
-        wmax = std::max(wmax, result.weights(k));
-      }
+      const bool acc = (state[static_cast<std::size_t>(k)] & kAccepted) != 0;
+      result.accepted[static_cast<std::size_t>(k)] = acc;
+      result.weights(k) = acc ? passes.prior(k) : 0.0;
+      wmax = std::max(wmax, result.weights(k));
     }
     if (!(wmax > 0.0)) {  // the rule accepted nothing with a positive prior
       for (Index k = 0; k < n; ++k) {
-        if (state[static_cast<std::size_t>(k)] & kUsable) result.weights(k) = passes.prior(k);
+        result.weights(k) = (state[static_cast<std::size_t>(k)] & kUsable) ? passes.prior(k) : 0.0;
       }
       wmax = result.weights.maxCoeff();
       const auto sums = passes.norms(t, result.weights.data(), result.residuals.data());
@@ -1174,7 +1219,7 @@ Result streamPath(const PairView& view, const Params& params) {
   } else {
     if (!have_round) {
       for (Index k = 0; k < n; ++k) {
-        if (state[static_cast<std::size_t>(k)] & kUsable) result.weights(k) = passes.prior(k);
+        result.weights(k) = (state[static_cast<std::size_t>(k)] & kUsable) ? passes.prior(k) : 0.0;
       }
     }
     const auto sums = passes.norms(t, result.weights.data(), result.residuals.data());
@@ -1183,16 +1228,24 @@ Result streamPath(const PairView& view, const Params& params) {
     result.weights /= result.weights.maxCoeff();
   }
   result.T_target_source = t;
-  return result;
 }
 
 }  // namespace
 
-Result estimate(const PairView& pairs, const Params& params) {
+void estimate(const PairView& pairs, const Params& params, Result& result) {
   detail::validateParams(params);
   validateView(pairs);
-  if (pairs.type == PairView::Type::Float) return streamPath<float>(pairs, params);
-  return streamPath<double>(pairs, params);
+  if (pairs.type == PairView::Type::Float) {
+    streamPath<float>(pairs, params, result);
+  } else {
+    streamPath<double>(pairs, params, result);
+  }
+}
+
+Result estimate(const PairView& pairs, const Params& params) {
+  Result result;
+  estimate(pairs, params, result);
+  return result;
 }
 
 }  // namespace kdereg

@@ -154,4 +154,10 @@ Result estimate(const Points& source, const Points& target, const Params& params
 /// \throws DegenerateInput as above
 Result estimate(const PairView& pairs, const Params& params = Params{});
 
+/// \brief estimate(pairs, params) into `result`, reusing its per-pair vectors' storage when their
+/// sizes match (a registration that calls the estimator once per iteration then writes into the
+/// same memory instead of fresh pages). Every field of `result` is overwritten; on an exception
+/// its contents are unspecified.
+void estimate(const PairView& pairs, const Params& params, Result& result);
+
 }  // namespace kdereg

@@ -76,7 +76,14 @@ void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::run(
     view.target_stride = tgt_stride;
     view.source_points = cloud_src.size();
     view.target_points = cloud_tgt.size();
-    kdereg::Result result = kdereg::estimate(view, params_);
+    // The last result's storage is reused (a registration calls this once per iteration with
+    // about as many pairs); a concurrent estimate on the same object gets fresh storage.
+    kdereg::Result result;
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      std::swap(result, last_);
+    }
+    kdereg::estimate(view, params_, result);
     transformation_matrix = result.T_target_source.matrix().template cast<Scalar>();
     const std::lock_guard<std::mutex> lock(mutex_);
     last_ = std::move(result);
