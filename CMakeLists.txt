@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 cmake_minimum_required(VERSION 3.16)
 # C is enabled because Debian 12's VTK (pulled in by PCLConfig) exports targets linking MPI::MPI_C.
 project(kdereg VERSION 0.1.0 LANGUAGES C CXX

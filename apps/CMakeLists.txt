@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # Shared helpers of the command-line tools (atomic output files).
 add_library(kdereg_apps_common STATIC common/output_file.cpp)
 target_include_directories(kdereg_apps_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/common)

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // kdereg_estimate: one rigid transform from known point correspondences between two .pcd files,
 // by the kernel-density estimator or plain least squares. See docs/TOOLS.md.
 #include <pcl/console/print.h>

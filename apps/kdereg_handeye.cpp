@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // kdereg_handeye: robot hand-eye calibration from files, by kernel-density weighting of residuals.
 //
 //   kdereg_handeye PAIRS.txt [options]                      point pairs -> T_base_camera

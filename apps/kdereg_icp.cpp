@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // kdereg_icp: pcl::IterativeClosestPoint between two .pcd files with the kernel-density estimator
 // (TransformationEstimationKDE) or PCL's SVD estimator inside. See docs/TOOLS.md.
 #include <pcl/console/print.h>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // kdereg_simulate: a synthetic eye-to-hand point-pair dataset with known ground truth, like the
 // experiment of Zhang, Qu, Xu, Zou (2017): a fixed camera measures a marker that the robot carries
 // to random points of its workspace; 150 pairs = 110 for calibration + 4 test sets of 10.

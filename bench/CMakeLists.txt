@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # Benchmarks and studies (KDEREG_BUILD_BENCH). Each target is self-contained in its own block, so
 # further targets (e.g. a Google Benchmark speed suite) can be added alongside.
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # Finds PCL 1.13 the way Debian 12 needs it. Used by kdereg's own build and by the installed
 # kdereg-config.cmake, so that a consumer gets exactly the same PCL.
 # Debian 12's VTK (pulled in by PCLConfig) exports targets that link MPI::MPI_C: C must be enabled

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # libFuzzer targets (clang only): cmake -DCMAKE_CXX_COMPILER=clang++ -DKDEREG_BUILD_FUZZ=ON
 # Run: build/fuzz/fuzz_table_reader -max_total_time=60 fuzz/corpus/table_reader (docs/RELIABILITY.md);
 # scripts/sanitize.sh builds and runs every target for a bounded time in CI.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: arbitrary finite and non-finite coordinates into kdereg::estimate(). It must
 // return a proper rotation with finite translation, finite weights in [0, 1] and residuals, or
 // throw a kdereg::Error. Never crash, hang or return NaN silently.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: arbitrary bytes as a .pcd file, read the way every tool reads one
 // (apps/common/cloud_io: our header check, then PCL's PCDReader). Each input must either throw
 // kdereg::InvalidInput or give a cloud whose invariants hold: at least one point and one finite

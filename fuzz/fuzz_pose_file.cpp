@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: arbitrary bytes as a robot pose file (kdereg_handeye --poses): the table parser,
 // then every row as a pose in the format and Euler order chosen by the first byte. Each row must
 // give a finite rigid transform (orthonormal rotation, det +1, last row 0 0 0 1) that round-trips

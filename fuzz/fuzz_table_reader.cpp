@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: arbitrary bytes into the numeric table parser. It must either return a table
 // whose rows all have the same width and whose line numbers increase, or throw InvalidInput.
 #include <cstddef>

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Configures and builds kdereg into ${KDEREG_BUILD_DIR:-build} (Release), installing deps first.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Builds kdereg (scripts/build.sh) and calibrates the bundled real eye-to-hand dataset
 # (data/handeye/jin2023_eye_to_base_rvc_single: 50 robot poses, 2 ChArUco markers seen by a fixed
 # 3D camera) with kdereg_handeye in pose mode: prints T_base_camera (stdout) and a summary (stderr).

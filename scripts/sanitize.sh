@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Sanitizer runs (CI): the whole test suite under AddressSanitizer + UndefinedBehaviorSanitizer, and
 # the concurrency test under ThreadSanitizer; then each libFuzzer target for a short bounded time.
 # Builds go to build-asan/, build-tsan/, build-fuzz/ (override the root with KDEREG_SAN_ROOT).

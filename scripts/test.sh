@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # The README's test command: builds everything, runs the GoogleTest suite with ctest, then installs
 # into a scratch prefix and builds + runs examples/consumer against the installed package.
 set -euo pipefail

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "gaussian_kernel.h"
 
 // Compiled with -fno-trapping-math (GCC does not vectorise the kernel's selects otherwise; no

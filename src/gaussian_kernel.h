@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The Gaussian kernel exp(−q/2) of a squared scaled distance q ≥ 0, and the row of kernel values
 // that the exact evaluator's O(n²) sums are made of (the binned evaluator's scalar exact path for

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // KDEREG_OMP(omp ...) expands to the OpenMP pragma when the core is built with OpenMP
 // (KDEREG_USE_OPENMP and a compiler that has it) and to nothing otherwise, so a build without

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "kdereg/robust_start.h"
 
 #include <Eigen/Cholesky>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Deterministic subsampling shared by the bandwidth rule and the binned evaluator. Private to src/.
 #include <Eigen/Core>

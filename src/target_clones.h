@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // KDEREG_TARGET_CLONES before a function definition compiles it three times, for baseline x86-64
 // (SSE2), x86-64-v3 (AVX2 + FMA) and x86-64-v4 (AVX-512), and the loader picks the best the CPU has

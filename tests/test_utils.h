@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Shared helpers of the test suites: seeded random data and pose comparisons.
 #include <gtest/gtest.h>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Command-line plumbing shared by the tools: option parsing with --help, the exit-code contract,
 // 4×4 matrices as text, JSON output and timing.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "cloud_io.h"
 
 #include <pcl/PCLPointField.h>

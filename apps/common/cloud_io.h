@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // .pcd input and output of the command-line tools, for any point type that has x y z.
 //

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The estimator and output options that kdereg_icp and kdereg_estimate share, with one place that
 // declares them for --help, validates them and describes them in the JSON output.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Atomic output files for the command-line tools: write to a temporary beside the target, then
 // rename over it on commit(). On any failure (or without commit()) the temporary is removed and an

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The accuracy study of docs/ACCURACY.md: the seed paper's simulated eye-to-hand experiment
 // (Table 2, Fig. 3) and a sweep over outlier fraction × outlier kind × n against the robust
 // estimators users would pick instead. Every random draw comes from std::mt19937 seeded by the cell

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The competitors of the accuracy study (docs/ACCURACY.md), each with its published default.
 // Every method maps source onto target: d ≈ T_target_source · s.

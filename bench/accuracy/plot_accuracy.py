@@ -1,4 +1,5 @@
 #!/usr/bin/python3
+# SPDX-License-Identifier: BSD-3-Clause
 """Figures of docs/ACCURACY.md from the CSVs bench/accuracy writes.
 
     /usr/bin/python3 bench/accuracy/plot_accuracy.py [DIR (docs/accuracy)]

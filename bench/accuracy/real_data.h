@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The accuracy study on the real eye-to-base dataset (data/handeye, Jin et al. 2023): K-fold
 // cross-validated reconstruction error of every method that has a pose-mode form, repeated over

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // icp_basin: success rate of pcl::IterativeClosestPoint vs the initial offset, per estimator.
 //
 // For each data set, condition (clean / +30 % outliers / 60 % overlap), with and without PCL's

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file oracle_estimator.h
 /// \brief Reference estimator of the ICP basin study that knows which points are outliers.

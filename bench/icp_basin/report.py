@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: BSD-3-Clause
 """Turns icp_basin's CSV into Markdown tables (stdout) and, with --plots DIR, PNG curves.
 
 usage: report.py results.csv [--plots docs/figures]

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # The full ICP convergence-basin study (docs/ICP.md) in one command:
 #   bench/icp_basin/run_study.sh [icp_basin options...]
 # Builds bench/icp_basin into ${KDEREG_BENCH_BUILD_DIR:-build-bench}, writes the raw results to

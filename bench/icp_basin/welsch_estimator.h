@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file welsch_estimator.h
 /// \brief Re-implementation, from its formula, of the Welsch-weighted point-to-point estimator of

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // floor_estimator.h: the least work an estimator of issue 5's class ("3 reweighting rounds with
 // fast density weights") does at large n: a reference row for docs/BENCHMARKS.md, NOT an

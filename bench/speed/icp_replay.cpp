@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // icp_replay: where the estimator's time goes inside ICP, per call.
 //
 // Runs pcl::IterativeClosestPoint on cturtle.pcd (the speed suite's ICP set-up, icp_setup.h) with

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The ICP set-up of the speed suite, shared by speed_bench (end-to-end timings) and icp_replay
 // (per-call replay): target = PCL's cturtle.pcd, source = the same cloud moved by kIcpMove, exactly

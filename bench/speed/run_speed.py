@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: BSD-3-Clause
 """Runs speed_bench (Google Benchmark) once and writes docs/BENCHMARKS.md and docs/figures/speed.png.
 
 Usage: bench/speed/run_speed.py [--build build-speed] [--repetitions 5] [--filter REGEX]

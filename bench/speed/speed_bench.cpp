@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // speed_bench: Google Benchmark suite of issue 5 (docs/BENCHMARKS.md, written by
 // bench/speed/run_speed.py).
 //

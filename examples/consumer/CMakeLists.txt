@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # A separate PCL application that uses kdereg from its installed package.
 cmake_minimum_required(VERSION 3.16)
 project(kdereg_consumer LANGUAGES C CXX)

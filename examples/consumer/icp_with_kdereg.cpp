@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // ICP with TransformationEstimationKDE as a drop-in estimator, built against the installed package.
 #include <pcl/io/pcd_io.h>
 #include <pcl/registration/icp.h>

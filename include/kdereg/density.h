@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file density.h
 /// \brief Kernel density of residual vectors (paper eq. 20) and the bandwidth rules.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file errors.h
 /// \brief Typed exceptions thrown by kdereg. Every message names the problem and the numbers.

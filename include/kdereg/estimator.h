@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file estimator.h
 /// \brief The iterated density-weighted rigid estimator (paper Fig. 2).

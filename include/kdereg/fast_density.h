@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file fast_density.h
 /// \brief Evaluators of the kernel density at the residuals (paper eq. 20) for large n: an exact

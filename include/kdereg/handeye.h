@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file handeye.h
 /// \brief Robot hand-eye calibration by kernel-density weighting of residuals (Zhang, Qu, Xu, Zou

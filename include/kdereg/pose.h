@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file pose.h
 /// \brief Robot pose conventions: x y z + roll pitch yaw (named Euler order), x y z + quaternion,

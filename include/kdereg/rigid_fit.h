@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file rigid_fit.h
 /// \brief Closed-form weighted least-squares rigid fit (weighted Kabsch/Umeyama without scale).

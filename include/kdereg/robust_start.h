@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file robust_start.h
 /// \brief The two steps the accuracy study (docs/ACCURACY.md) added around the paper's iteration:

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file table_reader.h
 /// \brief Numeric text tables (point pairs, poses, markers, correspondences) with file:line errors.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Explicit instantiations of TransformationEstimationKDE for PCL's common point types.
 #include <pcl/registration/impl/transformation_estimation_kde.hpp>
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Runs the built kdereg_handeye and kdereg_simulate on the bundled data, on simulated data with
 // known truth, and on broken files: exit codes, stderr messages, outputs parsed back, and that a
 // failed run leaves no output file (and an existing one untouched).

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Runs the built kdereg_icp and kdereg_estimate on PCL's bunny scans, on a perturbed real cloud
 // with 30% outliers, on other point types, and on every class of bad input the tools promise to
 // reject (exit code, the one stderr line, no output file left, an existing one untouched).

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Runs a built command-line tool in a scratch directory and captures its exit code, stdout and
 // stderr; for the app test suites.

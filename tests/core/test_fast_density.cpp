@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The fast density evaluators against the exact sum, and determinism across thread counts.
 #include <gtest/gtest.h>
 

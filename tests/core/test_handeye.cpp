@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Hand-eye solvers (pairs and poses, both mountings), pose conventions and the evaluation helpers.
 #include <gtest/gtest.h>
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Helpers shared by the PCL test files: the bundled clouds and 4×4 → Isometry3d.
 #include <gtest/gtest.h>

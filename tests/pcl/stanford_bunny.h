@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The reference pose of PCL's bun4 scan relative to bun0, shared by the ICP tests and the ICP basin
 // study (bench/icp_basin). Eigen only.

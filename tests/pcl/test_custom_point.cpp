@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // A user's own point type: the template bodies come from the impl header under PCL_NO_PRECOMPILE.
 #define PCL_NO_PRECOMPILE
 #include <gtest/gtest.h>

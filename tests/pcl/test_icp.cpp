@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // TransformationEstimationKDE inside pcl::IterativeClosestPoint on PCL's bunny scans.
 #include <gtest/gtest.h>
 #include <pcl/common/common.h>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // PCL's own ICP tests (test/registration/test_registration.cpp: ICP_translated,
 // IterativeClosestPoint, IterativeClosestPointWithRejectors) with TransformationEstimationKDE
 // injected, same data, settings and tolerances. Differences from PCL, all deliberate:

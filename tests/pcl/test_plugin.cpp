@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // TransformationEstimationKDE as a PCL TransformationEstimation: oracle against PCL's SVD
 // estimator, the four overloads, point types, and the defined outcome on bad input.
 #include <gtest/gtest.h>

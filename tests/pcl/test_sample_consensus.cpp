@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // TransformationEstimationKDE as the estimator of PCL's sample-consensus alignments, which call it
 // on 3-point samples (the least-squares fallback) and for the final refit on the inliers.
 #include <gtest/gtest.h>

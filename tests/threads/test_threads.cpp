@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Concurrency: the estimator from several threads, with separate estimator objects and with one
 // shared TransformationEstimationKDE (documented as safe for concurrent estimates). Run under
 // ThreadSanitizer by scripts/sanitize.sh; in the normal suite it checks the results.

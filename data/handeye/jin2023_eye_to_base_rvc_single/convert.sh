@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Converts the original files of this dataset into kdereg_handeye's pose-mode inputs:
 #   POSES.txt          robot/tcpEx.txt unchanged (x y z mm, roll pitch yaw rad; R = Rz(yaw)Ry(pitch)Rx(roll))
 #   MARKERS.txt        pointCode/N_codexyz.txt (markers 10 and 14) as 'pose_index marker_id x y z', pose_index = N - 1

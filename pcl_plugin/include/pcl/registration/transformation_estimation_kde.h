@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file transformation_estimation_kde.h
 /// \brief pcl::registration::TransformationEstimationKDE: an outlier-resistant drop-in for

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file impl/transformation_estimation_kde.hpp
 /// \brief Template bodies of TransformationEstimationKDE; included by the instantiation unit, or by
