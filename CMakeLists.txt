@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
 cmake_minimum_required(VERSION 3.16)
 # C is enabled because Debian 12's VTK (pulled in by PCLConfig) exports targets linking MPI::MPI_C.
-project(kdereg VERSION 0.1.0 LANGUAGES C CXX
+project(kdereg VERSION 0.2.0 LANGUAGES C CXX
         DESCRIPTION "Robust rigid transform estimation by kernel-density weighting, with a PCL plugin")
 
 option(KDEREG_BUILD_PCL "Build the PCL plugin (kdereg::pcl)" ON)
@@ -49,8 +49,11 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set_source_files_properties(src/fast_density.cpp PROPERTIES
                               COMPILE_OPTIONS "-ffp-contract=off;-fno-trapping-math")
 endif()
+# kdereg/version.h: the project version as macros, for the library's users and the tools' --version.
+configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/kdereg/version.h @ONLY)
 target_include_directories(kdereg_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(kdereg_core PUBLIC Eigen3::Eigen)
 # Both cores for the density and the fit; every parallel sum has a fixed order, so the results do
@@ -97,6 +100,8 @@ endif()
 
 # ---------------------------------------------------------------- install + package
 install(DIRECTORY include/kdereg DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/include/kdereg/version.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/kdereg)
 set(_kdereg_targets kdereg_core)
 if(KDEREG_BUILD_PCL)
   install(DIRECTORY pcl_plugin/include/pcl DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/kdereg/pcl)

@@ -70,7 +70,7 @@ Pairs pairsFromFile(const std::string& path, const LoadedCloud& source, const Lo
 }
 
 int run(int argc, char** argv) {
-  RegistrationCommandLine cl{kdereg::Params{}};
+  RegistrationCommandLine cl{Preset::Default};
   std::string correspondences_path;
 
   po::options_description in_opts("Input");
@@ -157,7 +157,7 @@ int run(int argc, char** argv) {
   if (!out.matrix.empty()) writeFileAtomically(out.matrix, matrix_text);
   if (!out.json.empty()) {
     nlohmann::json doc;
-    doc["tool"] = kTool;
+    stampReport(doc, kTool);
     doc["transform"] = matrixJson(T.matrix());
     doc["converged"] = result.converged;
     doc["termination"] = kdereg::toString(result.termination);

@@ -27,6 +27,7 @@
 
 #include "cli.h"
 #include "cloud_io.h"
+#include "estimator_options.h"
 #include "kdereg/errors.h"
 #include "kdereg/handeye.h"
 #include "kdereg/pose.h"
@@ -44,7 +45,7 @@ constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 struct Options {
   std::string pairs, camera_pcd, robot_pcd, poses, markers;
   std::string mounting_name = "eye-to-hand", pose_format_name = "xyzrpy", euler_name = "zyx";
-  std::string method = "kde";
+  std::string method = "kde", preset;
   int iterations = -1;  // -1: the method's own
   double bandwidth = 0.0;
   std::string leave_one_out = "default", bandwidth_rule = "isotropic";
@@ -106,7 +107,12 @@ bool parseOptions(int argc, char** argv, Options& o) {
        "Euler order of xyzrpy poses: zyx = Rz(yaw)*Ry(pitch)*Rx(roll), zxy, yxz, yzx, xyz, xzy")
       ("method", po::value(&o.method)->default_value(o.method),
        "lse (least squares) | kde (kernel-density weighting, the core defaults) | paper (the "
-       "paper's exact variant: self-inclusive density, 3 rounds)")
+       "paper's exact variant: self-inclusive density, 3 rounds); the presets default, paper and "
+       "least-squares of --preset")
+      ("preset", po::value(&o.preset),
+       "default | paper | least-squares | high-breakdown | icp: the kdereg::Params preset, instead "
+       "of --method (given together they must agree); high-breakdown for > 80% bad point pairs "
+       "(docs/ACCURACY.md; in pose mode it equals default, which has no consensus start there)")
       ("iterations", po::value(&o.iterations)->default_value(o.iterations, "method's"),
        "weighting rounds (0 = least squares); default 3 for kde and paper")
       ("bandwidth", po::value(&o.bandwidth)->default_value(0.0, "0"),
@@ -132,11 +138,12 @@ bool parseOptions(int argc, char** argv, Options& o) {
        "held-out data, repeatable: a pairs file, or POSES.txt,MARKERS.txt in pose mode; prints the "
        "mean (and mean squared) reconstruction error")
       ("cv", po::value(&o.cv)->default_value(0), "K-fold cross-validated reconstruction error (K >= 2)")
-      ("compare", po::bool_switch(&o.compare), "run lse, kde and paper and print a table")
+      ("compare", po::bool_switch(&o.compare), "run lse, kde and paper (and the --preset if none of them) and print a table")
       ("bootstrap", po::value(&o.bootstrap)->default_value(0),
        "bootstrap replicates for standard errors of rotation and translation (>= 2)")
       ("seed", po::value(&o.seed)->default_value(1), "seed of --cv folds and --bootstrap")
       ("verbose,v", po::bool_switch(&o.verbose), "timings and per-round bandwidths on stderr");
+  declareVersion(desc);
   po::options_description hidden;
   hidden.add_options()("pairs", po::value(&o.pairs));
   po::positional_options_description positional;
@@ -150,6 +157,7 @@ bool parseOptions(int argc, char** argv, Options& o) {
     std::cout << kUsage << "\n" << desc << "\n";
     return false;
   }
+  if (printVersionIfAsked(vm, argv[0])) return false;
   po::notify(vm);
 
   const bool pcd = !o.camera_pcd.empty() || !o.robot_pcd.empty();
@@ -180,9 +188,8 @@ bool parseOptions(int argc, char** argv, Options& o) {
   } catch (const InvalidInput& e) {
     throw UsageError(std::string("--pose-format/--euler: ") + e.what());
   }
-  if (o.method != "lse" && o.method != "kde" && o.method != "paper") {
-    throw UsageError("--method must be lse, kde or paper, not '" + o.method + "'");
-  }
+  o.method = methodName(resolveMethodAndPreset(o.method, !vm["method"].defaulted(), o.preset,
+                                                vm.count("preset") != 0));
   if (o.iterations < -1) throw UsageError("--iterations must be >= 0");
   if (!(o.bandwidth >= 0.0) || !std::isfinite(o.bandwidth)) throw UsageError("--bandwidth must be >= 0");
   if (!(o.tolerance >= 0.0) || !std::isfinite(o.tolerance)) throw UsageError("--tolerance must be >= 0");
@@ -215,7 +222,7 @@ bool parseOptions(int argc, char** argv, Options& o) {
 }
 
 Params paramsFor(const std::string& method, const Options& o) {
-  Params p = method == "lse" ? Params::leastSquares() : method == "paper" ? Params::paper() : Params{};
+  Params p = presetParams(presetOfMethod(method));
   if (method != "lse") {
     if (o.iterations >= 0) p.max_iterations = o.iterations;
     if (o.leave_one_out != "default") p.density.leave_one_out = o.leave_one_out == "on";
@@ -452,7 +459,7 @@ void printCompare(const Options& o, const std::vector<Evaluated>& all) {
   for (const auto& ev : all) {
     const auto& r = ev.result;
     const Eigen::Vector3d rpy = rpyFromRotation(r.transform.linear(), o.euler) * kRadToDeg;
-    e << std::left << std::setw(9) << ev.method << std::setw(8) << r.iterations << std::setw(10)
+    e << std::left << std::setw(9) << ev.method + " " << std::setw(8) << r.iterations << std::setw(10)
       << fixed(r.rms) << std::setw(10) << fixed(r.weighted_rms) << std::setw(10) << ev.outliers
       << std::setw(30) << vec3(r.transform.translation(), 2) << std::setw(26) << vec3(rpy, 3);
     for (const auto& t : ev.tests) e << "   " << fixed(t.mean, 4) << " / " << fixed(t.mean_squared, 4);
@@ -476,6 +483,7 @@ nlohmann::json methodJson(const Evaluated& ev) {
   nlohmann::json bw = nlohmann::json::array();
   for (const auto& h : r.bandwidths) bw.push_back({h.x(), h.y(), h.z()});
   return {{"name", ev.method},
+          {"preset", presetName(presetOfMethod(ev.method))},
           {"iterations", p.max_iterations},
           {"bandwidth", p.density.bandwidth},
           {"bandwidth_rule", p.density.rule == BandwidthRule::RobustScottIsotropic ? "isotropic" : "per-axis"},
@@ -517,7 +525,7 @@ nlohmann::json reportJson(const Options& o, const Input& in, const Evaluated& ev
                           const std::vector<Evaluated>& compared, const Uncertainty* u) {
   const HandEyeResult& r = ev.result;
   nlohmann::json j = calibrationJson(o, ev);
-  j["tool"] = kTool;
+  stampReport(j, kTool);
   j["mode"] = o.pose_mode ? "poses" : "pairs";
   if (o.pose_mode) {
     j["mounting"] = toString(o.mounting);
@@ -732,6 +740,7 @@ int run(int argc, char** argv) {
       for (const char* m : {"lse", "kde", "paper"}) {
         compared.push_back(m == o.method ? ev : evaluate(m, o, in, tests));
       }
+      if (o.method != "lse" && o.method != "kde" && o.method != "paper") compared.push_back(ev);
     }
     if (o.bootstrap >= 2) {
       clock.reset();

@@ -138,7 +138,7 @@ double meanSquaredDistance(const Cloud& src, const pcl::Indices& si, const Cloud
 
 int run(int argc, char** argv) {
   IcpSettings s;
-  RegistrationCommandLine cl(Kde().getParams());
+  RegistrationCommandLine cl(Preset::Icp);  // Params::icp(), the plugin's default
 
   po::options_description icp_opts("ICP (PCL's meanings)");
   icp_opts.add_options()
@@ -311,7 +311,7 @@ int run(int argc, char** argv) {
   if (!out.matrix.empty()) writeFileAtomically(out.matrix, matrix_text);
   if (!out.json.empty()) {
     nlohmann::json doc;
-    doc["tool"] = kTool;
+    stampReport(doc, kTool);
     doc["transform"] = matrixJson(T_target_source.matrix());
     doc["converged"] = icp.hasConverged();
     doc["convergence"] = stateName(state);

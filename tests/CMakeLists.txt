@@ -36,7 +36,7 @@ endif()
 if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   find_package(yaml-cpp REQUIRED)
   find_package(nlohmann_json 3 REQUIRED)
-  add_executable(kdereg_test_handeye_app apps/test_handeye_app.cpp)
+  add_executable(kdereg_test_handeye_app apps/test_handeye_app.cpp apps/test_handeye_presets.cpp)
   target_include_directories(kdereg_test_handeye_app PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(kdereg_test_handeye_app PRIVATE
     KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}"

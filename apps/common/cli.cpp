@@ -14,6 +14,7 @@
 
 #include "kdereg/errors.h"
 #include "kdereg/table_reader.h"
+#include "kdereg/version.h"
 #include "output_file.h"
 
 namespace kdereg::apps {
@@ -37,18 +38,41 @@ int runTool(const char* tool, const std::function<int()>& body) {
   }
 }
 
+const char* version() { return KDEREG_VERSION; }
+
+void declareVersion(po::options_description& desc) {
+  desc.add_options()("version", "print the tool's name and kdereg's version, then exit");
+}
+
+bool printVersionIfAsked(const po::variables_map& vm, const char* argv0) {
+  if (vm.count("version") == 0) return false;
+  const std::string path = argv0 != nullptr ? argv0 : "kdereg";
+  std::cout << path.substr(path.find_last_of('/') + 1) << " " << version() << "\n";
+  return true;
+}
+
+void stampReport(nlohmann::json& doc, const char* tool) {
+  doc["tool"] = tool;
+  doc["kdereg_version"] = version();
+}
+
 bool parseCommandLine(int argc, char** argv, const std::string& usage,
                       const po::options_description& options,
                       const po::options_description& hidden,
                       const po::positional_options_description& positional,
                       po::variables_map& vm) {
+  po::options_description general("General");
+  declareVersion(general);
+  po::options_description shown;
+  shown.add(options).add(general);
   po::options_description all;
-  all.add(options).add(hidden);
+  all.add(shown).add(hidden);
   po::store(po::command_line_parser(argc, argv).options(all).positional(positional).run(), vm);
   if (vm.count("help") != 0) {
-    std::cout << usage << "\n" << options << "\n";
+    std::cout << usage << "\n" << shown << "\n";
     return false;
   }
+  if (printVersionIfAsked(vm, argc > 0 ? argv[0] : nullptr)) return false;
   for (unsigned i = 0; i < positional.max_total_count() && i < 16; ++i) {
     const std::string& name = positional.name_for_position(i);
     if (vm.count(name) == 0) throw UsageError("missing argument " + name);

@@ -26,9 +26,19 @@ class UsageError : public std::runtime_error {
 /// stderr.
 int runTool(const char* tool, const std::function<int()>& body);
 
-/// Parses argv against `options` plus positionals. Prints "usage" and the options with their
-/// defaults and returns false for --help. Throws UsageError on any parse error or a missing
-/// positional.
+/// kdereg's version ("MAJOR.MINOR.PATCH", from the CMake project version).
+const char* version();
+
+/// Declares --version, for a tool that parses its own command line (parseCommandLine adds it).
+void declareVersion(po::options_description& desc);
+
+/// If --version was given: prints "NAME VERSION" on stdout (NAME: argv0's file name) and returns
+/// true.
+bool printVersionIfAsked(const po::variables_map& vm, const char* argv0);
+
+/// Parses argv against `options` plus positionals and --version. Prints "usage" and the options
+/// with their defaults for --help, the version for --version, and returns false for either.
+/// Throws UsageError on any parse error or a missing positional.
 bool parseCommandLine(int argc, char** argv, const std::string& usage,
                       const po::options_description& options,
                       const po::options_description& hidden,
@@ -48,6 +58,9 @@ Eigen::Matrix4d parseRigidMatrix(const std::string& value_or_path);
 nlohmann::json matrixJson(const Eigen::Matrix4d& m);
 /// The vector as a JSON array.
 nlohmann::json vectorJson(const Eigen::VectorXd& v);
+
+/// Sets the members every JSON report starts from: "tool" and "kdereg_version".
+void stampReport(nlohmann::json& doc, const char* tool);
 
 /// Writes `doc` (indented) to `path` atomically.
 void writeJsonFile(const std::string& path, const nlohmann::json& doc);

@@ -11,34 +11,70 @@
 
 namespace kdereg::apps {
 
+/// The kdereg::Params presets, selectable by name on every tool's command line (--preset).
+enum class Preset {
+  Default,        ///< Params{}: consensus start, density rounds, acceptance refit
+  Paper,          ///< Params::paper(): the seed paper's exact variant
+  LeastSquares,   ///< Params::leastSquares(): plain least squares
+  HighBreakdown,  ///< Params::highBreakdown(): the default with all 10000 consensus samples
+  Icp,            ///< Params::icp(): the PCL plugin's default, for the estimator inside ICP
+};
+
+/// "default", "paper", "least-squares", "high-breakdown" or "icp".
+const char* presetName(Preset preset);
+/// The preset of a --preset value. \throws UsageError naming the accepted values
+Preset parsePreset(const std::string& name);
+/// The kdereg::Params of `preset`.
+kdereg::Params presetParams(Preset preset);
+/// The --preset help text, with `tool_default` as the tool's default.
+std::string presetHelp(Preset tool_default);
+
+/// kdereg_handeye's --method (lse | kde | paper) and --preset as one choice: lse, kde and paper
+/// are the presets least-squares, default and paper. Either alone selects; given together they
+/// must name the same preset.
+/// \param[in] method_given, preset_given whether each was on the command line
+/// \throws UsageError on an unknown name or two options that contradict each other
+Preset resolveMethodAndPreset(const std::string& method, bool method_given,
+                              const std::string& preset, bool preset_given);
+/// The --method name of `preset` (lse, kde, paper), or the preset's name if no method has it.
+const char* methodName(Preset preset);
+/// The preset of a methodName() value. \throws UsageError for an unknown name
+Preset presetOfMethod(const std::string& method);
+
 /// Which rigid estimator runs.
 enum class EstimatorKind {
   Kde,  ///< kernel-density weighted (TransformationEstimationKDE / kdereg::estimate)
   Svd,  ///< plain least squares (PCL's TransformationEstimationSVD / kdereg::Params::leastSquares())
 };
 
-/// --estimator, --kde-iterations, --bandwidth, --bandwidth-rule, --leave-one-out,
+/// --estimator, --preset, --kde-iterations, --bandwidth, --bandwidth-rule, --leave-one-out,
 /// --bandwidth-scale, --density-evaluator, --weight-cap, --consensus, --acceptance,
-/// --acceptance-threshold, --adaptive-loss.
+/// --acceptance-threshold, --adaptive-loss. The KDE settings start from the preset; each KDE
+/// option given on the command line overrides its field. --preset with --estimator svd is a usage
+/// error (svd has no KDE settings).
 class EstimatorOptions {
  public:
-  /// \param[in] defaults the KDE options a tool starts from; shown as the defaults in --help
-  explicit EstimatorOptions(const kdereg::Params& defaults);
+  /// \param[in] tool_default the preset a tool starts from; its values are the defaults in --help
+  explicit EstimatorOptions(Preset tool_default);
 
   /// Declares the options in `desc`.
   void declare(po::options_description& desc);
   /// Converts and validates the parsed values; throws UsageError.
-  void finish();
+  void finish(const po::variables_map& vm);
 
   EstimatorKind kind() const { return kind_; }
   const char* name() const { return kind_ == EstimatorKind::Kde ? "kde" : "svd"; }
   /// The KDE options after finish() (meaningless for Svd).
   const kdereg::Params& params() const { return params_; }
-  /// {"name": ..., and the KDE settings for kde}.
+  /// {"name": ..., and for kde the preset and the KDE settings}.
   nlohmann::json json() const;
 
  private:
-  kdereg::Params params_;
+  Preset tool_default_;
+  Preset preset_;
+  kdereg::Params given_;   // the values parsed from the command line (the defaults if not given)
+  kdereg::Params params_;  // the preset with the given values applied
+  std::string preset_name_;
   EstimatorKind kind_ = EstimatorKind::Kde;
   std::string kind_name_ = "kde";
   std::string rule_name_;
@@ -67,7 +103,7 @@ struct OutputOptions {
 /// The command line both registration tools share: `TOOL SOURCE.pcd TARGET.pcd [options]` with
 /// the tool's own options, the estimator options and the output options.
 struct RegistrationCommandLine {
-  explicit RegistrationCommandLine(const kdereg::Params& kde_defaults) : estimator(kde_defaults) {}
+  explicit RegistrationCommandLine(Preset tool_default) : estimator(tool_default) {}
 
   /// Parses, validates the estimator options and checks the outputs can be written. Returns false
   /// after printing --help. Throws UsageError or kdereg::InvalidInput.

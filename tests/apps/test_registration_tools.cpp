@@ -34,6 +34,7 @@
 #include "apps/tool_runner.h"
 #include "cloud_io.h"
 #include "kdereg/errors.h"
+#include "kdereg/version.h"
 #include "test_utils.h"
 
 namespace kdereg {
@@ -876,6 +877,146 @@ TEST_F(RegistrationTools, WriterRefusesDataPclWouldReadAsHeader) {
   pcl::toPCLPointCloud2(cloud, blob);
   apps::writeBinaryPcd(path("ok.pcd"), blob);
   EXPECT_EQ(apps::loadCloud(path("ok.pcd")).size(), 2u);
+}
+
+// --------------------------------------------------------------------------- --preset, --version
+
+// bun0 moved by a known perturbation with noise of 0.1 % of the diagonal, then `fraction` of the
+// targets replaced by points uniform in the moved cloud's bounding box.
+Cloud uniformOutlierTarget(const Cloud& bun0, const Eigen::Isometry3d& truth, double fraction,
+                           double diagonal, std::mt19937& rng) {
+  Cloud target;
+  pcl::transformPointCloud(bun0, target, truth.matrix().cast<float>());
+  std::normal_distribution<float> g(0.f, static_cast<float>(0.001 * diagonal));
+  for (auto& p : target) p.getVector3fMap() += Eigen::Vector3f(g(rng), g(rng), g(rng));
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(target, lo, hi);
+  std::vector<std::size_t> idx(target.size());
+  std::iota(idx.begin(), idx.end(), 0);
+  std::shuffle(idx.begin(), idx.end(), rng);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  const auto outliers = static_cast<std::size_t>(fraction * static_cast<double>(target.size()));
+  for (std::size_t k = 0; k < outliers; ++k) {
+    target[idx[k]].getVector3fMap() =
+        lo.head<3>() + Eigen::Vector3f(u(rng), u(rng), u(rng)).cwiseProduct((hi - lo).head<3>());
+  }
+  return target;
+}
+
+// 85 % of the pairs uniform outliers: past the default's breakdown point (its consensus start stops
+// sampling early and sometimes misses the inliers; docs/ACCURACY.md), within high-breakdown's.
+TEST_F(RegistrationTools, EstimateHighBreakdownPresetRecoversATransformWith85PercentUniformOutliers) {
+  // 150 pairs (every other point of bun0), as at n = 150 in the accuracy sweep: 22 inliers.
+  const Cloud::Ptr bun0 = loadXyz(kBun0);
+  Cloud source;
+  for (std::size_t i = 0; i < bun0->size() && source.size() < 150; i += 2) source.push_back((*bun0)[i]);
+  const std::string source_path = path("source.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(source_path, source), 0);
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(source, lo, hi);
+  const double diagonal = (hi - lo).head<3>().norm();
+  int default_broke = 0;
+  for (unsigned seed = 0; seed < 12; ++seed) {
+    std::mt19937 rng(100 + seed);
+    const Eigen::Isometry3d truth = perturbation(rng, diagonal);
+    const Cloud target = uniformOutlierTarget(source, truth, 0.85, diagonal, rng);
+    const std::string target_path = path("target" + std::to_string(seed) + ".pcd");
+    ASSERT_EQ(pcl::io::savePCDFileBinary(target_path, target), 0);
+    const ToolRun high = run(kEstimate, source_path + " " + target_path +
+                                            " --preset high-breakdown --json " + path("high.json"));
+    const ToolRun def = run(kEstimate, source_path + " " + target_path);
+    ASSERT_EQ(high.code, 0) << high.err;
+    ASSERT_EQ(def.code, 0) << def.err;
+    const double e_high = poseError(isometry(lastMatrix(high.out)), truth, diagonal);
+    const double e_default = poseError(isometry(lastMatrix(def.out)), truth, diagonal);
+    std::printf("[ measured ] kdereg_estimate, 85%% uniform outliers, seed %u: error (deg + %% of "
+                "diagonal) high-breakdown %.4g, default %.4g\n", seed, e_high, e_default);
+    EXPECT_LT(e_high, 0.5) << "seed " << seed;
+    default_broke += e_default > 5.0;
+    const nlohmann::json j = loadJson(path("high.json"));
+    EXPECT_EQ(j.at("estimator").at("preset"), "high-breakdown");
+    EXPECT_EQ(j.at("estimator").at("consensus_min_samples"), 10000);
+  }
+  // Measured: the default breaks down (> 5) in 4 of the 12 draws, high-breakdown in none.
+  EXPECT_GE(default_broke, 2);
+}
+
+// ICP on bun0 against its moved copy with 85 % of the points replaced: the tool's default
+// Params::icp() (no consensus start) is pulled off by 1.7-4.2 (deg + % of the diagonal) in every
+// draw; high-breakdown's consensus start per ICP step finds the 15 % that still correspond.
+TEST_F(RegistrationTools, IcpHighBreakdownPresetRecoversATransformWith85PercentUniformOutliers) {
+  const Cloud::Ptr bun0 = loadXyz(kBun0);
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(*bun0, lo, hi);
+  const double diagonal = (hi - lo).head<3>().norm();
+  const std::string settings = " --max-iterations 50 --transformation-epsilon 1e-8 "
+                               "--max-correspondence-distance " + std::to_string(0.1 * diagonal);
+  for (unsigned seed = 0; seed < 4; ++seed) {
+    std::mt19937 rng(200 + seed);
+    const Eigen::Isometry3d truth = perturbation(rng, diagonal);
+    const Cloud target = uniformOutlierTarget(*bun0, truth, 0.85, diagonal, rng);
+    const std::string target_path = path("target" + std::to_string(seed) + ".pcd");
+    ASSERT_EQ(pcl::io::savePCDFileBinary(target_path, target), 0);
+    const ToolRun high = run(kIcp, kBun0 + " " + target_path + settings + " --preset high-breakdown");
+    const ToolRun def = run(kIcp, kBun0 + " " + target_path + settings);
+    ASSERT_EQ(high.code, 0) << high.err;
+    ASSERT_EQ(def.code, 0) << def.err;
+    const double e_high = poseError(isometry(lastMatrix(high.out)), truth, diagonal);
+    const double e_default = poseError(isometry(lastMatrix(def.out)), truth, diagonal);
+    std::printf("[ measured ] kdereg_icp, 85%% uniform outliers, seed %u: error (deg + %% of "
+                "diagonal) high-breakdown %.4g, icp (default) %.4g\n", seed, e_high, e_default);
+    EXPECT_LT(e_high, 0.5) << "seed " << seed;
+    EXPECT_GT(e_default, 1.0) << "seed " << seed;  // Params::icp() has no consensus start
+  }
+}
+
+TEST_F(RegistrationTools, PresetContradictingTheSvdEstimatorIsAUsageError) {
+  const ToolRun est = run(kEstimate, kBun0 + " " + kBun0 + " --estimator svd --preset paper");
+  EXPECT_EQ(est.code, 2);
+  EXPECT_NE(est.err.find("--estimator svd"), std::string::npos) << est.err;
+  const ToolRun icp = run(kIcp, kBun0 + " " + kBun4 + " --estimator svd --preset icp");
+  EXPECT_EQ(icp.code, 2);
+  const ToolRun bad = run(kEstimate, kBun0 + " " + kBun0 + " --preset robust");
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.err.find("default, paper, least-squares, high-breakdown or icp"), std::string::npos)
+      << bad.err;
+  EXPECT_EQ(bad.errLines(), 1u);
+}
+
+// A preset sets every KDE option; an option given explicitly overrides the preset's value.
+TEST_F(RegistrationTools, PresetSetsTheKdeOptionsAndExplicitOptionsOverrideIt) {
+  const ToolRun paper = run(kEstimate, kBun0 + " " + kBun0 + " --preset paper --kde-iterations 5" +
+                                           " --json " + path("paper.json"));
+  ASSERT_EQ(paper.code, 0) << paper.err;
+  const nlohmann::json e = loadJson(path("paper.json")).at("estimator");
+  EXPECT_EQ(e.at("preset"), "paper");
+  EXPECT_EQ(e.at("kde_iterations"), 5);          // given
+  EXPECT_EQ(e.at("leave_one_out"), false);       // Params::paper()
+  EXPECT_EQ(e.at("consensus"), false);
+  EXPECT_EQ(e.at("acceptance"), false);
+  const ToolRun icp = run(kIcp, kBun0 + " " + kBun4 + " --max-correspondence-distance 0.05" +
+                                    " --preset default --json " + path("icp.json"));
+  ASSERT_EQ(icp.code, 0) << icp.err;
+  const nlohmann::json i = loadJson(path("icp.json")).at("estimator");
+  EXPECT_EQ(i.at("preset"), "default");
+  EXPECT_EQ(i.at("consensus"), true);             // Params{}, not the tool's Params::icp()
+  EXPECT_EQ(i.at("bandwidth_scale"), 1.0);
+  EXPECT_EQ(i.at("acceptance_threshold"), 6.0);
+}
+
+TEST_F(RegistrationTools, VersionIsPrintedAndInEveryJsonReport) {
+  for (const std::string& exe : {kIcp, kEstimate}) {
+    const ToolRun v = run(exe, "--version");
+    EXPECT_EQ(v.code, 0) << v.err;
+    const std::string name = exe.substr(exe.find_last_of('/') + 1);
+    EXPECT_EQ(v.out, name + " " + KDEREG_VERSION + "\n");
+    EXPECT_NE(run(exe, "--help").out.find("--version"), std::string::npos);
+  }
+  ASSERT_EQ(run(kIcp, kBun0 + " " + kBun4 + " --json " + path("icp.json")).code, 0);
+  ASSERT_EQ(run(kEstimate, kBun0 + " " + kBun0 + " --json " + path("est.json")).code, 0);
+  for (const char* f : {"icp.json", "est.json"}) {
+    EXPECT_EQ(loadJson(path(f)).at("kdereg_version"), KDEREG_VERSION) << f;
+  }
 }
 
 }  // namespace
