@@ -5,7 +5,7 @@ target_include_directories(kdereg_apps_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
 target_link_libraries(kdereg_apps_common PUBLIC kdereg::core)
 kdereg_set_warnings(kdereg_apps_common)
 
-# ---------------------------------------------------------------- registration tools (issue 4)
+# ---------------------------------------------------------------- registration tools
 # Option parsing, exit codes, matrices and JSON (no PCL), shared by every tool.
 find_package(Boost REQUIRED COMPONENTS program_options)
 find_package(nlohmann_json 3 REQUIRED)
@@ -26,7 +26,7 @@ if(KDEREG_BUILD_PCL)
   endforeach()
 endif()
 
-# ---------------------------------------------------------------- hand-eye calibration (issue 3)
+# ---------------------------------------------------------------- hand-eye calibration
 if(KDEREG_BUILD_PCL)
   find_package(yaml-cpp REQUIRED)
   add_executable(kdereg_handeye kdereg_handeye.cpp)

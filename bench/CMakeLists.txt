@@ -29,7 +29,7 @@ if(KDEREG_BUILD_PCL)
   kdereg_set_warnings(accuracy)
 endif()
 
-# ---------------------------------------------------------------- speed_bench: issue 5 speed suite
+# ---------------------------------------------------------------- speed_bench: the speed suite
 # Google Benchmark: PCL's SVD vs kdereg (least squares, 3 rounds, defaults, exact KDE), hand-eye
 # scale, density evaluators, ICP end to end on cturtle; bench/speed/run_speed.py runs it and writes
 # docs/BENCHMARKS.md and docs/figures/speed.png.

@@ -474,7 +474,7 @@ Eigen::Index exactOutside(const Scaled& u, const Grid& g, bool has_grid, double 
   // changes. An isolated gross error has 7 empty neighbour cells; with one bit per bucket (the
   // table's load factor, ~0.8) more than half of them hit a bucket of other cells, each lookup two
   // cache misses (10⁵ outliers among 10⁶ residuals: exact path 12.6–13.8 → 10.5–11.4 ms,
-  // docs/BENCHMARKS.md, session 7).
+  // docs/BENCHMARKS.md).
   const std::size_t filter_bits = std::max<std::size_t>(64, 16 * buckets);
   int filter_shift = 64;
   for (std::size_t b = filter_bits; b > 1; b >>= 1) --filter_shift;

@@ -140,7 +140,7 @@ void accumulateChecked(const Points& source, const Points& target, const Weight&
 
 // Four doubles as one vector (GCC/Clang vector extension): each lane is an ordinary IEEE double,
 // and with -ffp-contract=off (this file) a lane's a * b + c is the scalar product then sum.
-// Measured per clone (ns per pair at 10⁵, docs/BENCHMARKS.md, session 9): scalar sums 8.5 / 8.3 /
+// Measured per clone (ns per pair at 10⁵, on an Intel Xeon VM): scalar sums 8.5 / 8.3 /
 // 10.9 (SSE2 / AVX2 / AVX-512), four lanes 16.4 / 7.9 / 8.6, eight lanes 7.9 / 13.8 / 7.4: four
 // lanes for the common AVX2 and AVX-512 machines; the cost is set by the lane shuffles.
 typedef double Lanes __attribute__((vector_size(32)));

@@ -48,7 +48,7 @@ if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   gtest_discover_tests(kdereg_test_handeye_app DISCOVERY_TIMEOUT 60)
 endif()
 
-# kdereg_icp / kdereg_estimate run as built, on data/pcl and on broken files (issue 4).
+# kdereg_icp / kdereg_estimate run as built, on data/pcl and on broken files.
 if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   find_package(nlohmann_json 3 REQUIRED)
   add_executable(kdereg_test_registration_tools apps/test_registration_tools.cpp)

@@ -253,7 +253,7 @@ std::vector<Method> methods() {
                  p.acceptance.enabled = false;
                  return runParams(t, p);
                }});
-  m.push_back({"default_4.03", true, [](const Trial& t) {  // session 1's acceptance rule
+  m.push_back({"default_4.03", true, [](const Trial& t) {  // radius 4.03 (χ²₃ 99.9 %), no small-sample correction
                  Params p;
                  p.acceptance.threshold = kChi3Quantile999Root;
                  p.acceptance.shrinkage_pairs = 0.0;

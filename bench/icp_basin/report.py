@@ -6,7 +6,7 @@ usage: report.py results.csv [--plots docs/figures]
 
 Tables: one per data set and condition, rows = estimator x rejectors, columns = offset bins,
 cells = successes / runs in percent. The target check marks a KDE row that misses a target of
-issue 8 (clean: >= SVD in every bin; outliers / overlap: > SVD and > Welsch in every bin where
+the study (docs/ICP.md; clean: >= SVD in every bin; outliers / overlap: > SVD and > Welsch in every bin where
 SVD < 95 %, or 100 %, which cannot be exceeded); a summary of the misses per KDE row comes
 first. The `oracle` row (ground-truth outlier mask) is a reference and has no target. Plotting needs matplotlib (python3-matplotlib); the tables do not.
 """

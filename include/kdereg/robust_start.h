@@ -54,11 +54,10 @@ struct AcceptanceParams {
   /// inlier with Gaussian noise is rejected with probability 7.5e-8; gross errors of ≥ 10σ are
   /// still rejected). With the adaptive final loss the rule only has to remove gross errors; the
   /// loss handles heavy tails, which the earlier radius 4.594 (√ of χ²₃'s 99.99% point) cut away
-  /// as outliers. Chosen by the accuracy study (docs/ACCURACY.md, session 4): 132 → 135 of 144
+  /// as outliers. Chosen by the accuracy study (docs/ACCURACY.md): 132 → 135 of 144
   /// checks (Student-t3, n = 150: rotation 1.15× → 1.08× the best competitor); 5.5 also gives
   /// 135, with a larger mean ratio to the best competitor (1.0077 against 1.0066, geometric).
-  /// Sessions 2–3 had chosen 4.59 over 4.03 (111 against 102 of 120 checks, before the adaptive
-  /// loss).
+  /// Without the adaptive loss 4.59 beat 4.03 (111 against 102 of 120 checks).
   double threshold = kDefaultAcceptanceRadius;
   /// Accept/refit rounds at most; the rounds stop as soon as the accepted set repeats.
   int max_rounds = 10;
@@ -159,7 +158,7 @@ struct AcceptanceResult {
 /// density weights of the last round) are at least exp(−c²/2) of the largest (a Gaussian-weight
 /// version of the same test), unweighted; either way with the small-sample correction of
 /// AcceptanceParams::shrinkage_pairs for the number of pairs it came from, as every later round's
-/// Σ (accuracy study, session 4: n = 20, 50% gross errors, test error 1.13× → 1.08× the best
+/// Σ (accuracy study: n = 20, 50% gross errors, test error 1.13× → 1.08× the best
 /// competitor); each round then accepts by the rule, refits by least squares on the accepted
 /// pairs (times `prior`) and re-estimates Σ, until the accepted set repeats. Mahalanobis
 /// distances make the rule follow anisotropic noise (camera depth) and keep it equivariant under

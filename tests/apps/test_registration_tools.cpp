@@ -500,7 +500,7 @@ TEST_F(RegistrationTools, DoublePrecisionCoordinatesLoad) {
   EXPECT_NEAR(lastMatrix(r.out)(0, 3), 100.0, 1e-9);
 }
 
-// --------------------------------------------------------------------------- faults (issue 7)
+// --------------------------------------------------------------------------- faults
 // A failed or killed run leaves an existing output file as it was and no temporary behind.
 const std::string kCturtle = kData + "cturtle.pcd";
 

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// Numerical stress cases of issue 7 for the whole estimator (kdereg::estimate with the point-pair
+// Numerical stress cases for the whole estimator (kdereg::estimate with the point-pair
 // defaults Params{} and the ICP preset Params::icp()): every case either returns a correct result
 // within the stated tolerance or throws the documented typed error. docs/RELIABILITY.md lists them.
 #include <gtest/gtest.h>
