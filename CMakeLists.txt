@@ -100,6 +100,8 @@ endif()
 
 # ---------------------------------------------------------------- install + package
 install(DIRECTORY include/kdereg DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(FILES LICENSE DESTINATION ${CMAKE_INSTALL_DOCDIR} RENAME copyright)
+install(FILES CHANGELOG.md README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/include/kdereg/version.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/kdereg)
 set(_kdereg_targets kdereg_core)
@@ -127,3 +129,32 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/kdereg-config.cmake
               ${CMAKE_CURRENT_BINARY_DIR}/kdereg-config-version.cmake
               cmake/KderegFindPCL.cmake
         DESTINATION ${KDEREG_CMAKE_DIR})
+
+# ---------------------------------------------------------------- Debian package
+# `cpack -G DEB` in the build directory writes kdereg_<version>_amd64.deb: the libraries, headers,
+# CMake package and tools of `cmake --install`, under /usr. Depends: the shared libraries the tools
+# load, and the -dev packages a consumer's find_package(kdereg) needs (kdereg-config.cmake finds
+# Eigen, OpenMP and PCL; PCL's own config finds Boost, FLANN and VTK through libpcl-dev).
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME kdereg)
+set(CPACK_PACKAGE_VENDOR "the kdereg authors")
+set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "${PROJECT_DESCRIPTION}")
+set(CPACK_PACKAGE_DESCRIPTION "kdereg estimates the rigid transform between paired 3D points \
+while ignoring gross errors, by weighting every pair with the kernel density of its residual \
+(Zhang, Qu, Xu, Zou 2017): a C++17 library (kdereg::core), a PCL 1.13 plugin \
+(pcl::registration::TransformationEstimationKDE, kdereg::pcl) and the tools kdereg_handeye, \
+kdereg_estimate, kdereg_icp and kdereg_simulate.")
+set(CPACK_RESOURCE_FILE_LICENSE ${CMAKE_CURRENT_SOURCE_DIR}/LICENSE)
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_MAINTAINER "the kdereg authors")
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+set(CPACK_DEBIAN_PACKAGE_ARCHITECTURE amd64)
+set(CPACK_DEBIAN_PACKAGE_DEPENDS
+    "libc6, libgcc-s1, libstdc++6, libgomp1, libboost-program-options1.74.0, libyaml-cpp0.7, \
+libpcl-common1.13, libpcl-filters1.13, libpcl-io1.13, libpcl-kdtree1.13, libpcl-registration1.13, \
+libpcl-sample-consensus1.13, libpcl-search1.13, libpcl-dev (>= 1.13), libpcl-dev (<< 1.14), \
+libeigen3-dev (>= 3.3)")
+set(CPACK_DEBIAN_PACKAGE_SUGGESTS "gnuplot-nox")
+include(CPack)

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: BSD-3-Clause
 # The README's test command: builds everything, runs the GoogleTest suite with ctest, then installs
-# into a scratch prefix and builds + runs examples/consumer against the installed package.
+# into a scratch prefix and builds + runs examples/consumer against the installed package, then
+# builds the Debian package, unpacks it into a scratch root and does the same against that root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build_dir="${KDEREG_BUILD_DIR:-build}"
@@ -16,7 +17,22 @@ cmake --build "$prefix/consumer" -j"$(nproc)" >/dev/null
 "$prefix/consumer/icp_with_kdereg" data/pcl/bun0.pcd data/pcl/bun4.pcd
 echo "consumer: built against the installed kdereg package and ran ICP: OK"
 
-# Reliability stage (issue 7, docs/RELIABILITY.md): the whole suite under ASan + UBSan, the
+# The .deb (CPack, CMakeLists.txt): the same consumer against its contents, found under the scratch
+# root through CMAKE_PREFIX_PATH (the package config is relocatable).
+version="$(sed -n 's/^#define KDEREG_VERSION "\(.*\)"$/\1/p' "$build_dir/include/kdereg/version.h")"
+(cd "$build_dir" && cpack -G DEB >/dev/null)
+deb="$build_dir/kdereg_${version}_amd64.deb"
+[ -f "$deb" ] || { echo "test.sh: cpack did not write $deb" >&2; exit 1; }
+dpkg-deb -x "$deb" "$prefix/deb-root"
+cmake -S examples/consumer -B "$prefix/consumer-deb" -DCMAKE_PREFIX_PATH="$prefix/deb-root/usr" >/dev/null
+grep -q "^kdereg_DIR:PATH=$prefix/deb-root/usr/" "$prefix/consumer-deb/CMakeCache.txt" ||
+  { echo "test.sh: the consumer did not find kdereg under $prefix/deb-root" >&2; exit 1; }
+cmake --build "$prefix/consumer-deb" -j"$(nproc)" >/dev/null
+"$prefix/consumer-deb/icp_with_kdereg" data/pcl/bun0.pcd data/pcl/bun4.pcd
+"$prefix/deb-root/usr/bin/kdereg_handeye" --version
+echo "consumer: built against $(basename "$deb") unpacked with dpkg-deb -x and ran ICP: OK"
+
+# Reliability stage (docs/RELIABILITY.md): the whole suite under ASan + UBSan, the
 # concurrency test under TSan, each libFuzzer target for KDEREG_FUZZ_SECONDS (30) seconds. About
 # 25 minutes on 2 cores; KDEREG_SKIP_SANITIZERS=1 skips it for a quick local run.
 if [ "${KDEREG_SKIP_SANITIZERS:-0}" != 1 ]; then
