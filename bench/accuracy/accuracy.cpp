@@ -265,6 +265,7 @@ std::vector<Method> methods() {
                  return runParams(t, p);
                }});
   m.push_back({"high_breakdown", true, [](const Trial& t) { return runParams(t, Params::highBreakdown()); }});
+  m.push_back({"icp_preset", true, [](const Trial& t) { return runParams(t, Params::icp()); }});
   m.push_back({"default", true, [](const Trial& t) { return runParams(t, Params{}); }});
   return m;
 }

@@ -616,7 +616,7 @@ TEST_F(RegistrationTools, HelpListsTheOptionsWithTheirDefaults) {
                         // kdereg::Params::icp()
                         "--bandwidth-scale arg (=2)", "--consensus arg (=off)", "--acceptance arg (=on)",
                         "--acceptance-threshold arg (=3.5)", "--density-evaluator arg (=auto)",
-                        "--weight-cap arg (=0)"}) {
+                        "--weight-cap arg (=0)", "--preset arg (=icp)", "--version"}) {
     EXPECT_NE(icp.out.find(o), std::string::npos) << o;
   }
   const ToolRun est = run(kEstimate, "--help");
@@ -624,7 +624,7 @@ TEST_F(RegistrationTools, HelpListsTheOptionsWithTheirDefaults) {
   // kdereg::Params{}
   for (const char* o : {"--correspondences", "--estimator arg (=kde)", "--json", "--weights-pcd",
                         "--bandwidth-scale arg (=1)", "--consensus arg (=on)",
-                        "--acceptance-threshold arg (=6)"}) {
+                        "--acceptance-threshold arg (=6)", "--preset arg (=default)"}) {
     EXPECT_NE(est.out.find(o), std::string::npos) << o;
   }
 }
