@@ -180,7 +180,7 @@ Trial makePaperTrial(std::uint32_t seed) {
 }
 
 // ---------------------------------------------------------------- methods
-kdereg::Params oldDefault() {  // kdereg 0.1's default: LOO, isotropic, 3 rounds, LSE start
+kdereg::Params oldDefault() {  // density rounds alone: LOO, isotropic, 3 rounds, LSE start
   kdereg::Params p;
   p.consensus.enabled = false;
   p.acceptance.enabled = false;
