@@ -1,6 +1,7 @@
+# SPDX-License-Identifier: BSD-3-Clause
 cmake_minimum_required(VERSION 3.16)
 # C is enabled because Debian 12's VTK (pulled in by PCLConfig) exports targets linking MPI::MPI_C.
-project(kdereg VERSION 0.1.0 LANGUAGES C CXX
+project(kdereg VERSION 0.2.0 LANGUAGES C CXX
         DESCRIPTION "Robust rigid transform estimation by kernel-density weighting, with a PCL plugin")
 
 option(KDEREG_BUILD_PCL "Build the PCL plugin (kdereg::pcl)" ON)
@@ -52,8 +53,11 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set_source_files_properties(src/fast_density.cpp PROPERTIES
                               COMPILE_OPTIONS "-ffp-contract=off;-fno-trapping-math")
 endif()
+# kdereg/version.h: the project version as macros, for the library's users and the tools' --version.
+configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/kdereg/version.h @ONLY)
 target_include_directories(kdereg_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(kdereg_core PUBLIC Eigen3::Eigen)
 # Both cores for the density and the fit; every parallel sum has a fixed order, so the results do
@@ -100,6 +104,10 @@ endif()
 
 # ---------------------------------------------------------------- install + package
 install(DIRECTORY include/kdereg DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(FILES LICENSE DESTINATION ${CMAKE_INSTALL_DOCDIR} RENAME copyright)
+install(FILES CHANGELOG.md README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/include/kdereg/version.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/kdereg)
 set(_kdereg_targets kdereg_core)
 if(KDEREG_BUILD_PCL)
   install(DIRECTORY pcl_plugin/include/pcl DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/kdereg/pcl)
@@ -125,3 +133,32 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/kdereg-config.cmake
               ${CMAKE_CURRENT_BINARY_DIR}/kdereg-config-version.cmake
               cmake/KderegFindPCL.cmake
         DESTINATION ${KDEREG_CMAKE_DIR})
+
+# ---------------------------------------------------------------- Debian package
+# `cpack -G DEB` in the build directory writes kdereg_<version>_amd64.deb: the libraries, headers,
+# CMake package and tools of `cmake --install`, under /usr. Depends: the shared libraries the tools
+# load, and the -dev packages a consumer's find_package(kdereg) needs (kdereg-config.cmake finds
+# Eigen, OpenMP and PCL; PCL's own config finds Boost, FLANN and VTK through libpcl-dev).
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME kdereg)
+set(CPACK_PACKAGE_VENDOR "the kdereg authors")
+set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "${PROJECT_DESCRIPTION}")
+set(CPACK_PACKAGE_DESCRIPTION "kdereg estimates the rigid transform between paired 3D points \
+while ignoring gross errors, by weighting every pair with the kernel density of its residual \
+(Zhang, Qu, Xu, Zou 2017): a C++17 library (kdereg::core), a PCL 1.13 plugin \
+(pcl::registration::TransformationEstimationKDE, kdereg::pcl) and the tools kdereg_handeye, \
+kdereg_estimate, kdereg_icp and kdereg_simulate.")
+set(CPACK_RESOURCE_FILE_LICENSE ${CMAKE_CURRENT_SOURCE_DIR}/LICENSE)
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_MAINTAINER "the kdereg authors")
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+set(CPACK_DEBIAN_PACKAGE_ARCHITECTURE amd64)
+set(CPACK_DEBIAN_PACKAGE_DEPENDS
+    "libc6, libgcc-s1, libstdc++6, libgomp1, libboost-program-options1.74.0, libyaml-cpp0.7, \
+libpcl-common1.13, libpcl-filters1.13, libpcl-io1.13, libpcl-kdtree1.13, libpcl-registration1.13, \
+libpcl-sample-consensus1.13, libpcl-search1.13, libpcl-dev (>= 1.13), libpcl-dev (<< 1.14), \
+libeigen3-dev (>= 3.3)")
+set(CPACK_DEBIAN_PACKAGE_SUGGESTS "gnuplot-nox")
+include(CPack)

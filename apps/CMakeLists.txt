@@ -1,10 +1,11 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # Shared helpers of the command-line tools (atomic output files).
 add_library(kdereg_apps_common STATIC common/output_file.cpp)
 target_include_directories(kdereg_apps_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/common)
 target_link_libraries(kdereg_apps_common PUBLIC kdereg::core)
 kdereg_set_warnings(kdereg_apps_common)
 
-# ---------------------------------------------------------------- registration tools (issue 4)
+# ---------------------------------------------------------------- registration tools
 # Option parsing, exit codes, matrices and JSON (no PCL), shared by every tool.
 find_package(Boost REQUIRED COMPONENTS program_options)
 find_package(nlohmann_json 3 REQUIRED)
@@ -25,7 +26,7 @@ if(KDEREG_BUILD_PCL)
   endforeach()
 endif()
 
-# ---------------------------------------------------------------- hand-eye calibration (issue 3)
+# ---------------------------------------------------------------- hand-eye calibration
 if(KDEREG_BUILD_PCL)
   find_package(yaml-cpp REQUIRED)
   add_executable(kdereg_handeye kdereg_handeye.cpp)

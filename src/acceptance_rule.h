@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The acceptance rule's constants, shared by refitAccepted() and the large-n passes of
 // estimate(const PairView&). Private to src/.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The bandwidth rule on a subsample that the caller drew (the large-n passes of
 // estimate(const PairView&) compute only the sampled residuals). Private to src/.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The general path of estimate() and its parameter check, shared by estimator.cpp and
 // pair_estimator.cpp (the large-n passes hand other settings and small sets to it). Private to src/.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // estimate(const PairView&): the estimator on pairs read in place. From
 // kStreamMinPairs usable pairs on (and for the settings it covers, see streamable()) every step is
 // a pass over the pairs that recomputes the residuals instead of storing them:

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The closed form of the weighted rigid fit from its moments, shared by fitRigid() and the
 // large-n passes of estimate(const PairView&). Private to src/.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
@@ -35,7 +36,7 @@ endif()
 if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   find_package(yaml-cpp REQUIRED)
   find_package(nlohmann_json 3 REQUIRED)
-  add_executable(kdereg_test_handeye_app apps/test_handeye_app.cpp)
+  add_executable(kdereg_test_handeye_app apps/test_handeye_app.cpp apps/test_handeye_presets.cpp)
   target_include_directories(kdereg_test_handeye_app PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(kdereg_test_handeye_app PRIVATE
     KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}"
@@ -47,7 +48,7 @@ if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   gtest_discover_tests(kdereg_test_handeye_app DISCOVERY_TIMEOUT 60)
 endif()
 
-# kdereg_icp / kdereg_estimate run as built, on data/pcl and on broken files (issue 4).
+# kdereg_icp / kdereg_estimate run as built, on data/pcl and on broken files.
 if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   find_package(nlohmann_json 3 REQUIRED)
   add_executable(kdereg_test_registration_tools apps/test_registration_tools.cpp)

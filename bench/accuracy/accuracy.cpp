@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The accuracy study of docs/ACCURACY.md: the seed paper's simulated eye-to-hand experiment
 // (Table 2, Fig. 3) and a sweep over outlier fraction × outlier kind × n against the robust
 // estimators users would pick instead. Every random draw comes from std::mt19937 seeded by the cell
@@ -179,7 +180,7 @@ Trial makePaperTrial(std::uint32_t seed) {
 }
 
 // ---------------------------------------------------------------- methods
-kdereg::Params oldDefault() {  // kdereg 0.1's default: LOO, isotropic, 3 rounds, LSE start
+kdereg::Params oldDefault() {  // density rounds alone: LOO, isotropic, 3 rounds, LSE start
   kdereg::Params p;
   p.consensus.enabled = false;
   p.acceptance.enabled = false;
@@ -252,7 +253,7 @@ std::vector<Method> methods() {
                  p.acceptance.enabled = false;
                  return runParams(t, p);
                }});
-  m.push_back({"default_4.03", true, [](const Trial& t) {  // session 1's acceptance rule
+  m.push_back({"default_4.03", true, [](const Trial& t) {  // radius 4.03 (χ²₃ 99.9 %), no small-sample correction
                  Params p;
                  p.acceptance.threshold = kChi3Quantile999Root;
                  p.acceptance.shrinkage_pairs = 0.0;
@@ -264,6 +265,7 @@ std::vector<Method> methods() {
                  return runParams(t, p);
                }});
   m.push_back({"high_breakdown", true, [](const Trial& t) { return runParams(t, Params::highBreakdown()); }});
+  m.push_back({"icp_preset", true, [](const Trial& t) { return runParams(t, Params::icp()); }});
   m.push_back({"default", true, [](const Trial& t) { return runParams(t, Params{}); }});
   return m;
 }

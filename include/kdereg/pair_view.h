@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file pair_view.h
 /// \brief A read-only view of point pairs where they already are: float or double coordinates at a
