@@ -26,6 +26,13 @@ void validateParams(const Params& p) {
     msg << "kdereg: degeneracy_ratio is " << p.degeneracy_ratio << ", must be in [0, 1)";
   } else if (!(p.weight_cap >= 0.0) || !std::isfinite(p.weight_cap)) {
     msg << "kdereg: weight_cap is " << p.weight_cap << ", must be finite and >= 0 (0 = off)";
+  } else if (!(p.acceptance.threshold > 0.0) || !std::isfinite(p.acceptance.threshold) ||
+             p.acceptance.max_rounds < 1 || !(p.acceptance.shrinkage_pairs >= 0.0) ||
+             !std::isfinite(p.acceptance.shrinkage_pairs) ||
+             !(p.acceptance.settled_fraction >= 0.0 && p.acceptance.settled_fraction < 1.0)) {
+    msg << "kdereg: acceptance threshold " << p.acceptance.threshold << " must be > 0, max_rounds "
+        << p.acceptance.max_rounds << " >= 1, shrinkage_pairs " << p.acceptance.shrinkage_pairs
+        << " >= 0 and settled_fraction " << p.acceptance.settled_fraction << " in [0, 1)";
   } else if (!std::isfinite(p.density.bandwidth) || p.density.bandwidth < 0.0) {
     msg << "kdereg: bandwidth is " << p.density.bandwidth << ", must be > 0, or 0 for automatic";
   } else {

@@ -20,6 +20,7 @@
 #include <pcl/registration/transformation_estimation_kde.h>
 #include <pcl/registration/transformation_estimation_svd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdlib>
@@ -27,6 +28,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "kdereg/estimator.h"
 #include "kdereg/fast_density.h"
@@ -212,6 +214,67 @@ BENCHMARK(BM_KdeDefault)->Apply([](auto* b) { sizes(b, 1000000); });
 BENCHMARK(BM_KdeIcpPreset)->Apply([](auto* b) { sizes(b, 1000000); });
 BENCHMARK(BM_FloorRounds3)->Apply([](auto* b) { sizes(b, 1000000); });
 
+// ------------------------------------------------------------------ interleaved estimators
+// The table of docs/BENCHMARKS.md: in every iteration each estimator is called once on the same
+// pairs, in turn, so the ratios compare calls made under the same machine conditions; the counters
+// are each estimator's median time over the iterations (ms) and its ratio to PCL's SVD.
+// Estimators: PCL's SVD, the floor (a reference, floor_estimator.h), the plugin with
+// max_iterations = 0, the plugin's default (Params::icp()), and the plugin with Params{}.
+void BM_Interleaved(benchmark::State& state) {
+  const long n = state.range(0);
+  const Data& d = pairs(n);
+  const SVD svd;
+  const KDE ls(kdereg::Params::leastSquares()), icp, defaults(kdereg::Params{});
+  const Floor floor_ref;
+  const char* names[] = {"svd", "floor", "ls", "icp", "params"};
+  std::vector<double> ms[5];
+  Eigen::Matrix4f t;
+  double err[5] = {0, 0, 0, 0, 0};
+  long long peak[5] = {0, 0, 0, 0, 0};
+  // One call each outside the timing: memory peak and error.
+  for (int k = 0; k < 5; ++k) {
+    const long long before = g_in_use.load();
+    g_peak = before;
+    if (k == 0) svd.estimateRigidTransformation(d.source, d.target, t);
+    if (k == 1) floor_ref.estimateRigidTransformation(d.source, d.target, t);
+    if (k == 2) ls.estimateRigidTransformation(d.source, d.target, t);
+    if (k == 3) icp.estimateRigidTransformation(d.source, d.target, t);
+    if (k == 4) defaults.estimateRigidTransformation(d.source, d.target, t);
+    peak[k] = g_peak.load() - before;
+    err[k] = rotationErrorDeg(t, d.truth);
+  }
+  for (auto _ : state) {
+    for (int k = 0; k < 5; ++k) {
+      const auto t0 = std::chrono::steady_clock::now();
+      if (k == 0) svd.estimateRigidTransformation(d.source, d.target, t);
+      if (k == 1) floor_ref.estimateRigidTransformation(d.source, d.target, t);
+      if (k == 2) ls.estimateRigidTransformation(d.source, d.target, t);
+      if (k == 3) icp.estimateRigidTransformation(d.source, d.target, t);
+      if (k == 4) defaults.estimateRigidTransformation(d.source, d.target, t);
+      benchmark::DoNotOptimize(t.data());
+      ms[k].push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    }
+  }
+  double med[5];
+  for (int k = 0; k < 5; ++k) {
+    std::vector<double> v = ms[k];
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    med[k] = v[v.size() / 2];
+  }
+  for (int k = 0; k < 5; ++k) {
+    state.counters[std::string(names[k]) + "_ms"] = med[k];
+    state.counters[std::string(names[k]) + "_x_svd"] = med[k] / med[0];
+    state.counters[std::string(names[k]) + "_B_per_pair"] =
+        static_cast<double>(peak[k]) / static_cast<double>(n);
+    state.counters[std::string(names[k]) + "_err_deg"] = err[k];
+  }
+  state.counters["icp_x_floor"] = med[3] / med[1];
+}
+BENCHMARK(BM_Interleaved)
+    ->Arg(150)->Arg(10000)->Arg(100000)->Arg(1000000)
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+
 // ------------------------------------------------------------------ hand-eye scale (core API)
 void BM_HandEye150(benchmark::State& state) {
   const Data& d = pairs(150);
@@ -367,6 +430,64 @@ void BM_IcpPaired(benchmark::State& state) {
   state.counters["ratio"] = sum_ratio / runs;
 }
 BENCHMARK(BM_IcpPaired)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// ICP on a cloud of 1,003,188 points made from cturtle: every point and five copies of it moved
+// by N(0, 3 mm) per axis (std::mt19937 seed 1), so the nearest neighbours stay on the scanned
+// surface. Same move and settings as on cturtle; SVD and the plugin's default alternate, and
+// `ratio` is the KDE run's time over the SVD run's; `svd_iterations` / `kde_iterations` count the
+// estimator calls.
+const Cloud& turtleMillion() {
+  static Cloud cloud;
+  if (cloud.empty()) {
+    const Cloud& base = turtle();
+    std::mt19937 rng(1);
+    std::normal_distribution<float> jitter(0.0f, 0.003f);
+    cloud.reserve(6 * base.size());
+    for (const Point& p : base) {
+      cloud.push_back(p);
+      for (int k = 0; k < 5; ++k) {
+        Point q = p;
+        q.x += jitter(rng), q.y += jitter(rng), q.z += jitter(rng);
+        cloud.push_back(q);
+      }
+    }
+  }
+  return cloud;
+}
+void BM_IcpPairedMillion(benchmark::State& state) {
+  const Cloud& target = turtleMillion();
+  Cloud::Ptr src(new Cloud), tgt(new Cloud(target));
+  pcl::transformPointCloud(target, *src, kIcpMove);
+  auto svd = std::make_shared<Counting<SVD>>();
+  auto kde = std::make_shared<Counting<KDE>>(kdereg::Params::icp());
+  pcl::IterativeClosestPoint<Point, Point> icp[2];
+  icp[0].setTransformationEstimation(svd);
+  icp[1].setTransformationEstimation(kde);
+  for (auto& i : icp) {
+    configureIcp(i, tgt);
+    i.setInputSource(src);
+  }
+  Cloud out;
+  std::vector<double> ratio;
+  for (auto _ : state) {
+    double seconds[2];
+    for (int k = 0; k < 2; ++k) {
+      (k == 0 ? svd->calls : kde->calls) = 0;
+      const auto t0 = std::chrono::steady_clock::now();
+      icp[k].align(out);
+      seconds[k] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      benchmark::DoNotOptimize(out.data());
+    }
+    ratio.push_back(seconds[1] / seconds[0]);
+  }
+  std::nth_element(ratio.begin(), ratio.begin() + static_cast<std::ptrdiff_t>(ratio.size() / 2),
+                   ratio.end());
+  state.counters["ratio"] = ratio[ratio.size() / 2];
+  state.counters["svd_iterations"] = svd->calls;
+  state.counters["kde_iterations"] = kde->calls;
+  state.counters["pairs"] = static_cast<double>(src->size());
+}
+BENCHMARK(BM_IcpPairedMillion)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 
 BENCHMARK(BM_IcpSVD)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_IcpKdePlugin)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();

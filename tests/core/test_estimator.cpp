@@ -2,8 +2,12 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <limits>
 #include <numeric>
+#include <vector>
 
 #include "kdereg/errors.h"
 #include "kdereg/estimator.h"
@@ -255,6 +259,107 @@ TEST(Estimate, WeightCapGivesInliersFullWeightAndStillRejectsGrossErrors) {
   EXPECT_TRUE(posesNear(r.T_target_source, p.truth, 0.01, 1.0));
   capped.weight_cap = -1.0;
   EXPECT_THROW(estimate(p.source, p.target, capped), InvalidInput);
+}
+
+
+// ------------------------------------------------------------------ pairs read in place (PairView)
+
+// Float pairs in PCL's layout (x, y, z, pad), read through index lists, give exactly the result of
+// the same values copied into 3×N doubles (the large-n passes convert each coordinate the same way).
+TEST(PairViewEstimate, StridedIndexedFloatsEqualTheDoubleCopy) {
+  const Problem p = makeProblem(31, 6000, 0.5, 0.1);
+  const Eigen::Index n = p.source.cols();
+  std::vector<float> src(4 * static_cast<std::size_t>(n)), tgt(4 * static_cast<std::size_t>(n));
+  std::vector<std::int32_t> order(static_cast<std::size_t>(n));
+  std::iota(order.begin(), order.end(), 0);
+  std::reverse(order.begin(), order.end());  // pair k reads source position n − 1 − k
+  Points s(3, n), d(3, n);
+  for (Eigen::Index i = 0; i < n; ++i) {  // source point i stored at position n − 1 − i
+    const auto at = static_cast<std::size_t>(n - 1 - i);
+    for (int a = 0; a < 3; ++a) {
+      src[4 * at + a] = static_cast<float>(p.source(a, i));
+      tgt[4 * static_cast<std::size_t>(i) + a] = static_cast<float>(p.target(a, i));
+    }
+  }
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const auto a = static_cast<std::size_t>(order[static_cast<std::size_t>(k)]);
+    for (int c = 0; c < 3; ++c) {
+      s(c, k) = src[4 * a + c];
+      d(c, k) = tgt[4 * static_cast<std::size_t>(k) + c];
+    }
+  }
+  PairView v;
+  v.type = PairView::Type::Float;
+  v.size = static_cast<std::size_t>(n);
+  v.source = src.data();
+  v.target = tgt.data();
+  v.source_stride = v.target_stride = 4;
+  v.source_points = v.target_points = static_cast<std::size_t>(n);
+  v.source_index = order.data();
+  for (const Params& params : {Params::icp(), Params::paper(), Params::leastSquares()}) {
+    const Result a = estimate(v, params);
+    const Result b = estimate(s, d, params);
+    EXPECT_TRUE(a.T_target_source.isApprox(b.T_target_source, 0.0));
+    EXPECT_EQ(a.weights, b.weights);
+    EXPECT_EQ(a.accepted, b.accepted);
+    EXPECT_EQ(a.iterations, b.iterations);
+  }
+  // The large-n default recovers the transform through the 10 % gross errors.
+  const Result r = estimate(v, Params::icp());
+  EXPECT_TRUE(posesNear(r.T_target_source, p.truth, 1e-3, 0.05));
+  EXPECT_GT(r.accepted_count, 5000u);
+  EXPECT_LT(r.accepted_count, 5600u);
+}
+
+TEST(PairViewEstimate, ResultStorageIsReusedAndFullyOverwritten) {
+  const Problem p = makeProblem(32, 5000, 0.5, 0.2);
+  Result r;
+  estimate(PairView::of(p.source, p.target), Params::icp(), r);
+  const Result first = r;
+  Problem q = makeProblem(33, 5000, 0.5, 0.0);
+  estimate(PairView::of(q.source, q.target), Params::icp(), r);
+  const Result fresh = estimate(q.source, q.target, Params::icp());
+  EXPECT_TRUE(r.T_target_source.isApprox(fresh.T_target_source, 0.0));
+  EXPECT_EQ(r.weights, fresh.weights);
+  EXPECT_EQ(r.residuals, fresh.residuals);
+  EXPECT_EQ(r.bandwidths.size(), fresh.bandwidths.size());
+  EXPECT_NE(first.accepted_count, r.accepted_count);
+}
+
+// Non-finite pairs in the large-n passes: skipped, counted, weight 0, residual NaN, flag false.
+TEST(PairViewEstimate, LargeNSkipsNonFinitePairs) {
+  Problem p = makeProblem(34, 5000, 0.5, 0.1);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  p.source(1, 10) = nan;
+  p.target(2, 4000) = std::numeric_limits<double>::infinity();
+  const Result r = estimate(p.source, p.target, Params::icp());
+  EXPECT_EQ(r.skipped_nonfinite, 2u);
+  EXPECT_EQ(r.used_pairs, 4998u);
+  EXPECT_EQ(r.weights(10), 0.0);
+  EXPECT_TRUE(std::isnan(r.residuals(4000)));
+  EXPECT_FALSE(r.accepted[10]);
+  EXPECT_TRUE(r.T_target_source.matrix().allFinite());
+  EXPECT_TRUE(posesNear(r.T_target_source, p.truth, 1e-3, 0.05));
+}
+
+TEST(PairViewEstimate, RejectsBadViews) {
+  const Problem p = makeProblem(35, 3000, 0.5);
+  PairView v = PairView::of(p.source, p.target);
+  v.source_stride = 2;
+  EXPECT_THROW(estimate(v), InvalidInput);
+  v = PairView::of(p.source, p.target);
+  v.source = nullptr;
+  EXPECT_THROW(estimate(v), InvalidInput);
+  std::vector<std::int32_t> idx(3000, 0);
+  idx[2999] = 3000;  // one past the end
+  v = PairView::of(p.source, p.target);
+  v.target_index = idx.data();
+  EXPECT_THROW(estimate(v, Params::icp()), InvalidInput);
+  idx[2999] = -1;
+  EXPECT_THROW(estimate(v, Params::icp()), InvalidInput);
+  Params bad = Params::icp();
+  bad.acceptance.settled_fraction = 1.0;
+  EXPECT_THROW(estimate(p.source, p.target, bad), InvalidInput);
 }
 
 }  // namespace
