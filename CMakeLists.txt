@@ -30,7 +30,8 @@ add_library(kdereg_core
   src/robust_start.cpp
   src/table_reader.cpp
   src/pose.cpp
-  src/handeye.cpp)
+  src/handeye.cpp
+  src/handeye_target.cpp)
 add_library(kdereg::core ALIAS kdereg_core)
 set_target_properties(kdereg_core PROPERTIES OUTPUT_NAME kdereg_core EXPORT_NAME core
                       POSITION_INDEPENDENT_CODE ON)

@@ -48,7 +48,8 @@ std::string lower(std::string s) {
 int poseColumns(PoseFormat format) {
   switch (format) {
     case PoseFormat::XyzRpy:
-    case PoseFormat::XyzRpyDeg: return 6;
+    case PoseFormat::XyzRpyDeg:
+    case PoseFormat::XyzRvec: return 6;
     case PoseFormat::XyzQuat: return 7;
     case PoseFormat::Matrix: return 16;
   }
@@ -57,10 +58,11 @@ int poseColumns(PoseFormat format) {
 
 PoseFormat parsePoseFormat(const std::string& name) {
   for (PoseFormat f : {PoseFormat::XyzRpy, PoseFormat::XyzRpyDeg, PoseFormat::XyzQuat,
-                       PoseFormat::Matrix}) {
+                       PoseFormat::Matrix, PoseFormat::XyzRvec}) {
     if (name == toString(f)) return f;
   }
-  throw InvalidInput("pose format '" + name + "' is not one of xyzrpy, xyzrpy-deg, xyzq, matrix");
+  throw InvalidInput("pose format '" + name +
+                     "' is not one of xyzrpy, xyzrpy-deg, xyzq, matrix, rvec");
 }
 
 const char* toString(PoseFormat format) {
@@ -69,6 +71,7 @@ const char* toString(PoseFormat format) {
     case PoseFormat::XyzRpyDeg: return "xyzrpy-deg";
     case PoseFormat::XyzQuat: return "xyzq";
     case PoseFormat::Matrix: return "matrix";
+    case PoseFormat::XyzRvec: return "rvec";
   }
   return "unknown";
 }
@@ -153,7 +156,7 @@ Eigen::Isometry3d poseFromValues(const std::vector<double>& v, PoseFormat format
       }
       const Eigen::Matrix3d r = m.topLeftCorner<3, 3>();
       const double ortho = (r.transpose() * r - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
-      if (ortho > 1e-3 || r.determinant() <= 0.0) {
+      if (ortho > 1e-4 || !(std::abs(r.determinant() - 1.0) <= 1e-4)) {
         msg << "rotation block of the 4x4 matrix is not a rotation (|R^T R - I| = " << ortho
             << ", det = " << r.determinant() << ")";
         throw InvalidInput(msg.str());
@@ -161,6 +164,17 @@ Eigen::Isometry3d poseFromValues(const std::vector<double>& v, PoseFormat format
       Eigen::JacobiSVD<Eigen::Matrix3d> svd(r, Eigen::ComputeFullU | Eigen::ComputeFullV);
       pose.linear() = svd.matrixU() * svd.matrixV().transpose();
       pose.translation() = m.topRightCorner<3, 1>();
+      break;
+    }
+    case PoseFormat::XyzRvec: {
+      const Eigen::Vector3d rv(v[3], v[4], v[5]);
+      const double angle = rv.norm();
+      if (!std::isfinite(angle)) {
+        msg << "rotation vector (rx ry rz) has a non-finite length";
+        throw InvalidInput(msg.str());
+      }
+      pose.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
+      if (angle > 0.0) pose.linear() = Eigen::AngleAxisd(angle, rv / angle).toRotationMatrix();
       break;
     }
   }
@@ -180,6 +194,15 @@ std::vector<double> poseToValues(const Eigen::Isometry3d& pose, PoseFormat forma
     case PoseFormat::XyzQuat: {
       const Eigen::Quaterniond q(pose.linear());
       return {t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w()};
+    }
+    case PoseFormat::XyzRvec: {
+      // Via the quaternion half angle: exact near the identity, and angle ≤ π.
+      Eigen::Quaterniond q(pose.linear());
+      if (q.w() < 0.0) q.coeffs() = -q.coeffs();
+      const double n = q.vec().norm();
+      const Eigen::Vector3d rv = n > 0.0 ? Eigen::Vector3d(2.0 * std::atan2(n, q.w()) / n * q.vec())
+                                         : Eigen::Vector3d::Zero();
+      return {t.x(), t.y(), t.z(), rv.x(), rv.y(), rv.z()};
     }
     case PoseFormat::Matrix: {
       std::vector<double> out(16);

@@ -1,7 +1,8 @@
 #pragma once
 /// \file pose.h
-/// \brief Robot pose conventions: x y z + roll pitch yaw (named Euler order), x y z + quaternion,
-/// row-major 4×4. Every pose maps tool coordinates into the base frame: p_base = R p_tool + t.
+/// \brief Pose conventions: x y z + roll pitch yaw (named Euler order), x y z + quaternion,
+/// x y z + rotation vector, row-major 4×4. A robot pose maps tool coordinates into the base frame,
+/// p_base = R p_tool + t; a target pose maps target coordinates into the camera frame.
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -17,6 +18,8 @@ enum class PoseFormat {
   XyzRpyDeg,  ///< x y z roll pitch yaw, angles in degrees (6 numbers)
   XyzQuat,    ///< x y z qx qy qz qw, unit quaternion (7 numbers)
   Matrix,     ///< the 16 entries of the 4×4 homogeneous matrix, row-major
+  XyzRvec,    ///< x y z rx ry rz: translation, then rotation vector (axis · angle, radians);
+              ///< OpenCV's tvec/rvec, ViSP's θu (6 numbers)
 };
 
 /// \brief Order in which the three elementary rotations are multiplied. roll is always the angle
@@ -28,7 +31,7 @@ enum class EulerOrder { ZYX, ZXY, YXZ, YZX, XYZ, XZY };
 /// \brief Number of numbers one pose takes in `format` (6, 7 or 16).
 int poseColumns(PoseFormat format);
 
-/// \brief Parses "xyzrpy", "xyzrpy-deg", "xyzq" or "matrix".
+/// \brief Parses "xyzrpy", "xyzrpy-deg", "xyzq", "matrix" or "rvec".
 /// \throws InvalidInput naming the accepted values
 PoseFormat parsePoseFormat(const std::string& name);
 /// \brief The name parsePoseFormat() accepts.
@@ -58,8 +61,9 @@ Eigen::Vector3d rpyFromRotation(const Eigen::Matrix3d& R, EulerOrder order = Eul
 /// \param[in] order   Euler order for the xyzrpy formats (ignored otherwise)
 /// \param[in] where   prefix of error messages, e.g. "poses.txt:12"
 /// \throws InvalidInput wrong count, non-finite value, quaternion whose norm is not 1 within 1 %,
-///         a matrix whose last row is not 0 0 0 1 or whose rotation block is not orthonormal with
-///         determinant +1 within 1e-3 (rotations within tolerance are re-orthonormalised)
+///         a rotation vector whose length overflows, a matrix whose last row is not 0 0 0 1 or
+///         whose rotation block is not orthonormal with determinant +1 within 1e-4 (|RᵀR − I| and
+///         |det R − 1|; rotations within tolerance are re-orthonormalised)
 Eigen::Isometry3d poseFromValues(const std::vector<double>& values, PoseFormat format,
                                  EulerOrder order = EulerOrder::ZYX,
                                  const std::string& where = "pose");

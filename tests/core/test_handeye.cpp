@@ -100,7 +100,8 @@ TEST_P(PoseRoundTrip, ValuesGiveThePoseBack) {
 INSTANTIATE_TEST_SUITE_P(
     AllFormats, PoseRoundTrip,
     ::testing::Combine(::testing::Values(PoseFormat::XyzRpy, PoseFormat::XyzRpyDeg,
-                                         PoseFormat::XyzQuat, PoseFormat::Matrix),
+                                         PoseFormat::XyzQuat, PoseFormat::Matrix,
+                                         PoseFormat::XyzRvec),
                        ::testing::Values(EulerOrder::ZYX, EulerOrder::ZXY, EulerOrder::YXZ,
                                          EulerOrder::YZX, EulerOrder::XYZ, EulerOrder::XZY)),
     [](const auto& param_info) {
@@ -142,6 +143,17 @@ TEST(Pose, MatrixIsRowMajor) {
   EXPECT_LT((t * Eigen::Vector3d::UnitX() - Eigen::Vector3d(10, 21, 30)).norm(), 1e-12);
 }
 
+TEST(Pose, RotationVectorIsAxisTimesAngleInRadians) {
+  // OpenCV's rvec: 90° about z is (0, 0, π/2).
+  const auto t = poseFromValues({1, 2, 3, 0, 0, kPi / 2}, PoseFormat::XyzRvec);
+  EXPECT_LT((t * Eigen::Vector3d::UnitX() - Eigen::Vector3d(1, 3, 3)).norm(), 1e-12);
+  EXPECT_EQ(parsePoseFormat("rvec"), PoseFormat::XyzRvec);
+  // Near the identity the values come back to the last bits.
+  const auto small = poseFromValues({0, 0, 0, 1e-9, -2e-9, 3e-9}, PoseFormat::XyzRvec);
+  const auto v = poseToValues(small, PoseFormat::XyzRvec);
+  EXPECT_NEAR(v[4], -2e-9, 1e-20);
+}
+
 TEST(Pose, BadValuesAreRejectedWithTheirPlace) {
   const auto expectThrow = [](const std::vector<double>& v, PoseFormat f, const std::string& part) {
     try {
@@ -160,6 +172,9 @@ TEST(Pose, BadValuesAreRejectedWithTheirPlace) {
   expectThrow({2, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}, PoseFormat::Matrix, "not a rotation");
   expectThrow({-1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}, PoseFormat::Matrix, "not a rotation");
   expectThrow({1, 2, NAN, 0, 0, 0}, PoseFormat::XyzRpy, "not finite");
+  // Orthonormal within 1e-4, not 1e-3; the determinant must be +1.
+  expectThrow({1.0005, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}, PoseFormat::Matrix, "not a rotation");
+  expectThrow({1e200, 2, 3, 1e300, 1e300, 0}, PoseFormat::XyzRvec, "non-finite length");
   EXPECT_THROW(parsePoseFormat("xyzabc"), InvalidInput);
   EXPECT_THROW(parseEulerOrder("zyz"), InvalidInput);
   EXPECT_EQ(parseEulerOrder("XYZ"), EulerOrder::XYZ);

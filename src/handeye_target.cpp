@@ -1,0 +1,707 @@
+#include "kdereg/handeye_target.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <sstream>
+
+#include "kdereg/errors.h"
+
+namespace kdereg {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
+/// sqrt of the median of χ²₆: the median norm of a 6-D standard Gaussian vector.
+constexpr double kChi6MedianRoot = 2.312589;
+
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+using Jacobian = Eigen::Matrix<double, 6, 12>;
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d s;
+  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return s;
+}
+
+Eigen::Matrix3d nearestRotation(const Eigen::Matrix3d& m) {
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
+  return svd.matrixU() * d * svd.matrixV().transpose();
+}
+
+// log of SO(3): the rotation vector, accurate near the identity (via the quaternion half angle).
+Eigen::Vector3d rotationVector(const Eigen::Matrix3d& r) {
+  Eigen::Quaterniond q(r);
+  if (q.w() < 0.0) q.coeffs() = -q.coeffs();
+  const Eigen::Vector3d v = q.vec();
+  const double n = v.norm();
+  if (n < 1e-300) return 2.0 * v;
+  return (2.0 * std::atan2(n, q.w()) / n) * v;
+}
+
+Eigen::Matrix3d expRotation(const Eigen::Vector3d& w) {
+  const double a = w.norm();
+  if (a == 0.0) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(a, w / a).toRotationMatrix();
+}
+
+// Inverse of the left Jacobian of SO(3): log(Exp(u) · Exp(θ)) ≈ θ + J_l⁻¹(θ) u.
+Eigen::Matrix3d leftJacobianInverse(const Eigen::Vector3d& theta) {
+  const double a = theta.norm();
+  const Eigen::Matrix3d k = skew(theta);
+  const double c = a < 1e-4 ? 1.0 / 12.0 + a * a / 720.0
+                            : 1.0 / (a * a) - (1.0 + std::cos(a)) / (2.0 * a * std::sin(a));
+  return Eigen::Matrix3d::Identity() - 0.5 * k + c * k * k;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return kNaN;
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  if (v.size() % 2 == 1) return *mid;
+  return 0.5 * (*mid + *std::max_element(v.begin(), mid));
+}
+
+Eigen::Isometry3d robotTerm(const Eigen::Isometry3d& robot, Mounting mounting) {
+  return mounting == Mounting::EyeInHand ? robot : robot.inverse();
+}
+
+// The problem with A_k⁻¹ (= T_tool_base eye-in-hand, T_base_tool eye-to-hand) and the measured
+// target poses, and the scale that turns radians into lengths.
+struct Problem {
+  std::vector<Eigen::Isometry3d> a_inv, c;
+  double s = 1.0;   // rotation scale, length per radian
+  double scale = 1.0;  // typical length of the problem, for tolerances
+  std::size_t n = 0;
+};
+
+Vector6d residualOf(const Problem& p, std::size_t k, const Eigen::Isometry3d& X,
+                    const Eigen::Isometry3d& Y) {
+  const Eigen::Isometry3d pred = X.inverse() * p.a_inv[k] * Y;
+  Vector6d e;
+  e.head<3>() = p.s * rotationVector(pred.linear() * p.c[k].linear().transpose());
+  e.tail<3>() = pred.translation() - p.c[k].translation();
+  return e;
+}
+
+// Residual and its Jacobian for the left perturbations R_X ← Exp(α) R_X, t_X ← t_X + v,
+// R_Y ← Exp(β) R_Y, t_Y ← t_Y + u, parameters ordered (α, v, β, u).
+Vector6d residualAndJacobian(const Problem& p, std::size_t k, const Eigen::Isometry3d& X,
+                             const Eigen::Isometry3d& Y, Jacobian& J) {
+  const Eigen::Matrix3d rxt = X.linear().transpose();
+  const Eigen::Matrix3d& ra = p.a_inv[k].linear();
+  const Eigen::Vector3d w = ra * Y.translation() + p.a_inv[k].translation() - X.translation();
+  const Eigen::Matrix3d pred_r = rxt * ra * Y.linear();
+  const Eigen::Vector3d theta = rotationVector(pred_r * p.c[k].linear().transpose());
+  const Eigen::Matrix3d jinv = leftJacobianInverse(theta);
+  Vector6d e;
+  e.head<3>() = p.s * theta;
+  e.tail<3>() = rxt * w - p.c[k].translation();
+  J.setZero();
+  J.block<3, 3>(0, 0) = -p.s * jinv * rxt;
+  J.block<3, 3>(0, 6) = p.s * jinv * rxt * ra;
+  J.block<3, 3>(3, 0) = rxt * skew(w);
+  J.block<3, 3>(3, 3) = -rxt;
+  J.block<3, 3>(3, 9) = rxt * ra;
+  return e;
+}
+
+double weightedCost(const Problem& p, const Eigen::VectorXd& w, const Eigen::Isometry3d& X,
+                    const Eigen::Isometry3d& Y) {
+  double c = 0.0;
+  for (std::size_t k = 0; k < p.n; ++k) {
+    if (w(static_cast<Eigen::Index>(k)) > 0.0) {
+      c += w(static_cast<Eigen::Index>(k)) * residualOf(p, k, X, Y).squaredNorm();
+    }
+  }
+  return c;
+}
+
+// Weighted Gauss-Newton on Σ w_k ‖e_k‖² from (X, Y), with step halving when the cost grows.
+// Returns false when the normal equations are singular (the weighted set is degenerate).
+bool refine(const Problem& p, const Eigen::VectorXd& w, Eigen::Isometry3d& X,
+            Eigen::Isometry3d& Y, int steps) {
+  double cost = weightedCost(p, w, X, Y);
+  Jacobian J;
+  for (int it = 0; it < steps; ++it) {
+    Eigen::Matrix<double, 12, 12> N = Eigen::Matrix<double, 12, 12>::Zero();
+    Eigen::Matrix<double, 12, 1> g = Eigen::Matrix<double, 12, 1>::Zero();
+    for (std::size_t k = 0; k < p.n; ++k) {
+      const double wk = w(static_cast<Eigen::Index>(k));
+      if (!(wk > 0.0)) continue;
+      const Vector6d e = residualAndJacobian(p, k, X, Y, J);
+      N.noalias() += wk * J.transpose() * J;
+      g.noalias() += wk * J.transpose() * e;
+    }
+    Eigen::LDLT<Eigen::Matrix<double, 12, 12>> ldlt(N);
+    const Eigen::Matrix<double, 12, 1> diag = N.diagonal();
+    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-14 * diag.maxCoeff())) {
+      return false;
+    }
+    Eigen::Matrix<double, 12, 1> d = ldlt.solve(-g);
+    if (!d.allFinite()) return false;
+    bool improved = false;
+    for (int halving = 0; halving < 20; ++halving) {
+      Eigen::Isometry3d x2 = X, y2 = Y;
+      x2.linear() = nearestRotation(expRotation(d.segment<3>(0)) * X.linear());
+      x2.translation() += d.segment<3>(3);
+      y2.linear() = nearestRotation(expRotation(d.segment<3>(6)) * Y.linear());
+      y2.translation() += d.segment<3>(9);
+      const double c2 = weightedCost(p, w, x2, y2);
+      if (c2 <= cost) {
+        X = x2, Y = y2, cost = c2, improved = true;
+        break;
+      }
+      d *= 0.5;
+    }
+    const double rot_step = std::max(d.segment<3>(0).norm(), d.segment<3>(6).norm());
+    const double t_step = std::max(d.segment<3>(3).norm(), d.segment<3>(9).norm());
+    if (!improved || (rot_step < 1e-13 && t_step < 1e-13 * p.scale)) break;
+  }
+  return true;
+}
+
+Problem makeProblem(const TargetPoseData& data, const TargetSolverOptions& options) {
+  const std::size_t n = data.robot.size();
+  if (data.target.size() != n) {
+    throw InvalidInput("kdereg::calibrateTargetPoses: " + std::to_string(n) +
+                       " robot poses but " + std::to_string(data.target.size()) +
+                       " target poses; they are paired by index");
+  }
+  if (n < 3) {
+    throw InvalidInput("kdereg::calibrateTargetPoses: " + std::to_string(n) +
+                       " samples; at least 3 (rotated about two different axes) are needed");
+  }
+  if (!(options.rotation_scale >= 0.0) || !std::isfinite(options.rotation_scale)) {
+    throw InvalidInput("kdereg::calibrateTargetPoses: rotation_scale must be finite and >= 0");
+  }
+  if (options.gauss_newton_steps < 1) {
+    throw InvalidInput("kdereg::calibrateTargetPoses: gauss_newton_steps must be >= 1");
+  }
+  Problem p;
+  p.n = n;
+  std::vector<double> dist;
+  for (std::size_t k = 0; k < n; ++k) {
+    if (!data.robot[k].matrix().allFinite() || !data.target[k].matrix().allFinite()) {
+      throw InvalidInput("kdereg::calibrateTargetPoses: sample " + std::to_string(k) +
+                         " has a non-finite pose");
+    }
+    p.a_inv.push_back(robotTerm(data.robot[k], data.mounting).inverse());
+    p.c.push_back(data.target[k]);
+    dist.push_back(data.target[k].translation().norm());
+  }
+  const double d = median(dist);
+  p.s = options.rotation_scale > 0.0 ? options.rotation_scale : d;
+  if (!(p.s > 0.0)) p.s = 1.0;  // every target at the camera's origin: radians as they are
+  p.scale = std::max(d, p.s);
+  return p;
+}
+
+std::vector<Vector6d> residualsOf(const Problem& p, const Eigen::Isometry3d& X,
+                                  const Eigen::Isometry3d& Y) {
+  std::vector<Vector6d> e(p.n);
+  for (std::size_t k = 0; k < p.n; ++k) e[k] = residualOf(p, k, X, Y);
+  return e;
+}
+
+// Density weights over the 6-D residuals (paper eq. 20 with an isotropic 6-D Gaussian kernel).
+Eigen::VectorXd density6(const std::vector<Vector6d>& e, double h, bool leave_one_out) {
+  const std::size_t n = e.size();
+  Eigen::VectorXd f = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(n));
+  const double inv = 1.0 / (2.0 * h * h);
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t j = i + 1; j < n; ++j) {
+      const double k = std::exp(-(e[i] - e[j]).squaredNorm() * inv);
+      f(static_cast<Eigen::Index>(i)) += k;
+      f(static_cast<Eigen::Index>(j)) += k;
+    }
+    if (!leave_one_out) f(static_cast<Eigen::Index>(i)) += 1.0;
+  }
+  return f;
+}
+
+// σ̂ = median ‖e_k − med e‖ / sqrt(χ²₆ median), med the coordinate-wise median.
+double robustScale6(const std::vector<Vector6d>& e, const std::vector<bool>* use = nullptr) {
+  Vector6d med;
+  for (int c = 0; c < 6; ++c) {
+    std::vector<double> v;
+    for (std::size_t k = 0; k < e.size(); ++k) {
+      if (!use || (*use)[k]) v.push_back(e[k](c));
+    }
+    med(c) = median(v);
+  }
+  std::vector<double> d;
+  for (std::size_t k = 0; k < e.size(); ++k) {
+    if (!use || (*use)[k]) d.push_back((e[k] - med).norm());
+  }
+  return median(d) / kChi6MedianRoot;
+}
+
+struct Consensus {
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity(), Y = Eigen::Isometry3d::Identity();
+  std::vector<bool> inliers;
+  double sigma = 0.0;  // robust scale of the inliers' residuals
+  int samples = 0;
+  bool found = false;
+};
+
+// Density consensus over minimal samples of 3 poses (the pose-level counterpart of
+// consensusStart()).
+Consensus consensusTargetPoses(const TargetPoseData& data, const Problem& p,
+                               const ConsensusParams& params, const TargetSolverOptions& options) {
+  Consensus best;
+  double best_score = -1.0;
+  std::mt19937 rng(params.seed);
+  std::uniform_int_distribution<std::size_t> pick(0, p.n - 1);
+  const double floor = 1e-9 * p.scale;
+  std::size_t best_m = 0;
+  std::vector<double> r(p.n);
+  for (int draw = 0; draw < params.max_samples; ++draw) {
+    if (draw >= params.min_samples && best_m > 0) {
+      const double frac = static_cast<double>(best_m) / static_cast<double>(p.n);
+      const double miss = 1.0 - frac * frac * frac;
+      if (miss <= 0.0) break;
+      const double need = std::log(1.0 - params.confidence) / std::log(miss);
+      if (static_cast<double>(draw) >= need) break;
+    }
+    ++best.samples;
+    std::size_t i = pick(rng), j = pick(rng), k = pick(rng);
+    if (i == j || j == k || i == k) continue;
+    Eigen::Isometry3d X, Y;
+    try {
+      const TargetPoseData three = data.subset({i, j, k});
+      checkRotationSpan(three, options.min_rotation_span);
+      closedFormTargetPoses(three, Eigen::VectorXd::Ones(3), X, Y);
+    } catch (const DegenerateInput&) {
+      continue;
+    }
+    for (std::size_t q = 0; q < p.n; ++q) r[q] = residualOf(p, q, X, Y).norm();
+    std::vector<double> sorted = r;
+    std::sort(sorted.begin(), sorted.end());
+    double score = -1.0;
+    std::size_t kstar = 0;
+    for (std::size_t q = 5; q < p.n; ++q) {
+      const double rad = std::max(sorted[q], floor);
+      const double sc = (static_cast<double>(q + 1) - 3.0) / std::pow(rad, 6);
+      if (sc > score) score = sc, kstar = q;
+    }
+    if (!(score > best_score)) continue;
+    best_score = score;
+    // Refine: least squares on the samples within twice the k*-th residual.
+    const double radius = 2.0 * std::max(sorted[kstar], floor);
+    Eigen::VectorXd w(static_cast<Eigen::Index>(p.n));
+    for (std::size_t q = 0; q < p.n; ++q) w(static_cast<Eigen::Index>(q)) = r[q] <= radius ? 1.0 : 0.0;
+    Eigen::Isometry3d x2 = X, y2 = Y;
+    if (refine(p, w, x2, y2, options.gauss_newton_steps)) X = x2, Y = y2;
+    best.X = X, best.Y = Y, best.found = true;
+    const auto e = residualsOf(p, X, Y);
+    best.inliers.assign(p.n, false);
+    best_m = 0;
+    for (std::size_t q = 0; q < p.n; ++q) {
+      best.inliers[q] = e[q].norm() <= radius;
+      best_m += best.inliers[q];
+    }
+    best.sigma = best_m >= 3 ? robustScale6(e, &best.inliers) : 0.0;
+  }
+  return best;
+}
+
+Matrix6d covarianceOf(const std::vector<Vector6d>& e, const std::vector<bool>& use,
+                      double shrinkage_pairs, double floor) {
+  Matrix6d S = Matrix6d::Zero();
+  double m = 0.0;
+  for (std::size_t k = 0; k < e.size(); ++k) {
+    if (!use[k]) continue;
+    S += e[k] * e[k].transpose();
+    m += 1.0;
+  }
+  S /= std::max(m - 2.0, 1.0);  // m/(m − 2) for the 12 parameters over 6-D residuals
+  const double lambda = shrinkage_pairs > 0.0 ? std::min(1.0, shrinkage_pairs / std::max(m, 1.0)) : 0.0;
+  S = (1.0 - lambda) * S + lambda * (S.trace() / 6.0) * Matrix6d::Identity();
+  S += floor * floor * Matrix6d::Identity();
+  return S;
+}
+
+// The rule judges each sample by its prediction covariance S + J_k C J_kᵀ, C = (Σ w_j J_jᵀ S⁻¹ J_j)⁻¹
+// the covariance of the fitted (X, Y) under the weights `w` of the fit: a sample that the fitted
+// subset predicts poorly (few poses, or poses far from the ones fitted) is not rejected for the
+// fit's own uncertainty. Without it a fit of few poses that extrapolates badly would reject the
+// poses it does not contain and keep itself.
+std::vector<bool> acceptBy(const Problem& p, const Eigen::Isometry3d& X, const Eigen::Isometry3d& Y,
+                           const Eigen::VectorXd& w, const Matrix6d& S, double c) {
+  const Eigen::LDLT<Matrix6d> s_ldlt(S);
+  std::vector<Jacobian> J(p.n);
+  std::vector<Vector6d> e(p.n);
+  Eigen::Matrix<double, 12, 12> N = Eigen::Matrix<double, 12, 12>::Zero();
+  for (std::size_t k = 0; k < p.n; ++k) {
+    e[k] = residualAndJacobian(p, k, X, Y, J[k]);
+    const double wk = w(static_cast<Eigen::Index>(k));
+    if (wk > 0.0) N.noalias() += wk * J[k].transpose() * s_ldlt.solve(J[k]);
+  }
+  const Eigen::LDLT<Eigen::Matrix<double, 12, 12>> n_ldlt(N);
+  const bool informed = n_ldlt.info() == Eigen::Success && n_ldlt.vectorD().minCoeff() > 0.0;
+  std::vector<bool> a(p.n);
+  for (std::size_t k = 0; k < p.n; ++k) {
+    Matrix6d P = S;
+    if (informed) P.noalias() += J[k] * n_ldlt.solve(Eigen::Matrix<double, 12, 6>(J[k].transpose()));
+    a[k] = e[k].dot(Eigen::LDLT<Matrix6d>(P).solve(e[k])) <= c * c;
+  }
+  return a;
+}
+
+Eigen::VectorXd indicator(const std::vector<bool>& a) {
+  Eigen::VectorXd w(static_cast<Eigen::Index>(a.size()));
+  for (std::size_t k = 0; k < a.size(); ++k) w(static_cast<Eigen::Index>(k)) = a[k] ? 1.0 : 0.0;
+  return w;
+}
+
+std::vector<std::size_t> indicesOf(const std::vector<bool>& a) {
+  std::vector<std::size_t> idx;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    if (a[k]) idx.push_back(k);
+  }
+  return idx;
+}
+
+void validate(const Params& params) {
+  if (params.max_iterations < 0) {
+    throw InvalidInput("kdereg::calibrateTargetPoses: max_iterations is " +
+                       std::to_string(params.max_iterations) + ", must be >= 0");
+  }
+  if (!std::isfinite(params.density.bandwidth) || params.density.bandwidth < 0.0 ||
+      !(params.density.bandwidth_scale > 0.0)) {
+    throw InvalidInput("kdereg::calibrateTargetPoses: the bandwidth must be >= 0 (0 = automatic) "
+                       "and its scale > 0");
+  }
+  if (!(params.tolerance >= 0.0) || !std::isfinite(params.tolerance)) {
+    throw InvalidInput("kdereg::calibrateTargetPoses: tolerance must be finite and >= 0");
+  }
+  if (!(params.acceptance.threshold > 0.0)) {
+    throw InvalidInput("kdereg::calibrateTargetPoses: the acceptance threshold must be > 0");
+  }
+}
+
+}  // namespace
+
+TargetPoseData TargetPoseData::subset(const std::vector<std::size_t>& samples) const {
+  TargetPoseData out;
+  out.mounting = mounting;
+  for (std::size_t k : samples) {
+    out.robot.push_back(robot.at(k));
+    out.target.push_back(target.at(k));
+  }
+  return out;
+}
+
+Eigen::Isometry3d predictTargetPose(const Eigen::Isometry3d& X, const Eigen::Isometry3d& Y,
+                                    const Eigen::Isometry3d& robot, Mounting mounting) {
+  return X.inverse() * robotTerm(robot, mounting).inverse() * Y;
+}
+
+Eigen::Matrix<double, 6, 1> targetResidual(const Eigen::Isometry3d& X, const Eigen::Isometry3d& Y,
+                                           const Eigen::Isometry3d& robot,
+                                           const Eigen::Isometry3d& target, Mounting mounting,
+                                           double rotation_scale) {
+  const Eigen::Isometry3d pred = predictTargetPose(X, Y, robot, mounting);
+  Vector6d e;
+  e.head<3>() = rotation_scale * rotationVector(pred.linear() * target.linear().transpose());
+  e.tail<3>() = pred.translation() - target.translation();
+  return e;
+}
+
+void checkRotationSpan(const TargetPoseData& data, double min_ratio) {
+  const std::size_t n = data.robot.size();
+  if (n < 3) {
+    throw DegenerateInput("kdereg: " + std::to_string(n) + " poses; at least 3 are needed");
+  }
+  Eigen::Matrix3Xd w(3, static_cast<Eigen::Index>(n - 1));
+  const Eigen::Matrix3d r0t = robotTerm(data.robot[0], data.mounting).linear().transpose();
+  for (std::size_t k = 1; k < n; ++k) {
+    w.col(static_cast<Eigen::Index>(k - 1)) =
+        rotationVector(r0t * robotTerm(data.robot[k], data.mounting).linear());
+  }
+  const Eigen::Vector3d sv = Eigen::JacobiSVD<Eigen::Matrix3Xd>(w).singularValues();
+  const double s1 = sv(0), s2 = sv.size() > 1 ? sv(1) : 0.0;
+  if (!(s2 >= min_ratio * s1) || !(s1 > 0.0)) {
+    const double rms = 1.0 / std::sqrt(static_cast<double>(n - 1));
+    std::ostringstream msg;
+    msg << "the robot's relative rotations turn about one axis only: their rotation vectors' "
+           "singular values are sigma1 = "
+        << s1 * rms * kRadToDeg << " deg and sigma2 = " << s2 * rms * kRadToDeg
+        << " deg (RMS over " << n - 1 << " relative rotations), sigma2/sigma1 = "
+        << (s1 > 0.0 ? s2 / s1 : 0.0) << " < " << min_ratio
+        << "; X and Y need rotations about at least two non-parallel axes";
+    throw DegenerateInput(msg.str());
+  }
+}
+
+void closedFormTargetPoses(const TargetPoseData& data, const Eigen::VectorXd& weights,
+                           Eigen::Isometry3d& X, Eigen::Isometry3d& Y) {
+  const std::size_t n = data.robot.size();
+  Eigen::Matrix<double, 18, 18> N = Eigen::Matrix<double, 18, 18>::Zero();
+  std::vector<Eigen::Isometry3d> A(n), B(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    A[k] = robotTerm(data.robot[k], data.mounting);
+    B[k] = data.target[k].inverse();
+    const double w = weights(static_cast<Eigen::Index>(k));
+    if (!(w > 0.0)) continue;
+    // vec(R_A R_X) = (I ⊗ R_A) vec R_X, vec(R_Y R_B) = (R_Bᵀ ⊗ I) vec R_Y (column-major vec).
+    Eigen::Matrix<double, 9, 18> M = Eigen::Matrix<double, 9, 18>::Zero();
+    const Eigen::Matrix3d& ra = A[k].linear();
+    const Eigen::Matrix3d& rb = B[k].linear();
+    for (int c = 0; c < 3; ++c) {
+      M.block<3, 3>(3 * c, 3 * c) = ra;
+      for (int r = 0; r < 3; ++r) {
+        M.block<3, 3>(3 * c, 9 + 3 * r) = -rb(r, c) * Eigen::Matrix3d::Identity();
+      }
+    }
+    N.noalias() += w * M.transpose() * M;
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 18, 18>> eig(N);
+  const auto& ev = eig.eigenvalues();
+  if (!(ev(1) > 1e-10 * ev(17))) {
+    std::ostringstream msg;
+    msg << "kdereg: the rotations do not determine X and Y (second smallest eigenvalue " << ev(1)
+        << " of the linear rotation system, largest " << ev(17) << ")";
+    throw DegenerateInput(msg.str());
+  }
+  Eigen::Matrix<double, 18, 1> v = eig.eigenvectors().col(0);
+  Eigen::Matrix3d rx = Eigen::Map<const Eigen::Matrix3d>(v.data());
+  Eigen::Matrix3d ry = Eigen::Map<const Eigen::Matrix3d>(v.data() + 9);
+  if (rx.determinant() < 0.0) rx = -rx, ry = -ry;
+  X.setIdentity();
+  Y.setIdentity();
+  X.linear() = nearestRotation(rx);
+  Y.linear() = nearestRotation(ry);
+  // R_A t_X − t_Y = R_Y t_B − t_A.
+  Eigen::Matrix<double, 6, 6> T = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> rhs = Eigen::Matrix<double, 6, 1>::Zero();
+  for (std::size_t k = 0; k < n; ++k) {
+    const double w = weights(static_cast<Eigen::Index>(k));
+    if (!(w > 0.0)) continue;
+    Eigen::Matrix<double, 3, 6> G;
+    G << A[k].linear(), -Eigen::Matrix3d::Identity();
+    const Eigen::Vector3d y = Y.linear() * B[k].translation() - A[k].translation();
+    T.noalias() += w * G.transpose() * G;
+    rhs.noalias() += w * G.transpose() * y;
+  }
+  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(T);
+  const Eigen::Matrix<double, 6, 1> t = ldlt.solve(rhs);
+  if (ldlt.info() != Eigen::Success || !t.allFinite() ||
+      !(ldlt.vectorD().minCoeff() > 1e-12 * T.diagonal().maxCoeff())) {
+    throw DegenerateInput("kdereg: the robot rotations do not determine the translations of X and Y");
+  }
+  X.translation() = t.head<3>();
+  Y.translation() = t.tail<3>();
+}
+
+TargetPoseResult calibrateTargetPoses(const TargetPoseData& data, const Params& params,
+                                      const TargetSolverOptions& options) {
+  validate(params);
+  const Problem p = makeProblem(data, options);
+  checkRotationSpan(data, options.min_rotation_span);
+  const auto n = static_cast<Eigen::Index>(p.n);
+  Eigen::Isometry3d X, Y;
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(n);
+  closedFormTargetPoses(data, w, X, Y);
+  if (!refine(p, w, X, Y, options.gauss_newton_steps)) {
+    throw DegenerateInput("kdereg::calibrateTargetPoses: the least-squares problem is singular");
+  }
+
+  TargetPoseResult out;
+  out.rotation_scale = p.s;
+  const double floor = 1e-9 * p.scale;
+  bool robust = false;
+  Consensus cons;
+  if (params.max_iterations == 0) {
+    out.termination = Termination::LeastSquares;
+    out.converged = true;
+  } else if (n < params.min_pairs_for_density) {
+    out.termination = Termination::TooFewPairs;
+    out.converged = true;
+  } else {
+    robust = true;
+    out.termination = Termination::MaxIterations;
+    if (params.consensus.enabled) {
+      cons = consensusTargetPoses(data, p, params.consensus, options);
+      out.consensus_samples = cons.samples;
+      if (cons.found) X = cons.X, Y = cons.Y;
+    }
+    for (int it = 0; it < params.max_iterations; ++it) {
+      const auto e = residualsOf(p, X, Y);
+      double h = params.density.bandwidth;
+      if (!(h > 0.0)) {
+        const double sigma = cons.found && cons.sigma > 0.0 ? cons.sigma : robustScale6(e);
+        h = std::max(sigma, floor) * std::pow(static_cast<double>(n), -0.1) *
+            params.density.bandwidth_scale;
+      }
+      Eigen::VectorXd f = density6(e, h, params.density.leave_one_out);
+      const double fmax = f.maxCoeff();
+      if (!(fmax > 0.0)) {
+        out.termination = Termination::DegenerateWeights;
+        break;
+      }
+      f /= fmax;
+      Eigen::Isometry3d x2 = X, y2 = Y;
+      if (!refine(p, f, x2, y2, options.gauss_newton_steps)) {
+        out.termination = Termination::DegenerateWeights;
+        break;
+      }
+      out.bandwidths.push_back(h);
+      out.iterations = it + 1;
+      w = f;
+      const double dr = rotationAngle(x2, X);
+      const double dt = (x2.translation() - X.translation()).norm();
+      X = x2, Y = y2;
+      out.converged = dr < params.tolerance && dt <= params.tolerance * p.scale;
+      if (out.converged && params.early_stop) {
+        out.termination = Termination::Converged;
+        break;
+      }
+    }
+  }
+
+  std::vector<bool> accepted;
+  if (robust && params.acceptance.enabled) {
+    const double c = params.acceptance.threshold;
+    auto e = residualsOf(p, X, Y);
+    std::vector<bool> start(p.n);
+    if (cons.found) {
+      start = cons.inliers;
+    } else {
+      const double cut = std::exp(-0.5 * c * c) * w.maxCoeff();
+      for (std::size_t k = 0; k < p.n; ++k) start[k] = w(static_cast<Eigen::Index>(k)) >= cut;
+    }
+    Matrix6d S = covarianceOf(e, start, params.acceptance.shrinkage_pairs, floor);
+    std::vector<bool> prev;
+    Eigen::VectorXd fit_weights = w;
+    for (int round = 0; round < params.acceptance.max_rounds; ++round) {
+      std::vector<bool> a = acceptBy(p, X, Y, fit_weights, S, c);
+      if (a == prev) break;
+      const auto idx = indicesOf(a);
+      if (idx.size() < 3) break;
+      try {
+        checkRotationSpan(data.subset(idx), options.min_rotation_span);
+      } catch (const DegenerateInput&) {
+        break;
+      }
+      Eigen::Isometry3d x2 = X, y2 = Y;
+      if (!refine(p, indicator(a), x2, y2, options.gauss_newton_steps)) break;
+      X = x2, Y = y2;
+      accepted = a;
+      prev = a;
+      fit_weights = indicator(a);
+      e = residualsOf(p, X, Y);
+      S = covarianceOf(e, a, params.acceptance.shrinkage_pairs, floor);
+    }
+  }
+
+  out.transform = X;
+  out.target_pose = Y;
+  out.rotation_residuals.resize(n);
+  out.translation_residuals.resize(n);
+  out.residuals.resize(n);
+  double sq = 0.0;
+  for (std::size_t k = 0; k < p.n; ++k) {
+    const auto i = static_cast<Eigen::Index>(k);
+    const Vector6d e = residualOf(p, k, X, Y);
+    out.rotation_residuals(i) = e.head<3>().norm() / p.s;
+    out.translation_residuals(i) = e.tail<3>().norm();
+    out.residuals(i) = e.norm();
+    sq += e.squaredNorm();
+  }
+  out.rms = std::sqrt(sq / static_cast<double>(p.n));
+  if (!accepted.empty()) {
+    out.accepted_count = indicesOf(accepted).size();
+    out.weights = indicator(accepted);
+    out.outlier.resize(p.n);
+    for (std::size_t k = 0; k < p.n; ++k) out.outlier[k] = !accepted[k];
+  } else {
+    out.weights = w / w.maxCoeff();
+    const double thr = outlierThreshold(out.residuals);
+    out.outlier.resize(p.n);
+    for (std::size_t k = 0; k < p.n; ++k) out.outlier[k] = out.residuals(static_cast<Eigen::Index>(k)) > thr;
+  }
+  return out;
+}
+
+TargetPoseErrors targetPoseErrors(const TargetPoseData& test, const Eigen::Isometry3d& X,
+                                  const Eigen::Isometry3d& Y) {
+  if (test.robot.size() != test.target.size()) {
+    throw InvalidInput("kdereg::targetPoseErrors: " + std::to_string(test.robot.size()) +
+                       " robot poses but " + std::to_string(test.target.size()) + " target poses");
+  }
+  const auto n = static_cast<Eigen::Index>(test.size());
+  TargetPoseErrors out;
+  out.rotation_deg.resize(n);
+  out.translation.resize(n);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    const Eigen::Isometry3d pred = predictTargetPose(X, Y, test.robot[i], test.mounting);
+    out.rotation_deg(k) = rotationAngle(pred, test.target[i]) * kRadToDeg;
+    out.translation(k) = (pred.translation() - test.target[i].translation()).norm();
+  }
+  return out;
+}
+
+TargetCrossValidation crossValidateTargetPoses(const TargetPoseData& data, int k,
+                                               std::uint32_t seed,
+                                               const TargetCalibrator& calibrator,
+                                               const std::vector<bool>& held_out) {
+  if (!calibrator) throw InvalidInput("kdereg::crossValidateTargetPoses: no calibrator given");
+  const std::size_t n = data.size();
+  if (k < 2 || static_cast<std::size_t>(k) > n) {
+    throw InvalidInput("kdereg::crossValidateTargetPoses: " + std::to_string(k) + " folds for " +
+                       std::to_string(n) + " samples; need 2 <= K <= that number");
+  }
+  if (!held_out.empty() && held_out.size() != n) {
+    throw InvalidInput("kdereg::crossValidateTargetPoses: held_out has " +
+                       std::to_string(held_out.size()) + " entries for " + std::to_string(n) +
+                       " samples");
+  }
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::mt19937 rng(seed);
+  std::shuffle(order.begin(), order.end(), rng);
+  TargetCrossValidation cv;
+  cv.folds = k;
+  cv.errors.rotation_deg = Eigen::VectorXd::Constant(static_cast<Eigen::Index>(n), kNaN);
+  cv.errors.translation = cv.errors.rotation_deg;
+  for (int f = 0; f < k; ++f) {
+    std::vector<std::size_t> train, test;
+    for (std::size_t g = 0; g < n; ++g) {
+      (static_cast<int>(g % static_cast<std::size_t>(k)) == f ? test : train).push_back(order[g]);
+    }
+    try {
+      const auto xy = calibrator(data.subset(train));
+      const TargetPoseErrors e = targetPoseErrors(data.subset(test), xy.first, xy.second);
+      for (std::size_t t = 0; t < test.size(); ++t) {
+        const auto i = static_cast<Eigen::Index>(test[t]);
+        cv.errors.rotation_deg(i) = e.rotation_deg(static_cast<Eigen::Index>(t));
+        cv.errors.translation(i) = e.translation(static_cast<Eigen::Index>(t));
+      }
+    } catch (const Error&) {
+      ++cv.failed_folds;
+    }
+  }
+  Eigen::VectorXd rot = cv.errors.rotation_deg, tr = cv.errors.translation;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!held_out.empty() && !held_out[i]) {
+      rot(static_cast<Eigen::Index>(i)) = kNaN;
+      tr(static_cast<Eigen::Index>(i)) = kNaN;
+    }
+  }
+  cv.rotation_deg = errorStats(rot);
+  cv.translation = errorStats(tr);
+  return cv;
+}
+
+}  // namespace kdereg
