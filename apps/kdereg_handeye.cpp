@@ -3,7 +3,9 @@
 //   kdereg_handeye PAIRS.txt [options]                      point pairs -> T_base_camera
 //   kdereg_handeye --camera CAM.pcd --robot ROBOT.pcd        point pairs by index -> T_base_camera
 //   kdereg_handeye --poses POSES.txt --markers MARKERS.txt --mounting eye-to-hand|eye-in-hand
-//                  --pose-format xyzrpy|xyzrpy-deg|xyzq|matrix [--euler zyx]
+//                  --pose-format xyzrpy|xyzrpy-deg|xyzq|matrix|rvec [--euler zyx]
+//   kdereg_handeye --poses POSES.txt --target-poses TARGETS.txt --mounting ...
+//                  [--target-pose-format ...] [--invert-poses] [--invert-target-poses]
 //
 // Results: the 4×4 on stdout, a summary on stderr, --output FILE(.json|.yaml|.txt), --plot,
 // --weights-pcd. Exit codes: 0 ok, 1 bad data, 2 usage error. See docs/HANDEYE.md.
@@ -14,6 +16,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -28,6 +31,7 @@
 #include "cloud_io.h"
 #include "kdereg/errors.h"
 #include "kdereg/handeye.h"
+#include "kdereg/handeye_target.h"
 #include "kdereg/pose.h"
 #include "kdereg/table_reader.h"
 #include "output_file.h"
@@ -41,8 +45,10 @@ constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 // ---------------------------------------------------------------- options
 
 struct Options {
-  std::string pairs, camera_pcd, robot_pcd, poses, markers;
+  std::string pairs, camera_pcd, robot_pcd, poses, markers, target_poses;
   std::string mounting_name = "eye-to-hand", pose_format_name = "xyzrpy", euler_name = "zyx";
+  std::string target_pose_format_name;  // empty: the --pose-format
+  bool invert_poses = false, invert_target_poses = false;
   std::string method = "kde";
   int iterations = -1;  // -1: the method's own
   double bandwidth = 0.0;
@@ -56,9 +62,11 @@ struct Options {
   bool compare = false, verbose = false;
 
   Mounting mounting = Mounting::EyeToHand;
-  PoseFormat pose_format = PoseFormat::XyzRpy;
+  PoseFormat pose_format = PoseFormat::XyzRpy, target_pose_format = PoseFormat::XyzRpy;
   EulerOrder euler = EulerOrder::ZYX;
-  bool pose_mode = false;
+  bool pose_mode = false;    // robot poses + markers
+  bool target_mode = false;  // robot poses + target poses
+  bool robot_poses() const { return pose_mode || target_mode; }
 };
 
 const char* const kUsage =
@@ -77,11 +85,18 @@ const char* const kUsage =
     "      'pose_index marker_id x y z' (camera frame, pose_index = 0-based row of POSES.txt).\n"
     "      eye-to-hand: camera fixed, markers on the tool; solves T_base_camera and each\n"
     "      marker's offset in the tool frame. eye-in-hand: camera on the tool, markers fixed;\n"
-    "      solves T_tool_camera and each marker's position in the base frame.\n\n"
-    "Pose formats (p_base = R p_tool + t):\n"
+    "      solves T_tool_camera and each marker's position in the base frame.\n"
+    "  kdereg_handeye --poses POSES.txt --target-poses TARGETS.txt --mounting eye-in-hand|eye-to-hand\n"
+    "                 [--target-pose-format FORMAT] [--invert-poses] [--invert-target-poses] [options]\n"
+    "      TARGETS.txt: the calibration target's pose T_camera_target per row (e.g. from PnP on a\n"
+    "      chessboard), row k with row k of POSES.txt. Solves A X = Y B: eye-in-hand X =\n"
+    "      T_tool_camera, Y = T_base_target; eye-to-hand X = T_base_camera, Y = T_tool_target.\n"
+    "      Each pose is one sample: a bad image or a robot pose out of sync is flagged whole.\n\n"
+    "Pose formats (p_base = R p_tool + t; target poses p_camera = R p_target + t):\n"
     "  xyzrpy      x y z roll pitch yaw, radians     xyzrpy-deg  the same in degrees\n"
     "  xyzq        x y z qx qy qz qw (unit quaternion, w last)\n"
     "  matrix      16 numbers, the 4x4 row-major\n"
+    "  rvec        x y z rx ry rz: rotation vector, angle = norm in radians (OpenCV rvec, ViSP tu)\n"
     "Euler orders (--euler): roll is about x, pitch about y, yaw about z; ORDER names the product\n"
     "  from left to right. zyx (default): R = Rz(yaw)*Ry(pitch)*Rx(roll) (ROS/URDF rpy, fixed axes\n"
     "  x then y then z). Also zxy, yxz, yzx, xyz (R = Rx(roll)*Ry(pitch)*Rz(yaw)), xzy.\n\n"
@@ -100,7 +115,15 @@ bool parseOptions(int argc, char** argv, Options& o) {
       ("mounting", po::value(&o.mounting_name)->default_value(o.mounting_name),
        "eye-to-hand (camera fixed) or eye-in-hand (camera on the tool)")
       ("pose-format", po::value(&o.pose_format_name)->default_value(o.pose_format_name),
-       "xyzrpy | xyzrpy-deg | xyzq | matrix")
+       "xyzrpy | xyzrpy-deg | xyzq | matrix | rvec")
+      ("target-poses", po::value(&o.target_poses),
+       "calibration-target poses T_camera_target, one per row, paired with --poses")
+      ("target-pose-format", po::value(&o.target_pose_format_name)->default_value("", "--pose-format"),
+       "format of --target-poses: xyzrpy | xyzrpy-deg | xyzq | matrix | rvec")
+      ("invert-poses", po::bool_switch(&o.invert_poses),
+       "--poses stores T_tool_base (the inverse), e.g. Tabb's robot_cali.txt")
+      ("invert-target-poses", po::bool_switch(&o.invert_target_poses),
+       "--target-poses stores T_target_camera (the inverse)")
       ("euler", po::value(&o.euler_name)->default_value(o.euler_name),
        "Euler order of xyzrpy poses: zyx = Rz(yaw)*Ry(pitch)*Rx(roll), zxy, yxz, yzx, xyz, xzy")
       ("method", po::value(&o.method)->default_value(o.method),
@@ -152,10 +175,21 @@ bool parseOptions(int argc, char** argv, Options& o) {
   po::notify(vm);
 
   const bool pcd = !o.camera_pcd.empty() || !o.robot_pcd.empty();
-  o.pose_mode = !o.poses.empty() || !o.markers.empty();
-  const int modes = (o.pairs.empty() ? 0 : 1) + (pcd ? 1 : 0) + (o.pose_mode ? 1 : 0);
-  if (modes == 0) throw UsageError("no input: give PAIRS.txt, --camera/--robot, or --poses/--markers");
-  if (modes > 1) throw UsageError("give only one input: PAIRS.txt, --camera/--robot, or --poses/--markers");
+  o.target_mode = !o.target_poses.empty();
+  o.pose_mode = !o.target_mode && (!o.poses.empty() || !o.markers.empty());
+  if (o.target_mode && !o.markers.empty()) {
+    throw UsageError("--markers and --target-poses are two different inputs; give one");
+  }
+  if (o.target_mode && o.poses.empty()) throw UsageError("--target-poses needs --poses");
+  const int modes = (o.pairs.empty() ? 0 : 1) + (pcd ? 1 : 0) + (o.robot_poses() ? 1 : 0);
+  if (modes == 0) {
+    throw UsageError("no input: give PAIRS.txt, --camera/--robot, --poses/--markers or "
+                     "--poses/--target-poses");
+  }
+  if (modes > 1) {
+    throw UsageError("give only one input: PAIRS.txt, --camera/--robot, --poses/--markers or "
+                     "--poses/--target-poses");
+  }
   if (pcd && (o.camera_pcd.empty() || o.robot_pcd.empty())) {
     throw UsageError("--camera and --robot go together");
   }
@@ -169,15 +203,23 @@ bool parseOptions(int argc, char** argv, Options& o) {
   } else {
     throw UsageError("--mounting must be eye-to-hand or eye-in-hand, not '" + o.mounting_name + "'");
   }
-  if (!o.pose_mode && (vm["mounting"].defaulted() == false || !vm["pose-format"].defaulted() ||
-                       !vm["euler"].defaulted())) {
-    throw UsageError("--mounting, --pose-format and --euler apply to --poses/--markers only");
+  if (!o.robot_poses() && (vm["mounting"].defaulted() == false || !vm["pose-format"].defaulted() ||
+                           !vm["euler"].defaulted() || o.invert_poses)) {
+    throw UsageError("--mounting, --pose-format, --euler and --invert-poses apply to --poses only");
+  }
+  if (!o.target_mode && (!o.target_pose_format_name.empty() || o.invert_target_poses)) {
+    throw UsageError("--target-pose-format and --invert-target-poses apply to --target-poses only");
+  }
+  if (o.target_mode && !o.weights_pcd.empty()) {
+    throw UsageError("--weights-pcd needs camera points; --target-poses has none");
   }
   try {
     o.pose_format = parsePoseFormat(o.pose_format_name);
+    o.target_pose_format = o.target_pose_format_name.empty() ? o.pose_format
+                                                             : parsePoseFormat(o.target_pose_format_name);
     o.euler = parseEulerOrder(o.euler_name);
   } catch (const InvalidInput& e) {
-    throw UsageError(std::string("--pose-format/--euler: ") + e.what());
+    throw UsageError(std::string("--pose-format/--target-pose-format/--euler: ") + e.what());
   }
   if (o.method != "lse" && o.method != "kde" && o.method != "paper") {
     throw UsageError("--method must be lse, kde or paper, not '" + o.method + "'");
@@ -208,7 +250,9 @@ bool parseOptions(int argc, char** argv, Options& o) {
     const std::string ext = dot == std::string::npos ? "" : o.plot.substr(dot);
     if (ext != ".png" && ext != ".svg") throw UsageError("--plot " + o.plot + ": must end in .png or .svg");
   }
-  if (o.parent_frame.empty()) o.parent_frame = o.mounting == Mounting::EyeToHand ? "base_link" : "tool0";
+  if (o.parent_frame.empty()) {
+    o.parent_frame = o.mounting == Mounting::EyeToHand || !o.robot_poses() ? "base_link" : "tool0";
+  }
   if (o.child_frame.empty()) o.child_frame = "camera_link";
   return true;
 }
@@ -230,6 +274,7 @@ Params paramsFor(const std::string& method, const Options& o) {
 
 struct Input {
   HandEyeData data;
+  TargetPoseData targets;          // --target-poses mode
   std::vector<std::string> where;  // "file:line" (or "file:point N") of each sample
   std::string description;
 };
@@ -288,28 +333,56 @@ Input readPcdPairs(const std::string& camera, const std::string& robot) {
 
 bool isInteger(double v) { return std::floor(v) == v && std::abs(v) < 1e9; }
 
-Input readPoses(const std::string& poses_path, const std::string& markers_path, const Options& o) {
-  const int cols = poseColumns(o.pose_format);
+// One pose per row in `format`, inverted when the file stores the inverse; "file:line" of each.
+std::vector<Eigen::Isometry3d> readPoseFile(const std::string& path, PoseFormat format,
+                                            EulerOrder euler, bool invert,
+                                            std::vector<std::string>* where = nullptr) {
   Table pt;
   try {
-    pt = readTableFile(poses_path, numericTable(cols));
+    pt = readTableFile(path, numericTable(poseColumns(format)));
   } catch (const InvalidInput& e) {
     const std::string what = e.what();
     if (what.find("expected") != std::string::npos) {
-      throw InvalidInput(what + " (pose format " + toString(o.pose_format) + ")");
+      throw InvalidInput(what + " (pose format " + toString(format) + ")");
     }
     throw;
   }
-  Input in;
-  in.data.mounting = o.mounting;
+  std::vector<Eigen::Isometry3d> poses;
   for (std::size_t i = 0; i < pt.rows.size(); ++i) {
-    in.data.poses.push_back(poseFromValues(pt.rows[i], o.pose_format, o.euler,
-                                           poses_path + ":" + std::to_string(pt.lines[i])));
+    const std::string at = path + ":" + std::to_string(pt.lines[i]);
+    const Eigen::Isometry3d p = poseFromValues(pt.rows[i], format, euler, at);
+    poses.push_back(invert ? p.inverse() : p);
+    if (where) where->push_back(at);
   }
-  if (in.data.poses.size() < 3) {
-    throw InvalidInput(poses_path + ": " + std::to_string(in.data.poses.size()) +
+  if (poses.size() < 3) {
+    throw InvalidInput(path + ": " + std::to_string(poses.size()) +
                        " poses; at least 3 (rotated about two different axes) are needed");
   }
+  return poses;
+}
+
+Input readTargetPoses(const std::string& poses_path, const std::string& targets_path,
+                      const Options& o) {
+  Input in;
+  in.targets.mounting = o.mounting;
+  in.targets.robot = readPoseFile(poses_path, o.pose_format, o.euler, o.invert_poses);
+  in.targets.target = readPoseFile(targets_path, o.target_pose_format, o.euler,
+                                   o.invert_target_poses, &in.where);
+  if (in.targets.robot.size() != in.targets.target.size()) {
+    throw InvalidInput(targets_path + ": " + std::to_string(in.targets.target.size()) +
+                       " target poses, but " + poses_path + " has " +
+                       std::to_string(in.targets.robot.size()) +
+                       " robot poses; row k of one pairs with row k of the other");
+  }
+  in.description = std::to_string(in.targets.size()) + " robot poses with target poses (" +
+                   poses_path + ", " + targets_path + ")";
+  return in;
+}
+
+Input readPoses(const std::string& poses_path, const std::string& markers_path, const Options& o) {
+  Input in;
+  in.data.mounting = o.mounting;
+  in.data.poses = readPoseFile(poses_path, o.pose_format, o.euler, o.invert_poses);
   const Table mt = readTableFile(markers_path, numericTable(5));
   const auto n = static_cast<Eigen::Index>(mt.rows.size());
   in.data.camera.resize(3, n);
@@ -346,11 +419,13 @@ Input readPoses(const std::string& poses_path, const std::string& markers_path, 
 }
 
 Input readTest(const std::string& spec, const Options& o) {
-  if (!o.pose_mode) return readPairs(spec);
+  if (!o.robot_poses()) return readPairs(spec);
   const auto comma = spec.find(',');
   if (comma == std::string::npos) {
-    throw UsageError("--test " + spec + ": in pose mode give POSES.txt,MARKERS.txt");
+    throw UsageError("--test " + spec + ": give POSES.txt," +
+                     (o.target_mode ? "TARGETS.txt" : "MARKERS.txt"));
   }
+  if (o.target_mode) return readTargetPoses(spec.substr(0, comma), spec.substr(comma + 1), o);
   return readPoses(spec.substr(0, comma), spec.substr(comma + 1), o);
 }
 
@@ -365,13 +440,59 @@ struct Evaluated {
   std::vector<ErrorStats> tests;
   CrossValidation cv;
   bool has_cv = false;
+  // --target-poses mode: `result` carries X, the 6-D residual norms and the weights.
+  TargetPoseResult target;
+  std::vector<TargetPoseErrors> target_tests;
+  TargetCrossValidation target_cv;
 };
+
+std::pair<Eigen::Isometry3d, Eigen::Isometry3d> calibrateXY(const TargetPoseData& data,
+                                                            const Params& params) {
+  const TargetPoseResult r = calibrateTargetPoses(data, params);
+  return {r.transform, r.target_pose};
+}
+
+void evaluateTargets(Evaluated& ev, const Options& o, const Input& in, const std::vector<Input>& tests) {
+  ev.target = calibrateTargetPoses(in.targets, ev.params);
+  const TargetPoseResult& t = ev.target;
+  ev.result.transform = t.transform;
+  ev.result.residuals = t.residuals;
+  ev.result.weights = t.weights;
+  ev.result.iterations = t.iterations;
+  ev.result.converged = t.converged;
+  ev.result.termination = t.termination;
+  ev.result.rms = t.rms;
+  for (double b : t.bandwidths) ev.result.bandwidths.push_back(Eigen::Vector3d::Constant(b));
+  double wsq = 0.0, ws = 0.0;
+  for (Eigen::Index i = 0; i < t.residuals.size(); ++i) {
+    wsq += t.weights(i) * t.residuals(i) * t.residuals(i);
+    ws += t.weights(i);
+  }
+  ev.result.weighted_rms = ws > 0.0 ? std::sqrt(wsq / ws) : 0.0;
+  ev.threshold = outlierThreshold(t.residuals);
+  ev.outliers = static_cast<std::size_t>(std::count(t.outlier.begin(), t.outlier.end(), true));
+  for (const auto& test : tests) {
+    ev.target_tests.push_back(targetPoseErrors(test.targets, t.transform, t.target_pose));
+    ev.tests.push_back(errorStats(ev.target_tests.back().translation));
+  }
+  if (o.cv >= 2) {
+    const Params params = ev.params;
+    ev.target_cv = crossValidateTargetPoses(in.targets, o.cv, o.seed, [params](const TargetPoseData& d) {
+      return calibrateXY(d, params);
+    });
+    ev.has_cv = true;
+  }
+}
 
 Evaluated evaluate(const std::string& method, const Options& o, const Input& in,
                    const std::vector<Input>& tests) {
   Evaluated ev;
   ev.method = method;
   ev.params = paramsFor(method, o);
+  if (o.target_mode) {
+    evaluateTargets(ev, o, in, tests);
+    return ev;
+  }
   ev.result = calibrate(in.data, ev.params);
   ev.threshold = outlierThreshold(ev.result.residuals);
   for (Eigen::Index i = 0; i < ev.result.residuals.size(); ++i) {
@@ -396,7 +517,53 @@ std::string vec3(const Eigen::Vector3d& v, int digits = 3) {
 }
 
 const char* transformName(const Options& o) {
-  return o.mounting == Mounting::EyeInHand && o.pose_mode ? "T_tool_camera" : "T_base_camera";
+  return o.mounting == Mounting::EyeInHand && o.robot_poses() ? "T_tool_camera" : "T_base_camera";
+}
+
+const char* targetPoseName(const Options& o) {
+  return o.mounting == Mounting::EyeInHand ? "T_base_target" : "T_tool_target";
+}
+
+void printTargetSummary(const Options& o, const Evaluated& ev, const std::vector<Input>& tests) {
+  std::ostream& e = std::cerr;
+  const TargetPoseResult& t = ev.target;
+  const std::string& un = o.units;
+  const Eigen::Vector3d rpy = rpyFromRotation(t.target_pose.linear(), o.euler) * kRadToDeg;
+  e << targetPoseName(o) << ": translation " << vec3(t.target_pose.translation()) << " " << un
+    << ", roll pitch yaw " << vec3(rpy) << " deg\n";
+  const ErrorStats rot = errorStats(t.rotation_residuals * kRadToDeg);
+  const ErrorStats tr = errorStats(t.translation_residuals);
+  e << "target-pose residuals: rotation median " << fixed(rot.median, 4) << ", max "
+    << fixed(rot.max, 4) << " deg; translation median " << fixed(tr.median) << ", max "
+    << fixed(tr.max) << " " << un << "; rotation scale " << fixed(t.rotation_scale, 1) << " " << un
+    << "/rad\n";
+  e << ev.outliers << " of " << t.outlier.size() << " poses flagged ("
+    << (t.accepted_count > 0 ? "rejected by the acceptance rule, Mahalanobis radius " +
+                                   fixed(ev.params.acceptance.threshold, 2) + " of the 6-D residual"
+                             : std::string(outlierRule()) + " on the 6-D residual norm")
+    << ")";
+  bool first = true;
+  for (std::size_t k = 0; k < t.outlier.size(); ++k) {
+    if (!t.outlier[k]) continue;
+    e << (first ? ": " : ", ") << k;
+    first = false;
+  }
+  e << "\n";
+  for (std::size_t k = 0; k < tests.size(); ++k) {
+    const ErrorStats a = errorStats(ev.target_tests[k].rotation_deg);
+    const ErrorStats b = errorStats(ev.target_tests[k].translation);
+    e << "test " << o.tests[k] << ": " << a.count << " poses, mean error " << fixed(a.mean, 4)
+      << " deg, " << fixed(b.mean) << " " << un << "\n";
+  }
+  if (ev.has_cv) {
+    const TargetCrossValidation& cv = ev.target_cv;
+    e << o.cv << "-fold cross-validation (held-out T_camera_target): rotation mean "
+      << fixed(cv.rotation_deg.mean, 4) << " deg, median " << fixed(cv.rotation_deg.median, 4)
+      << "; translation mean " << fixed(cv.translation.mean) << " " << un << ", median "
+      << fixed(cv.translation.median) << " (" << cv.translation.count << " held-out poses";
+    if (cv.failed_folds) e << ", " << cv.failed_folds << " degenerate fold(s) skipped";
+    e << ")\n";
+  }
 }
 
 void printSummary(const Options& o, const Input& in, const Evaluated& ev,
@@ -404,7 +571,7 @@ void printSummary(const Options& o, const Input& in, const Evaluated& ev,
   std::ostream& e = std::cerr;
   const HandEyeResult& r = ev.result;
   const std::string& un = o.units;
-  e << kTool << ": " << (o.pose_mode ? toString(o.mounting) : "point pairs") << ", "
+  e << kTool << ": " << (o.robot_poses() ? toString(o.mounting) : "point pairs") << ", "
     << in.description << "\n";
   e << "method " << ev.method << ": " << r.iterations << " weighting round(s), "
     << toString(r.termination);
@@ -413,21 +580,25 @@ void printSummary(const Options& o, const Input& in, const Evaluated& ev,
   const Eigen::Vector3d rpy = rpyFromRotation(r.transform.linear(), o.euler) * kRadToDeg;
   e << transformName(o) << ": translation " << vec3(r.transform.translation()) << " " << un
     << ", roll pitch yaw " << vec3(rpy) << " deg (" << describe(o.euler) << ")\n";
-  const ErrorStats s = errorStats(r.residuals);
-  e << "residuals: rms " << fixed(r.rms) << ", weighted rms " << fixed(r.weighted_rms)
-    << ", median " << fixed(s.median) << ", max " << fixed(s.max) << " " << un << "; "
-    << ev.outliers << " outlier(s) of " << s.count << " (" << outlierRule() << " = "
-    << fixed(ev.threshold) << " " << un << ")\n";
+  if (o.target_mode) {
+    printTargetSummary(o, ev, tests);
+  } else {
+    const ErrorStats s = errorStats(r.residuals);
+    e << "residuals: rms " << fixed(r.rms) << ", weighted rms " << fixed(r.weighted_rms)
+      << ", median " << fixed(s.median) << ", max " << fixed(s.max) << " " << un << "; "
+      << ev.outliers << " outlier(s) of " << s.count << " (" << outlierRule() << " = "
+      << fixed(ev.threshold) << " " << un << ")\n";
+  }
   for (const auto& [id, off] : r.marker_offsets) {
     e << "marker " << id << " " << (o.mounting == Mounting::EyeToHand ? "offset (tool frame)" : "position (base frame)")
       << ": " << vec3(off) << " " << un << "\n";
   }
-  for (std::size_t k = 0; k < tests.size(); ++k) {
+  for (std::size_t k = 0; k < tests.size() && !o.target_mode; ++k) {
     e << "test " << o.tests[k] << ": " << ev.tests[k].count << " samples, mean error "
       << fixed(ev.tests[k].mean) << " " << un << ", mean squared " << fixed(ev.tests[k].mean_squared)
       << " " << un << "^2\n";
   }
-  if (ev.has_cv) {
+  if (ev.has_cv && !o.target_mode) {
     e << o.cv << "-fold cross-validation: mean error " << fixed(ev.cv.errors.mean) << " " << un
       << ", mean squared " << fixed(ev.cv.errors.mean_squared) << ", median "
       << fixed(ev.cv.errors.median) << " (" << ev.cv.errors.count << " held-out samples";
@@ -446,7 +617,10 @@ void printCompare(const Options& o, const std::vector<Evaluated>& all) {
   e << "\nmethod   rounds  rms       w.rms     outliers  translation (" << o.units
     << ")                 rpy (deg)";
   for (std::size_t k = 0; k < o.tests.size(); ++k) e << "   test" << k + 1 << " mean / mean sq";
-  if (o.cv >= 2) e << "   cv" << o.cv << " mean / mean sq";
+  if (o.cv >= 2) {
+    e << (o.target_mode ? "   cv" + std::to_string(o.cv) + " deg / " + o.units
+                        : "   cv" + std::to_string(o.cv) + " mean / mean sq");
+  }
   e << "\n";
   for (const auto& ev : all) {
     const auto& r = ev.result;
@@ -455,7 +629,11 @@ void printCompare(const Options& o, const std::vector<Evaluated>& all) {
       << fixed(r.rms) << std::setw(10) << fixed(r.weighted_rms) << std::setw(10) << ev.outliers
       << std::setw(30) << vec3(r.transform.translation(), 2) << std::setw(26) << vec3(rpy, 3);
     for (const auto& t : ev.tests) e << "   " << fixed(t.mean, 4) << " / " << fixed(t.mean_squared, 4);
-    if (ev.has_cv) e << "   " << fixed(ev.cv.errors.mean, 4) << " / " << fixed(ev.cv.errors.mean_squared, 4);
+    if (ev.has_cv && o.target_mode) {
+      e << "   " << fixed(ev.target_cv.rotation_deg.mean, 4) << " / " << fixed(ev.target_cv.translation.mean, 4);
+    } else if (ev.has_cv) {
+      e << "   " << fixed(ev.cv.errors.mean, 4) << " / " << fixed(ev.cv.errors.mean_squared, 4);
+    }
     e << std::right << "\n";
   }
 }
@@ -509,26 +687,67 @@ nlohmann::json calibrationJson(const Options& o, const Evaluated& ev) {
     j["marker_offsets"] = off;
     j["marker_offsets_frame"] = o.mounting == Mounting::EyeToHand ? "tool" : "base";
   }
+  if (o.target_mode) {
+    j["target_pose_name"] = targetPoseName(o);
+    j["target_pose"] = matrixJson(ev.target.target_pose.matrix());
+  }
   return j;
 }
 
-nlohmann::json reportJson(const Options& o, const Input& in, const Evaluated& ev,
-                          const std::vector<Evaluated>& compared, const Uncertainty* u) {
-  const HandEyeResult& r = ev.result;
-  nlohmann::json j = calibrationJson(o, ev);
-  j["tool"] = kTool;
-  j["mode"] = o.pose_mode ? "poses" : "pairs";
-  if (o.pose_mode) {
-    j["mounting"] = toString(o.mounting);
-    j["inputs"] = {{"poses", o.poses}, {"markers", o.markers},
-                   {"pose_format", toString(o.pose_format)}, {"euler", toString(o.euler)},
-                   {"euler_convention", describe(o.euler)}};
-  } else if (!o.pairs.empty()) {
-    j["inputs"] = {{"pairs", o.pairs}};
-  } else {
-    j["inputs"] = {{"camera", o.camera_pcd}, {"robot", o.robot_pcd}};
+nlohmann::json targetCvJson(const Options& o, const TargetCrossValidation& cv) {
+  return {{"folds", cv.folds}, {"seed", o.seed}, {"failed_folds", cv.failed_folds},
+          {"rotation_deg", statsJson(cv.rotation_deg)}, {"translation", statsJson(cv.translation)}};
+}
+
+// The report of the --target-poses mode: one sample per pose, flagged whole.
+void targetReportJson(nlohmann::json& j, const Options& o, const Input& in, const Evaluated& ev) {
+  const TargetPoseResult& t = ev.target;
+  j["mounting"] = toString(o.mounting);
+  j["inputs"] = {{"poses", o.poses}, {"target_poses", o.target_poses},
+                 {"pose_format", toString(o.pose_format)},
+                 {"target_pose_format", toString(o.target_pose_format)},
+                 {"invert_poses", o.invert_poses}, {"invert_target_poses", o.invert_target_poses},
+                 {"euler", toString(o.euler)}};
+  j["residual"] = {
+      {"definition", "e = (s * log(R_pred R_meas^T), t_pred - t_meas) in the camera frame, "
+                     "T_pred = X^-1 A^-1 Y the predicted T_camera_target"},
+      {"rotation_scale", t.rotation_scale},
+      {"rotation_scale_units", o.units + " per radian"}};
+  j["outlier_rule"] = t.accepted_count > 0
+                          ? "rejected by the acceptance rule: e^T P^-1 e > " +
+                                std::to_string(ev.params.acceptance.threshold) +
+                                "^2, P the pose's prediction covariance"
+                          : std::string(outlierRule()) + " on |e|";
+  const ErrorStats rot = errorStats(t.rotation_residuals * kRadToDeg);
+  const ErrorStats tr = errorStats(t.translation_residuals);
+  j["summary"] = {{"samples", in.targets.size()}, {"outliers", ev.outliers},
+                  {"accepted", t.accepted_count}, {"rms", t.rms},
+                  {"rotation_residual_deg", statsJson(rot)}, {"translation_residual", statsJson(tr)}};
+  nlohmann::json samples = nlohmann::json::array();
+  for (std::size_t i = 0; i < in.targets.size(); ++i) {
+    const auto k = static_cast<Eigen::Index>(i);
+    samples.push_back({{"index", i}, {"source", in.where[i]},
+                       {"rotation_residual_deg", t.rotation_residuals(k) * kRadToDeg},
+                       {"translation_residual", t.translation_residuals(k)},
+                       {"residual", t.residuals(k)}, {"weight", t.weights(k)},
+                       {"outlier", static_cast<bool>(t.outlier[i])}});
   }
-  j["method"] = methodJson(ev);
+  j["samples"] = samples;
+  if (!ev.target_tests.empty()) {
+    nlohmann::json tj = nlohmann::json::array();
+    for (std::size_t k = 0; k < ev.target_tests.size(); ++k) {
+      tj.push_back({{"file", o.tests[k]},
+                    {"rotation_deg", statsJson(errorStats(ev.target_tests[k].rotation_deg))},
+                    {"translation", statsJson(errorStats(ev.target_tests[k].translation))}});
+    }
+    j["test"] = tj;
+  }
+  if (ev.has_cv) j["cross_validation"] = targetCvJson(o, ev.target_cv);
+}
+
+// Summary, samples, tests and cross-validation of the point modes (pairs, poses + markers).
+void pointReportJson(nlohmann::json& j, const Options& o, const Input& in, const Evaluated& ev) {
+  const HandEyeResult& r = ev.result;
   j["outlier_rule"] = outlierRule();
   j["outlier_threshold"] = ev.threshold;
   const ErrorStats s = errorStats(r.residuals);
@@ -560,6 +779,29 @@ nlohmann::json reportJson(const Options& o, const Input& in, const Evaluated& ev
     j["cross_validation"] = {{"folds", ev.cv.folds}, {"seed", o.seed},
                              {"failed_folds", ev.cv.failed_folds}, {"errors", statsJson(ev.cv.errors)}};
   }
+}
+
+nlohmann::json reportJson(const Options& o, const Input& in, const Evaluated& ev,
+                          const std::vector<Evaluated>& compared, const Uncertainty* u) {
+  nlohmann::json j = calibrationJson(o, ev);
+  j["tool"] = kTool;
+  j["mode"] = o.target_mode ? "target_poses" : o.pose_mode ? "poses" : "pairs";
+  j["method"] = methodJson(ev);
+  if (o.target_mode) {
+    targetReportJson(j, o, in, ev);
+  } else {
+    if (o.pose_mode) {
+      j["mounting"] = toString(o.mounting);
+      j["inputs"] = {{"poses", o.poses}, {"markers", o.markers},
+                     {"pose_format", toString(o.pose_format)}, {"euler", toString(o.euler)},
+                     {"euler_convention", describe(o.euler)}};
+    } else if (!o.pairs.empty()) {
+      j["inputs"] = {{"pairs", o.pairs}};
+    } else {
+      j["inputs"] = {{"camera", o.camera_pcd}, {"robot", o.robot_pcd}};
+    }
+    pointReportJson(j, o, in, ev);
+  }
   if (u) {
     nlohmann::json off = nlohmann::json::object();
     for (const auto& [id, v] : u->marker_offsets) off[std::to_string(id)] = {v.x(), v.y(), v.z()};
@@ -579,7 +821,11 @@ nlohmann::json reportJson(const Options& o, const Input& in, const Evaluated& ev
       nlohmann::json t = nlohmann::json::array();
       for (const auto& st : other.tests) t.push_back(statsJson(st));
       x["test"] = t;
-      if (other.has_cv) x["cross_validation"] = statsJson(other.cv.errors);
+      if (other.has_cv && o.target_mode) {
+        x["cross_validation"] = targetCvJson(o, other.target_cv);
+      } else if (other.has_cv) {
+        x["cross_validation"] = statsJson(other.cv.errors);
+      }
       c.push_back(x);
     }
     j["compare"] = c;
@@ -591,7 +837,7 @@ std::string yamlText(const Options& o, const HandEyeResult& r) {
   const double to_m = o.units == "mm" ? 1e-3 : o.units == "cm" ? 1e-2 : 1.0;
   const Eigen::Quaterniond q(r.transform.linear());
   const Eigen::Vector3d t = r.transform.translation() * to_m;
-  const bool eye_on_hand = o.pose_mode && o.mounting == Mounting::EyeInHand;
+  const bool eye_on_hand = o.robot_poses() && o.mounting == Mounting::EyeInHand;
   YAML::Emitter y;
   y.SetDoublePrecision(12);
   y << YAML::Comment(std::string("kdereg_handeye: ") + transformName(o) +
@@ -712,14 +958,17 @@ int run(int argc, char** argv) {
     checkWritable(all_outputs[a]);
   }
   Stopwatch clock;
-  const Input in = o.pose_mode ? readPoses(o.poses, o.markers, o)
+  const Input in = o.target_mode ? readTargetPoses(o.poses, o.target_poses, o)
+                   : o.pose_mode   ? readPoses(o.poses, o.markers, o)
                    : o.pairs.empty() ? readPcdPairs(o.camera_pcd, o.robot_pcd)
                                      : readPairs(o.pairs);
   std::vector<Input> tests;
   for (const auto& t : o.tests) tests.push_back(readTest(t, o));
   if (o.verbose) std::cerr << kTool << ": read inputs in " << fixed(clock.ms(), 1) << " ms\n";
 
-  const std::string input_name = o.pose_mode ? o.markers : o.pairs.empty() ? o.camera_pcd : o.pairs;
+  const std::string input_name = o.target_mode ? o.poses
+                                 : o.pose_mode ? o.markers
+                                 : o.pairs.empty() ? o.camera_pcd : o.pairs;
   Evaluated ev;
   std::vector<Evaluated> compared;
   Uncertainty u;
@@ -734,7 +983,9 @@ int run(int argc, char** argv) {
     }
     if (o.bootstrap >= 2) {
       clock.reset();
-      u = bootstrap(in.data, ev.params, ev.result, o.bootstrap, o.seed);
+      u = o.target_mode ? bootstrapTargetPoses(in.targets, ev.params, ev.result.transform,
+                                               o.bootstrap, o.seed)
+                        : bootstrap(in.data, ev.params, ev.result, o.bootstrap, o.seed);
       if (o.verbose) std::cerr << kTool << ": bootstrap in " << fixed(clock.ms(), 1) << " ms\n";
     }
   } catch (const DegenerateInput& e) {

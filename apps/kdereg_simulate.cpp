@@ -6,6 +6,12 @@
 //
 // Writes DIR/calib.txt, DIR/test1.txt .. DIR/testK.txt (rows: camera x y z, base x y z) and
 // DIR/truth.txt (T_base_camera, 4x4). Depth noise (along the camera's z) is larger than lateral.
+//
+//   kdereg_simulate --target-poses --out-dir DIR [--mounting eye-in-hand] [--fault-fraction 0.2] ...
+//
+// Writes a calibration-target set instead: DIR/poses.txt (T_base_tool, 4x4 row-major per row),
+// DIR/targets.txt (T_camera_target as x y z rx ry rz, OpenCV's tvec/rvec), DIR/truth.txt (X),
+// DIR/truth_target.txt (Y) and DIR/faults.txt (the corrupted rows and their fault).
 
 #include <sys/stat.h>
 
@@ -19,6 +25,8 @@
 
 #include "cli.h"
 #include "kdereg/errors.h"
+#include "kdereg/handeye_target.h"
+#include "kdereg/pose.h"
 #include "output_file.h"
 
 namespace kdereg::apps {
@@ -33,7 +41,127 @@ struct Options {
   double fraction = 0.1, magnitude = 20.0;
   std::string kind = "offsets";
   bool test_outliers = false;
+  // --target-poses
+  bool target_poses = false;
+  std::string mounting = "eye-in-hand";
+  int poses = 40;
+  double fault_fraction = 0.2, rotation_noise_deg = 0.1, robot_noise = 0.05;
 };
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+
+Eigen::Matrix3d randomRotation(std::mt19937& rng, double angle) {
+  std::normal_distribution<double> g(0.0, 1.0);
+  const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+  return Eigen::AngleAxisd(angle, axis).toRotationMatrix();
+}
+
+// One view of the target: the camera 400–800 mm from the target's origin (±100 mm off its
+// centre), looking at it with a tilt of up to 30° about each in-plane axis and any roll. Returns
+// T_target_camera.
+Eigen::Isometry3d targetView(std::mt19937& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Eigen::Isometry3d cam = Eigen::Isometry3d::Identity();
+  cam.linear() = (Eigen::AngleAxisd(30 * kDeg * u(rng), Eigen::Vector3d::UnitX()) *
+                  Eigen::AngleAxisd(30 * kDeg * u(rng), Eigen::Vector3d::UnitY()) *
+                  Eigen::AngleAxisd(kPi * u(rng), Eigen::Vector3d::UnitZ()) *
+                  Eigen::AngleAxisd(kPi, Eigen::Vector3d::UnitX()))
+                     .toRotationMatrix();
+  cam.translation() = Eigen::Vector3d(100 * u(rng), 100 * u(rng), 0) -
+                      cam.linear() * Eigen::Vector3d(0, 0, 600 + 200 * u(rng));
+  return cam;
+}
+
+// The faults of real target-pose data, applied in turn to a `fault_fraction` of the samples:
+// "flip" (the target pose rotated 180° about its own z: a symmetric board's PnP ambiguity),
+// "next" (the robot pose of the next image: a log out of sync), "pnp" (the target rotation off by
+// 2–5° about a random axis through its origin).
+std::string targetPoseText(const Options& o) {
+  std::mt19937 rng(o.seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::normal_distribution<double> g(0.0, 1.0);
+  const Mounting mounting = o.mounting == "eye-in-hand" ? Mounting::EyeInHand : Mounting::EyeToHand;
+  // Truth. Eye-in-hand: camera 120 mm off the flange, board on the table 800 mm in front of the
+  // base. Eye-to-hand: camera 1.5 m from the base looking back at it, board 100 mm off the flange.
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity(), Y = Eigen::Isometry3d::Identity();
+  if (mounting == Mounting::EyeInHand) {
+    X.linear() = randomRotation(rng, 0.3);
+    X.translation() = Eigen::Vector3d(40, -60, 120);
+    Y.linear() = Eigen::AngleAxisd(kPi * u(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    Y.translation() = Eigen::Vector3d(800, 0, 0);
+  } else {
+    X.linear() = randomRotation(rng, kPi);
+    X.translation() = Eigen::Vector3d(1500, 200, 600);
+    Y.linear() = randomRotation(rng, 0.5);
+    Y.translation() = Eigen::Vector3d(0, 30, 100);
+  }
+  std::vector<Eigen::Isometry3d> robot, target;
+  for (int i = 0; i < o.poses; ++i) {
+    const Eigen::Isometry3d T_target_camera = targetView(rng);
+    // Eye-in-hand: T_base_tool = Y · T_target_camera · X⁻¹. Eye-to-hand: the camera sees the
+    // target from the same relative view, so T_base_tool = X · T_target_camera⁻¹ · Y⁻¹.
+    robot.push_back(mounting == Mounting::EyeInHand ? Y * T_target_camera * X.inverse()
+                                                    : X * T_target_camera.inverse() * Y.inverse());
+  }
+  for (int i = 0; i < o.poses; ++i) {
+    Eigen::Isometry3d c = predictTargetPose(X, Y, robot[static_cast<std::size_t>(i)], mounting);
+    c.linear() = randomRotation(rng, o.rotation_noise_deg * kDeg * std::abs(g(rng))) * c.linear();
+    c.translation() += Eigen::Vector3d(o.lateral * g(rng), o.lateral * g(rng), o.depth * g(rng));
+    target.push_back(c);
+  }
+  std::vector<Eigen::Isometry3d> measured = robot;
+  for (auto& r : measured) {
+    r.linear() = r.linear() * randomRotation(rng, 0.01 * kDeg * std::abs(g(rng)));
+    r.translation() += o.robot_noise * Eigen::Vector3d(g(rng), g(rng), g(rng));
+  }
+  std::vector<std::size_t> idx(static_cast<std::size_t>(o.poses));
+  for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+  std::shuffle(idx.begin(), idx.end(), rng);
+  idx.resize(static_cast<std::size_t>(std::lround(o.fault_fraction * o.poses)));
+  std::sort(idx.begin(), idx.end());
+  std::ostringstream faults;
+  faults << "# row fault (0-based rows of poses.txt / targets.txt)\n";
+  for (std::size_t k = 0; k < idx.size(); ++k) {
+    const std::size_t i = idx[k];
+    const char* kind = k % 3 == 0 ? "flip" : k % 3 == 1 ? "next" : "pnp";
+    if (k % 3 == 0) {
+      target[i].linear() = target[i].linear() * Eigen::AngleAxisd(kPi, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    } else if (k % 3 == 1) {
+      measured[i] = measured[(i + 1) % measured.size()];
+    } else {
+      target[i].linear() = randomRotation(rng, (3.5 + 1.5 * u(rng)) * kDeg) * target[i].linear();
+    }
+    faults << i << " " << kind << "\n";
+  }
+  std::ostringstream poses, targets;
+  poses.precision(12);
+  targets.precision(12);
+  poses << "# kdereg_simulate --target-poses: T_base_tool, 4x4 row-major (mm), seed " << o.seed << "\n";
+  targets << "# kdereg_simulate --target-poses: T_camera_target as x y z (mm) rx ry rz (rad), "
+          << "rotation noise " << o.rotation_noise_deg << " deg, lateral " << o.lateral
+          << " mm, depth " << o.depth << " mm\n";
+  for (int i = 0; i < o.poses; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    for (double v : poseToValues(measured[k], PoseFormat::Matrix)) poses << v << " ";
+    poses << "\n";
+    for (double v : poseToValues(target[k], PoseFormat::XyzRvec)) targets << v << " ";
+    targets << "\n";
+  }
+  const std::string dir = o.out_dir + "/";
+  const std::string x_name = mounting == Mounting::EyeInHand ? "T_tool_camera" : "T_base_camera";
+  const std::string y_name = mounting == Mounting::EyeInHand ? "T_base_target" : "T_tool_target";
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {dir + "poses.txt", poses.str()},
+      {dir + "targets.txt", targets.str()},
+      {dir + "faults.txt", faults.str()},
+      {dir + "truth.txt", "# ground truth X = " + x_name + ", mm\n" + formatMatrix(X.matrix())},
+      {dir + "truth_target.txt", "# ground truth Y = " + y_name + ", mm\n" + formatMatrix(Y.matrix())}};
+  for (const auto& [path, content] : files) writeFileAtomically(path, content);
+  std::ostringstream what;
+  what << o.poses << " " << o.mounting << " poses, " << idx.size() << " corrupted";
+  return what.str();
+}
 
 // Camera 'distance' from the workspace centre (600, 0, 300) mm, looking at it from the side and
 // above, with a seeded random roll about its axis.
@@ -127,7 +255,20 @@ int run(int argc, char** argv) {
        "offsets (random direction, --outlier-magnitude), uniform (anywhere in the workspace), "
        "clustered (one common offset)")
       ("outlier-magnitude", po::value(&o.magnitude)->default_value(o.magnitude), "gross error size (mm)")
-      ("test-outliers", po::bool_switch(&o.test_outliers), "put gross errors into the test sets too");
+      ("test-outliers", po::bool_switch(&o.test_outliers), "put gross errors into the test sets too")
+      ("target-poses", po::bool_switch(&o.target_poses),
+       "write a calibration-target set (robot poses + T_camera_target) instead of point pairs")
+      ("mounting", po::value(&o.mounting)->default_value(o.mounting),
+       "target-pose set: eye-in-hand or eye-to-hand")
+      ("poses", po::value(&o.poses)->default_value(o.poses), "target-pose set: robot poses")
+      ("fault-fraction", po::value(&o.fault_fraction)->default_value(o.fault_fraction),
+       "target-pose set: fraction of samples corrupted, in turn by a board flip (180 deg about "
+       "the target's z), the next image's robot pose, a 2-5 deg bad PnP rotation")
+      ("rotation-noise", po::value(&o.rotation_noise_deg)->default_value(o.rotation_noise_deg),
+       "target-pose set: PnP rotation noise (deg, half-normal angle about a random axis); "
+       "--lateral-noise / --depth-noise give its translation noise")
+      ("robot-noise", po::value(&o.robot_noise)->default_value(o.robot_noise),
+       "target-pose set: robot translation noise sigma (mm; rotation 0.01 deg)");
   po::variables_map vm;
   if (!parseCommandLine(argc, argv,
                         "kdereg_simulate: synthetic eye-to-hand point pairs with known T_base_camera\n"
@@ -146,6 +287,20 @@ int run(int argc, char** argv) {
   ::mkdir(o.out_dir.c_str(), 0755);
   const std::string dir = o.out_dir + "/";
   checkWritable(dir + "truth.txt");
+  if (o.target_poses) {
+    if (o.poses < 3) throw UsageError("--poses must be >= 3");
+    if (!(o.fault_fraction >= 0.0 && o.fault_fraction < 1.0)) {
+      throw UsageError("--fault-fraction must be in [0, 1)");
+    }
+    if (o.mounting != "eye-in-hand" && o.mounting != "eye-to-hand") {
+      throw UsageError("--mounting must be eye-in-hand or eye-to-hand, not '" + o.mounting + "'");
+    }
+    if (!(o.rotation_noise_deg >= 0.0 && o.robot_noise >= 0.0)) {
+      throw UsageError("--rotation-noise and --robot-noise must be >= 0");
+    }
+    std::cerr << "kdereg_simulate: wrote 5 files to " << o.out_dir << " (" << targetPoseText(o) << ")\n";
+    return 0;
+  }
 
   std::mt19937 rng(o.seed);
   const Eigen::Isometry3d truth = groundTruth(rng, o);

@@ -19,6 +19,8 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 /// sqrt of the median of χ²₆: the median norm of a 6-D standard Gaussian vector.
 constexpr double kChi6MedianRoot = 2.312589;
+/// sqrt of the 99.9% quantile of χ²₆ (22.4577).
+constexpr double kChi6Quantile999Root = 4.738956;
 
 using Vector6d = Eigen::Matrix<double, 6, 1>;
 using Matrix6d = Eigen::Matrix<double, 6, 6>;
@@ -149,6 +151,7 @@ bool refine(const Problem& p, const Eigen::VectorXd& w, Eigen::Isometry3d& X,
     Eigen::Matrix<double, 12, 1> d = ldlt.solve(-g);
     if (!d.allFinite()) return false;
     bool improved = false;
+    double gain = 0.0;
     for (int halving = 0; halving < 20; ++halving) {
       Eigen::Isometry3d x2 = X, y2 = Y;
       x2.linear() = nearestRotation(expRotation(d.segment<3>(0)) * X.linear());
@@ -157,6 +160,7 @@ bool refine(const Problem& p, const Eigen::VectorXd& w, Eigen::Isometry3d& X,
       y2.translation() += d.segment<3>(9);
       const double c2 = weightedCost(p, w, x2, y2);
       if (c2 <= cost) {
+        gain = cost - c2;
         X = x2, Y = y2, cost = c2, improved = true;
         break;
       }
@@ -164,7 +168,9 @@ bool refine(const Problem& p, const Eigen::VectorXd& w, Eigen::Isometry3d& X,
     }
     const double rot_step = std::max(d.segment<3>(0).norm(), d.segment<3>(6).norm());
     const double t_step = std::max(d.segment<3>(3).norm(), d.segment<3>(9).norm());
-    if (!improved || (rot_step < 1e-13 && t_step < 1e-13 * p.scale)) break;
+    // Gauss-Newton converges quadratically here; once a step gains less than 1e-12 of the cost
+    // (or moves by round-off) the next ones cannot change the result in the digits that matter.
+    if (!improved || gain <= 1e-12 * cost || (rot_step < 1e-12 && t_step < 1e-12 * p.scale)) break;
   }
   return true;
 }
@@ -229,26 +235,21 @@ Eigen::VectorXd density6(const std::vector<Vector6d>& e, double h, bool leave_on
 }
 
 // σ̂ = median ‖e_k − med e‖ / sqrt(χ²₆ median), med the coordinate-wise median.
-double robustScale6(const std::vector<Vector6d>& e, const std::vector<bool>* use = nullptr) {
+double robustScale6(const std::vector<Vector6d>& e) {
   Vector6d med;
   for (int c = 0; c < 6; ++c) {
     std::vector<double> v;
-    for (std::size_t k = 0; k < e.size(); ++k) {
-      if (!use || (*use)[k]) v.push_back(e[k](c));
-    }
+    for (const auto& x : e) v.push_back(x(c));
     med(c) = median(v);
   }
   std::vector<double> d;
-  for (std::size_t k = 0; k < e.size(); ++k) {
-    if (!use || (*use)[k]) d.push_back((e[k] - med).norm());
-  }
+  for (const auto& x : e) d.push_back((x - med).norm());
   return median(d) / kChi6MedianRoot;
 }
 
 struct Consensus {
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity(), Y = Eigen::Isometry3d::Identity();
   std::vector<bool> inliers;
-  double sigma = 0.0;  // robust scale of the inliers' residuals
   int samples = 0;
   bool found = false;
 };
@@ -287,16 +288,17 @@ Consensus consensusTargetPoses(const TargetPoseData& data, const Problem& p,
     std::vector<double> sorted = r;
     std::sort(sorted.begin(), sorted.end());
     double score = -1.0;
-    std::size_t kstar = 0;
     for (std::size_t q = 5; q < p.n; ++q) {
       const double rad = std::max(sorted[q], floor);
-      const double sc = (static_cast<double>(q + 1) - 3.0) / std::pow(rad, 6);
-      if (sc > score) score = sc, kstar = q;
+      score = std::max(score, (static_cast<double>(q + 1) - 3.0) / std::pow(rad, 6));
     }
     if (!(score > best_score)) continue;
     best_score = score;
-    // Refine: least squares on the samples within twice the k*-th residual.
-    const double radius = 2.0 * std::max(sorted[kstar], floor);
+    // Refine: least squares on the samples within kChi6Quantile999Root robust standard deviations
+    // (σ̂ = median ‖e‖ / sqrt(χ²₆ median), the hypothesis' own scale), which also gives the
+    // accepted count of the stopping rule.
+    const double radius =
+        kChi6Quantile999Root * std::max(sorted[(p.n - 1) / 2] / kChi6MedianRoot, floor);
     Eigen::VectorXd w(static_cast<Eigen::Index>(p.n));
     for (std::size_t q = 0; q < p.n; ++q) w(static_cast<Eigen::Index>(q)) = r[q] <= radius ? 1.0 : 0.0;
     Eigen::Isometry3d x2 = X, y2 = Y;
@@ -309,7 +311,6 @@ Consensus consensusTargetPoses(const TargetPoseData& data, const Problem& p,
       best.inliers[q] = e[q].norm() <= radius;
       best_m += best.inliers[q];
     }
-    best.sigma = best_m >= 3 ? robustScale6(e, &best.inliers) : 0.0;
   }
   return best;
 }
@@ -539,8 +540,7 @@ TargetPoseResult calibrateTargetPoses(const TargetPoseData& data, const Params& 
       const auto e = residualsOf(p, X, Y);
       double h = params.density.bandwidth;
       if (!(h > 0.0)) {
-        const double sigma = cons.found && cons.sigma > 0.0 ? cons.sigma : robustScale6(e);
-        h = std::max(sigma, floor) * std::pow(static_cast<double>(n), -0.1) *
+        h = std::max(robustScale6(e), floor) * std::pow(static_cast<double>(n), -0.1) *
             params.density.bandwidth_scale;
       }
       Eigen::VectorXd f = density6(e, h, params.density.leave_one_out);
@@ -702,6 +702,47 @@ TargetCrossValidation crossValidateTargetPoses(const TargetPoseData& data, int k
   cv.rotation_deg = errorStats(rot);
   cv.translation = errorStats(tr);
   return cv;
+}
+
+Uncertainty bootstrapTargetPoses(const TargetPoseData& data, const Params& params,
+                                 const Eigen::Isometry3d& estimate, int replicates,
+                                 std::uint32_t seed, const TargetSolverOptions& options) {
+  if (replicates < 2) {
+    throw InvalidInput("kdereg::bootstrapTargetPoses: " + std::to_string(replicates) +
+                       " replicates; at least 2 are needed");
+  }
+  if (data.size() == 0) throw InvalidInput("kdereg::bootstrapTargetPoses: no samples");
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<std::size_t> pick(0, data.size() - 1);
+  Uncertainty u;
+  double angle_sq = 0.0, dt_sq = 0.0;
+  Eigen::Vector3d axis_sq = Eigen::Vector3d::Zero();
+  for (int b = 0; b < replicates; ++b) {
+    std::vector<std::size_t> samples(data.size());
+    for (auto& s : samples) s = pick(rng);
+    TargetPoseResult r;
+    try {
+      r = calibrateTargetPoses(data.subset(samples), params, options);
+    } catch (const Error&) {
+      ++u.failed;
+      continue;
+    }
+    ++u.replicates;
+    const double a = rotationAngle(r.transform, estimate) * kRadToDeg;
+    const Eigen::Vector3d dt = r.transform.translation() - estimate.translation();
+    angle_sq += a * a;
+    dt_sq += dt.squaredNorm();
+    axis_sq += dt.cwiseAbs2();
+  }
+  if (u.replicates == 0) {
+    throw DegenerateInput("kdereg::bootstrapTargetPoses: all " + std::to_string(replicates) +
+                          " bootstrap replicates were degenerate");
+  }
+  const double nb = u.replicates;
+  u.rotation_deg = std::sqrt(angle_sq / nb);
+  u.translation_norm = std::sqrt(dt_sq / nb);
+  u.translation = (axis_sq / nb).cwiseSqrt();
+  return u;
 }
 
 }  // namespace kdereg

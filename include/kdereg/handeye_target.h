@@ -112,11 +112,13 @@ void closedFormTargetPoses(const TargetPoseData& data, const Eigen::VectorXd& we
 /// 1. closed-form start (closedFormTargetPoses(), w = 1), refined by Gauss-Newton on
 ///    Σ_k ‖targetResidual()‖² (least squares; `Params::leastSquares()` stops here);
 /// 2. consensus start (params.consensus.enabled): minimal samples of 3 poses solved in closed
-///    form, scored by the density of the 6-D residuals at the origin, max_{k≥6} (k−3)/r₍ₖ₎⁶; the
-///    best refined by least squares on the samples within 2 r₍ₖ*₎; RANSAC's stopping rule;
+///    form, scored by the density of the 6-D residuals at the origin, max_{k≥6} (k−3)/r₍ₖ₎⁶; each
+///    new best refined by least squares on the samples within 4.739 σ̂ (√ of χ²₆'s 99.9% point,
+///    σ̂ = median ‖e‖ / 2.3126), whose count m drives RANSAC's stopping rule
+///    N = log(1 − p) / log(1 − (m/n)³);
 /// 3. params.max_iterations rounds: e_k, an isotropic Gaussian kernel density over the 6-D e_k with
 ///    h = σ̂ · n^(−1/10) (Scott's rule for d = 6, σ̂ = median_k ‖e_k − med e‖ / 2.3126, sqrt of the
-///    χ²₆ median; the consensus inliers' scale when the consensus ran), w_k = f(e_k) / max f
+///    χ²₆ median, over all samples at the current estimate), w_k = f(e_k) / max f
 ///    (paper eq. 20, leave-one-out per params.density), weighted Gauss-Newton refit;
 /// 4. acceptance refit (params.acceptance.enabled): accept k iff e_kᵀ Σ⁻¹ e_k ≤ c²
 ///    (c = params.acceptance.threshold), Σ the 6×6 covariance of the accepted samples' residuals
@@ -157,5 +159,14 @@ TargetCrossValidation crossValidateTargetPoses(const TargetPoseData& data, int k
                                                std::uint32_t seed,
                                                const TargetCalibrator& calibrator,
                                                const std::vector<bool>& held_out = {});
+
+/// \brief Bootstrap standard errors of X: samples resampled with replacement, recalibrated with
+/// `params`, and the spread of the replicates' X about `estimate` (Uncertainty::marker_offsets
+/// stays empty); replicates whose resample is degenerate are counted as failed.
+/// \throws InvalidInput for replicates < 2
+/// \throws DegenerateInput when every replicate failed
+Uncertainty bootstrapTargetPoses(const TargetPoseData& data, const Params& params,
+                                 const Eigen::Isometry3d& estimate, int replicates,
+                                 std::uint32_t seed, const TargetSolverOptions& options = {});
 
 }  // namespace kdereg
