@@ -29,6 +29,7 @@ using test::posesNear;
 const std::string kTool = KDEREG_HANDEYE_EXE;
 const std::string kSimulate = KDEREG_SIMULATE_EXE;
 const std::string kJin = std::string(KDEREG_TEST_DATA_DIR) + "/handeye/jin2023_eye_to_base_rvc_single";
+const std::string kTabb = std::string(KDEREG_TEST_DATA_DIR) + "/handeye/tabb2017_rwhe_dataset1";
 
 using test::readWholeFile;
 using test::ToolRun;
@@ -326,6 +327,150 @@ TEST_F(HandeyeApp, UsageErrorsExitWithTwo) {
   const ToolRun help = handeye("--help");
   EXPECT_EQ(help.code, 0);
   EXPECT_NE(help.out.find("R = Rz(yaw)*Ry(pitch)*Rx(roll)"), std::string::npos);
+}
+
+// ---------------------------------------------------------------- target poses (A X = Y B)
+
+// A 4x4 after the line `name` in Tabb's transformations.txt.
+Eigen::Isometry3d tabbMatrix(const std::string& text, const std::string& name) {
+  std::istringstream in(text.substr(text.find(name + "\n") + name.size() + 1));
+  Eigen::Matrix4d m;
+  for (int k = 0; k < 16; ++k) in >> m(k / 4, k % 4);
+  Eigen::Isometry3d t;
+  t.matrix() = m;
+  return t;
+}
+
+std::string tabbArgs(const std::string& extra) {
+  return "--poses " + kTabb + "/ROBOT_POSES.txt --invert-poses --target-poses " + kTabb +
+         "/TARGET_POSES.txt --pose-format matrix --mounting eye-in-hand " + extra;
+}
+
+// OpenCV's Calib3d_CalibrateRobotWorldHandEye.regression on the same data: X and Y within 1° and
+// 50 mm of Tabb's result.
+TEST_F(HandeyeApp, TabbTargetPosesWithinOpenCvThresholdsOfTabbsResult) {
+  const std::string ref = readFile(kTabb + "/rwhe_AA_RPI/transformations.txt");
+  const Eigen::Isometry3d X_ref = tabbMatrix(ref, "Z 0").inverse();  // T_tool_camera = cTg⁻¹
+  const Eigen::Isometry3d Y_ref = tabbMatrix(ref, "X").inverse();    // T_base_target = wTb⁻¹
+  const double deg = 3.14159265358979323846 / 180.0;
+  for (const char* method : {"kde", "lse"}) {
+    SCOPED_TRACE(method);
+    const ToolRun r = handeye(tabbArgs(std::string("--method ") + method + " -o " + path("t.json") +
+                                       " -o " + path("t.yaml") + " --cv 5"));
+    ASSERT_EQ(r.code, 0) << r.err;
+    const auto j = nlohmann::json::parse(readFile(path("t.json")));
+    EXPECT_EQ(j.at("mode"), "target_poses");
+    EXPECT_EQ(j.at("transform_name"), "T_tool_camera");
+    EXPECT_EQ(j.at("target_pose_name"), "T_base_target");
+    const Eigen::Isometry3d X = jsonTransform(j.at("transform"));
+    EXPECT_TRUE(posesNear(textTransform(r.out), X, 1e-8, 1e-6));
+    EXPECT_TRUE(posesNear(X, X_ref, 1.0 * deg, 50.0));
+    EXPECT_TRUE(posesNear(jsonTransform(j.at("target_pose")), Y_ref, 1.0 * deg, 50.0));
+    ASSERT_EQ(j.at("samples").size(), 88u);
+    std::vector<int> flagged;
+    for (const auto& s : j.at("samples")) {
+      EXPECT_GE(s.at("rotation_residual_deg").get<double>(), 0.0);
+      EXPECT_GE(s.at("translation_residual").get<double>(), 0.0);
+      EXPECT_TRUE(s.contains("weight"));
+      if (s.at("outlier").get<bool>()) flagged.push_back(s.at("index").get<int>());
+    }
+    EXPECT_EQ(j.at("samples").at(76).at("source"), kTabb + "/TARGET_POSES.txt:79");
+    // The dataset's one bad image (README: image 76, its residual 4× the next worst).
+    if (std::string(method) == "kde") EXPECT_EQ(flagged, std::vector<int>{76});
+    EXPECT_EQ(j.at("cross_validation").at("rotation_deg").at("count"), 88);
+    EXPECT_LT(j.at("cross_validation").at("rotation_deg").at("median").get<double>(), 1.0);
+    EXPECT_TRUE(YAML::LoadFile(path("t.yaml"))["parameters"]["eye_on_hand"].as<bool>());
+  }
+}
+
+TEST_F(HandeyeApp, SimulatedTargetPosesFlagEveryFaultyPoseWhole) {
+  for (const char* mounting : {"eye-in-hand", "eye-to-hand"}) {
+    SCOPED_TRACE(mounting);
+    const std::string dir = path(mounting);
+    const ToolRun sim = run(kSimulate, std::string("--target-poses --out-dir ") + dir +
+                                           " --mounting " + mounting + " --fault-fraction 0.3 --seed 4");
+    ASSERT_EQ(sim.code, 0) << sim.err;
+    std::vector<int> faults;
+    std::istringstream f(readFile(dir + "/faults.txt"));
+    for (std::string line; std::getline(f, line);) {
+      if (!line.empty() && line[0] != '#') faults.push_back(std::stoi(line));
+    }
+    ASSERT_EQ(faults.size(), 12u);
+    const Eigen::Isometry3d truth = textTransform(readFile(dir + "/truth.txt"));
+    const std::string args = "--poses " + dir + "/poses.txt --pose-format matrix --target-poses " +
+                             dir + "/targets.txt --target-pose-format rvec --mounting " + mounting;
+    ToolRun r = handeye(args + " -o " + path("k.json"));
+    ASSERT_EQ(r.code, 0) << r.err;
+    const auto j = nlohmann::json::parse(readFile(path("k.json")));
+    std::vector<int> flagged;
+    for (const auto& s : j.at("samples")) {
+      if (s.at("outlier").get<bool>()) flagged.push_back(s.at("index").get<int>());
+    }
+    EXPECT_EQ(flagged, faults);
+    const double deg = 3.14159265358979323846 / 180.0;
+    EXPECT_TRUE(posesNear(jsonTransform(j.at("transform")), truth, 0.05 * deg, 1.0));
+    r = handeye(args + " --method lse");
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_FALSE(posesNear(textTransform(r.out), truth, 0.05 * deg, 1.0));
+  }
+}
+
+TEST_F(HandeyeApp, BadTargetPoseInputFailsWithOneLineAndNoOutput) {
+  const std::string I = "1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1\n";
+  std::ostringstream robots, one_axis;
+  for (int i = 0; i < 5; ++i) {
+    robots << "0 0 0 " << 0.3 * i << " " << 0.2 * (i % 2) << " " << 0.1 * i * i << "\n";
+    one_axis << 100 * i << " 0 0 0 0 " << 0.3 * i << "\n";
+  }
+  write("robots.txt", robots.str());
+  write("one_axis.txt", one_axis.str());
+  const std::string good_targets = I + I + I + I + I;
+  struct Case {
+    const char* name;
+    std::string robots, targets, expected;
+  };
+  const Case cases[] = {
+      {"rows", "robots.txt", I + I + I + I, "targets.txt: 4 target poses, but " + path("robots.txt") + " has 5"},
+      {"not-rotation", "robots.txt", I + "1 0 0 0 0 1 0 0 0 0 1.001 0 0 0 0 1\n" + I + I + I,
+       "targets.txt:2: rotation block of the 4x4 matrix is not a rotation"},
+      {"det", "robots.txt", I + I + "-1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1\n" + I + I,
+       "targets.txt:3: rotation block"},
+      {"too-few", "robots.txt", I + I, "targets.txt: 2 poses; at least 3"},
+      {"one-axis", "one_axis.txt", good_targets,
+       "the robot's relative rotations turn about one axis only"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.name);
+    write("targets.txt", c.targets);
+    write("out.json", "keep");
+    const std::size_t before = fileCount();
+    const ToolRun r = handeye("--poses " + path(c.robots) + " --pose-format xyzrpy --target-poses " +
+                              path("targets.txt") + " --target-pose-format matrix -o " +
+                              path("out.json") + " -o " + path("new.yaml"));
+    EXPECT_EQ(r.code, 1) << r.err;
+    EXPECT_NE(r.err.find(c.expected), std::string::npos) << r.err;
+    EXPECT_EQ(r.errLines(), 1u) << r.err;
+    EXPECT_TRUE(r.out.empty());
+    EXPECT_EQ(readFile(path("out.json")), "keep");
+    EXPECT_FALSE(fs::exists(path("new.yaml")));
+    EXPECT_EQ(fileCount(), before);
+  }
+  // The degeneracy message names the numbers: sigma2 is 0 deg for rotations about z only.
+  write("targets.txt", good_targets);
+  const ToolRun r = handeye("--poses " + path("one_axis.txt") + " --target-poses " + path("targets.txt") +
+                            " --target-pose-format matrix");
+  EXPECT_NE(r.err.find("sigma2 = 0 deg"), std::string::npos) << r.err;
+  // A rotation vector whose length overflows.
+  write("rv.txt", "0 0 0 1e300 1e300 0\n0 0 0 0 0 0\n0 0 0 0 0 0\n0 0 0 0 0 0\n0 0 0 0 0 0\n");
+  const ToolRun rv = handeye("--poses " + path("robots.txt") + " --target-poses " + path("rv.txt") +
+                             " --target-pose-format rvec");
+  EXPECT_EQ(rv.code, 1);
+  EXPECT_NE(rv.err.find("rv.txt:1: rotation vector (rx ry rz) has a non-finite length"), std::string::npos)
+      << rv.err;
+  // Usage: the two robot-pose inputs together, a target option without target poses.
+  EXPECT_EQ(handeye("--poses " + path("robots.txt") + " --target-poses " + path("rv.txt") +
+                    " --markers " + path("rv.txt")).code, 2);
+  EXPECT_EQ(handeye(jinPoses("--invert-target-poses")).code, 2);
 }
 
 TEST_F(HandeyeApp, UnwritableOutputFailsBeforeWork) {
