@@ -83,7 +83,8 @@ std::string targetPoseText(const Options& o) {
   std::normal_distribution<double> g(0.0, 1.0);
   const Mounting mounting = o.mounting == "eye-in-hand" ? Mounting::EyeInHand : Mounting::EyeToHand;
   // Truth. Eye-in-hand: camera 120 mm off the flange, board on the table 800 mm in front of the
-  // base. Eye-to-hand: camera 1.5 m from the base looking back at it, board 100 mm off the flange.
+  // base. Eye-to-hand: camera 1.5 m in front of the base looking back at the workspace, board
+  // 100 mm off the flange.
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity(), Y = Eigen::Isometry3d::Identity();
   if (mounting == Mounting::EyeInHand) {
     X.linear() = randomRotation(rng, 0.3);
@@ -91,8 +92,13 @@ std::string targetPoseText(const Options& o) {
     Y.linear() = Eigen::AngleAxisd(kPi * u(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();
     Y.translation() = Eigen::Vector3d(800, 0, 0);
   } else {
-    X.linear() = randomRotation(rng, kPi);
-    X.translation() = Eigen::Vector3d(1500, 200, 600);
+    // Looking at the workspace centre (500, 0, 300) with a random roll about its axis.
+    X.translation() = Eigen::Vector3d(1500, 200 * u(rng), 600);
+    const Eigen::Vector3d z = (Eigen::Vector3d(500, 0, 300) - X.translation()).normalized();
+    const Eigen::Vector3d x = Eigen::AngleAxisd(0.5 * u(rng), z) * z.cross(Eigen::Vector3d::UnitZ()).normalized();
+    X.linear().col(0) = x;
+    X.linear().col(1) = z.cross(x);
+    X.linear().col(2) = z;
     Y.linear() = randomRotation(rng, 0.5);
     Y.translation() = Eigen::Vector3d(0, 30, 100);
   }

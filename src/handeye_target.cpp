@@ -117,21 +117,22 @@ Vector6d residualAndJacobian(const Problem& p, std::size_t k, const Eigen::Isome
 }
 
 double weightedCost(const Problem& p, const Eigen::VectorXd& w, const Eigen::Isometry3d& X,
-                    const Eigen::Isometry3d& Y) {
+                    const Eigen::Isometry3d& Y, const Matrix6d& M) {
   double c = 0.0;
   for (std::size_t k = 0; k < p.n; ++k) {
     if (w(static_cast<Eigen::Index>(k)) > 0.0) {
-      c += w(static_cast<Eigen::Index>(k)) * residualOf(p, k, X, Y).squaredNorm();
+      c += w(static_cast<Eigen::Index>(k)) * (M * residualOf(p, k, X, Y)).squaredNorm();
     }
   }
   return c;
 }
 
-// Weighted Gauss-Newton on Σ w_k ‖e_k‖² from (X, Y), with step halving when the cost grows.
-// Returns false when the normal equations are singular (the weighted set is degenerate).
+// Weighted Gauss-Newton on Σ w_k ‖M e_k‖² from (X, Y), with step halving when the cost grows; M
+// whitens the residuals (identity: plain least squares). Returns false when the normal equations
+// are singular (the weighted set is degenerate).
 bool refine(const Problem& p, const Eigen::VectorXd& w, Eigen::Isometry3d& X,
-            Eigen::Isometry3d& Y, int steps) {
-  double cost = weightedCost(p, w, X, Y);
+            Eigen::Isometry3d& Y, int steps, const Matrix6d& M = Matrix6d::Identity()) {
+  double cost = weightedCost(p, w, X, Y, M);
   Jacobian J;
   for (int it = 0; it < steps; ++it) {
     Eigen::Matrix<double, 12, 12> N = Eigen::Matrix<double, 12, 12>::Zero();
@@ -139,9 +140,10 @@ bool refine(const Problem& p, const Eigen::VectorXd& w, Eigen::Isometry3d& X,
     for (std::size_t k = 0; k < p.n; ++k) {
       const double wk = w(static_cast<Eigen::Index>(k));
       if (!(wk > 0.0)) continue;
-      const Vector6d e = residualAndJacobian(p, k, X, Y, J);
-      N.noalias() += wk * J.transpose() * J;
-      g.noalias() += wk * J.transpose() * e;
+      const Vector6d e = M * residualAndJacobian(p, k, X, Y, J);
+      const Jacobian mj = M * J;
+      N.noalias() += wk * mj.transpose() * mj;
+      g.noalias() += wk * mj.transpose() * e;
     }
     Eigen::LDLT<Eigen::Matrix<double, 12, 12>> ldlt(N);
     const Eigen::Matrix<double, 12, 1> diag = N.diagonal();
@@ -158,7 +160,7 @@ bool refine(const Problem& p, const Eigen::VectorXd& w, Eigen::Isometry3d& X,
       x2.translation() += d.segment<3>(3);
       y2.linear() = nearestRotation(expRotation(d.segment<3>(6)) * Y.linear());
       y2.translation() += d.segment<3>(9);
-      const double c2 = weightedCost(p, w, x2, y2);
+      const double c2 = weightedCost(p, w, x2, y2, M);
       if (c2 <= cost) {
         gain = cost - c2;
         X = x2, Y = y2, cost = c2, improved = true;
@@ -356,6 +358,14 @@ std::vector<bool> acceptBy(const Problem& p, const Eigen::Isometry3d& X, const E
     a[k] = e[k].dot(Eigen::LDLT<Matrix6d>(P).solve(e[k])) <= c * c;
   }
   return a;
+}
+
+// M with Mᵀ M = S⁻¹ (S = L Lᵀ, M = L⁻¹): least squares of M e is the Gaussian likelihood of
+// residuals with covariance S.
+Matrix6d whitening(const Matrix6d& S) {
+  const Eigen::LLT<Matrix6d> llt(S);
+  if (llt.info() != Eigen::Success) return Matrix6d::Identity();
+  return llt.matrixL().solve(Matrix6d::Identity());
 }
 
 Eigen::VectorXd indicator(const std::vector<bool>& a) {
@@ -594,7 +604,8 @@ TargetPoseResult calibrateTargetPoses(const TargetPoseData& data, const Params& 
         break;
       }
       Eigen::Isometry3d x2 = X, y2 = Y;
-      if (!refine(p, indicator(a), x2, y2, options.gauss_newton_steps)) break;
+      const Matrix6d whiten = whitening(S);
+      if (!refine(p, indicator(a), x2, y2, options.gauss_newton_steps, whiten)) break;
       X = x2, Y = y2;
       accepted = a;
       prev = a;
