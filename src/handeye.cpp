@@ -13,33 +13,18 @@
 
 #include "kdereg/density.h"
 #include "kdereg/errors.h"
+#include "bootstrap_spread.h"
+#include "rotation_util.h"
 #include "kdereg/rigid_fit.h"
 
 namespace kdereg {
 namespace {
 
+using detail::median;
+using detail::nearestRotation;
+using detail::skew;
+
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
-
-Eigen::Matrix3d nearestRotation(const Eigen::Matrix3d& m) {
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
-  return svd.matrixU() * d * svd.matrixV().transpose();
-}
-
-double median(std::vector<double> v) {
-  if (v.empty()) return kNaN;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  if (v.size() % 2 == 1) return *mid;
-  return 0.5 * (*mid + *std::max_element(v.begin(), mid));
-}
 
 // The pose-mode problem with markers renumbered 0..M-1 and B_j = pose transform of sample j.
 struct PoseProblem {
@@ -277,10 +262,6 @@ void finishStats(HandEyeResult& r) {
   }
   r.rms = used ? std::sqrt(sq / static_cast<double>(used)) : kNaN;
   r.weighted_rms = ws > 0.0 ? std::sqrt(wsq / ws) : kNaN;
-}
-
-double rotationDifferenceDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
-  return rotationAngle(a, b) * 180.0 / 3.14159265358979323846;
 }
 
 }  // namespace
@@ -572,8 +553,7 @@ Uncertainty bootstrap(const HandEyeData& data, const Params& params,
   std::mt19937 rng(seed);
   std::uniform_int_distribution<std::size_t> pick(0, groups.size() - 1);
   Uncertainty u;
-  double angle_sq = 0.0, dt_sq = 0.0;
-  Eigen::Vector3d axis_sq = Eigen::Vector3d::Zero();
+  detail::TransformSpread spread(estimate.transform);
   std::map<int, Eigen::Vector3d> offset_sq;
   for (int b = 0; b < replicates; ++b) {
     std::vector<std::size_t> samples;
@@ -589,11 +569,7 @@ Uncertainty bootstrap(const HandEyeData& data, const Params& params,
       continue;
     }
     ++u.replicates;
-    const double a = rotationDifferenceDeg(r.transform, estimate.transform);
-    const Eigen::Vector3d dt = r.transform.translation() - estimate.transform.translation();
-    angle_sq += a * a;
-    dt_sq += dt.squaredNorm();
-    axis_sq += dt.cwiseAbs2();
+    spread.add(r.transform);
     for (const auto& [id, o] : r.marker_offsets) {
       const auto ref = estimate.marker_offsets.find(id);
       if (ref == estimate.marker_offsets.end()) continue;
@@ -601,15 +577,10 @@ Uncertainty bootstrap(const HandEyeData& data, const Params& params,
       acc += (o - ref->second).cwiseAbs2();
     }
   }
-  if (u.replicates == 0) {
-    throw DegenerateInput("kdereg::bootstrap: all " + std::to_string(replicates) +
-                          " bootstrap replicates were degenerate");
+  spread.finish(u, "kdereg::bootstrap", replicates);
+  for (const auto& [id, acc] : offset_sq) {
+    u.marker_offsets[id] = (acc / static_cast<double>(u.replicates)).cwiseSqrt();
   }
-  const double nb = u.replicates;
-  u.rotation_deg = std::sqrt(angle_sq / nb);
-  u.translation_norm = std::sqrt(dt_sq / nb);
-  u.translation = (axis_sq / nb).cwiseSqrt();
-  for (const auto& [id, acc] : offset_sq) u.marker_offsets[id] = (acc / nb).cwiseSqrt();
   return u;
 }
 

@@ -11,9 +11,16 @@
 #include <sstream>
 
 #include "kdereg/errors.h"
+#include "bootstrap_spread.h"
+#include "rotation_util.h"
 
 namespace kdereg {
 namespace {
+
+using detail::median;
+using detail::nearestRotation;
+using detail::rotationVector;
+using detail::skew;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
@@ -25,29 +32,6 @@ constexpr double kChi6Quantile999Root = 4.738956;
 using Vector6d = Eigen::Matrix<double, 6, 1>;
 using Matrix6d = Eigen::Matrix<double, 6, 6>;
 using Jacobian = Eigen::Matrix<double, 6, 12>;
-
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
-
-Eigen::Matrix3d nearestRotation(const Eigen::Matrix3d& m) {
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
-  return svd.matrixU() * d * svd.matrixV().transpose();
-}
-
-// log of SO(3): the rotation vector, accurate near the identity (via the quaternion half angle).
-Eigen::Vector3d rotationVector(const Eigen::Matrix3d& r) {
-  Eigen::Quaterniond q(r);
-  if (q.w() < 0.0) q.coeffs() = -q.coeffs();
-  const Eigen::Vector3d v = q.vec();
-  const double n = v.norm();
-  if (n < 1e-300) return 2.0 * v;
-  return (2.0 * std::atan2(n, q.w()) / n) * v;
-}
 
 Eigen::Matrix3d expRotation(const Eigen::Vector3d& w) {
   const double a = w.norm();
@@ -62,14 +46,6 @@ Eigen::Matrix3d leftJacobianInverse(const Eigen::Vector3d& theta) {
   const double c = a < 1e-4 ? 1.0 / 12.0 + a * a / 720.0
                             : 1.0 / (a * a) - (1.0 + std::cos(a)) / (2.0 * a * std::sin(a));
   return Eigen::Matrix3d::Identity() - 0.5 * k + c * k * k;
-}
-
-double median(std::vector<double> v) {
-  if (v.empty()) return kNaN;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  if (v.size() % 2 == 1) return *mid;
-  return 0.5 * (*mid + *std::max_element(v.begin(), mid));
 }
 
 Eigen::Isometry3d robotTerm(const Eigen::Isometry3d& robot, Mounting mounting) {
@@ -726,8 +702,7 @@ Uncertainty bootstrapTargetPoses(const TargetPoseData& data, const Params& param
   std::mt19937 rng(seed);
   std::uniform_int_distribution<std::size_t> pick(0, data.size() - 1);
   Uncertainty u;
-  double angle_sq = 0.0, dt_sq = 0.0;
-  Eigen::Vector3d axis_sq = Eigen::Vector3d::Zero();
+  detail::TransformSpread spread(estimate);
   for (int b = 0; b < replicates; ++b) {
     std::vector<std::size_t> samples(data.size());
     for (auto& s : samples) s = pick(rng);
@@ -739,20 +714,9 @@ Uncertainty bootstrapTargetPoses(const TargetPoseData& data, const Params& param
       continue;
     }
     ++u.replicates;
-    const double a = rotationAngle(r.transform, estimate) * kRadToDeg;
-    const Eigen::Vector3d dt = r.transform.translation() - estimate.translation();
-    angle_sq += a * a;
-    dt_sq += dt.squaredNorm();
-    axis_sq += dt.cwiseAbs2();
+    spread.add(r.transform);
   }
-  if (u.replicates == 0) {
-    throw DegenerateInput("kdereg::bootstrapTargetPoses: all " + std::to_string(replicates) +
-                          " bootstrap replicates were degenerate");
-  }
-  const double nb = u.replicates;
-  u.rotation_deg = std::sqrt(angle_sq / nb);
-  u.translation_norm = std::sqrt(dt_sq / nb);
-  u.translation = (axis_sq / nb).cwiseSqrt();
+  spread.finish(u, "kdereg::bootstrapTargetPoses", replicates);
   return u;
 }
 

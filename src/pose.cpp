@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "kdereg/errors.h"
+#include "rotation_util.h"
 
 namespace kdereg {
 namespace {
@@ -196,12 +197,7 @@ std::vector<double> poseToValues(const Eigen::Isometry3d& pose, PoseFormat forma
       return {t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w()};
     }
     case PoseFormat::XyzRvec: {
-      // Via the quaternion half angle: exact near the identity, and angle ≤ π.
-      Eigen::Quaterniond q(pose.linear());
-      if (q.w() < 0.0) q.coeffs() = -q.coeffs();
-      const double n = q.vec().norm();
-      const Eigen::Vector3d rv = n > 0.0 ? Eigen::Vector3d(2.0 * std::atan2(n, q.w()) / n * q.vec())
-                                         : Eigen::Vector3d::Zero();
+      const Eigen::Vector3d rv = detail::rotationVector(pose.linear());
       return {t.x(), t.y(), t.z(), rv.x(), rv.y(), rv.z()};
     }
     case PoseFormat::Matrix: {
