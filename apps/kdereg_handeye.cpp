@@ -49,6 +49,7 @@ struct Options {
   std::string mounting_name = "eye-to-hand", pose_format_name = "xyzrpy", euler_name = "zyx";
   std::string target_pose_format_name;  // empty: the --pose-format
   bool invert_poses = false, invert_target_poses = false;
+  double rotation_scale = 0.0;  // length per radian; 0: the median camera-to-target distance
   std::string method = "kde";
   int iterations = -1;  // -1: the method's own
   double bandwidth = 0.0;
@@ -124,6 +125,9 @@ bool parseOptions(int argc, char** argv, Options& o) {
        "--poses stores T_tool_base (the inverse), e.g. Tabb's robot_cali.txt")
       ("invert-target-poses", po::bool_switch(&o.invert_target_poses),
        "--target-poses stores T_target_camera (the inverse)")
+      ("rotation-scale", po::value(&o.rotation_scale)->default_value(0.0, "0"),
+       "target poses: length per radian putting rotation and translation residuals on one scale; "
+       "0 = the median camera-to-target distance")
       ("euler", po::value(&o.euler_name)->default_value(o.euler_name),
        "Euler order of xyzrpy poses: zyx = Rz(yaw)*Ry(pitch)*Rx(roll), zxy, yxz, yzx, xyz, xzy")
       ("method", po::value(&o.method)->default_value(o.method),
@@ -207,8 +211,13 @@ bool parseOptions(int argc, char** argv, Options& o) {
                            !vm["euler"].defaulted() || o.invert_poses)) {
     throw UsageError("--mounting, --pose-format, --euler and --invert-poses apply to --poses only");
   }
-  if (!o.target_mode && (!o.target_pose_format_name.empty() || o.invert_target_poses)) {
-    throw UsageError("--target-pose-format and --invert-target-poses apply to --target-poses only");
+  if (!o.target_mode &&
+      (!o.target_pose_format_name.empty() || o.invert_target_poses || !vm["rotation-scale"].defaulted())) {
+    throw UsageError("--target-pose-format, --invert-target-poses and --rotation-scale apply to "
+                     "--target-poses only");
+  }
+  if (!(o.rotation_scale >= 0.0) || !std::isfinite(o.rotation_scale)) {
+    throw UsageError("--rotation-scale must be >= 0");
   }
   if (o.target_mode && !o.weights_pcd.empty()) {
     throw UsageError("--weights-pcd needs camera points; --target-poses has none");
@@ -446,14 +455,15 @@ struct Evaluated {
   TargetCrossValidation target_cv;
 };
 
-std::pair<Eigen::Isometry3d, Eigen::Isometry3d> calibrateXY(const TargetPoseData& data,
-                                                            const Params& params) {
-  const TargetPoseResult r = calibrateTargetPoses(data, params);
-  return {r.transform, r.target_pose};
+TargetSolverOptions targetOptions(const Options& o) {
+  TargetSolverOptions t;
+  t.rotation_scale = o.rotation_scale;
+  return t;
 }
 
 void evaluateTargets(Evaluated& ev, const Options& o, const Input& in, const std::vector<Input>& tests) {
-  ev.target = calibrateTargetPoses(in.targets, ev.params);
+  const TargetSolverOptions options = targetOptions(o);
+  ev.target = calibrateTargetPoses(in.targets, ev.params, options);
   const TargetPoseResult& t = ev.target;
   ev.result.transform = t.transform;
   ev.result.residuals = t.residuals;
@@ -477,8 +487,9 @@ void evaluateTargets(Evaluated& ev, const Options& o, const Input& in, const std
   }
   if (o.cv >= 2) {
     const Params params = ev.params;
-    ev.target_cv = crossValidateTargetPoses(in.targets, o.cv, o.seed, [params](const TargetPoseData& d) {
-      return calibrateXY(d, params);
+    ev.target_cv = crossValidateTargetPoses(in.targets, o.cv, o.seed, [&](const TargetPoseData& d) {
+      const TargetPoseResult r = calibrateTargetPoses(d, params, options);
+      return std::make_pair(r.transform, r.target_pose);
     });
     ev.has_cv = true;
   }
@@ -984,7 +995,7 @@ int run(int argc, char** argv) {
     if (o.bootstrap >= 2) {
       clock.reset();
       u = o.target_mode ? bootstrapTargetPoses(in.targets, ev.params, ev.result.transform,
-                                               o.bootstrap, o.seed)
+                                               o.bootstrap, o.seed, targetOptions(o))
                         : bootstrap(in.data, ev.params, ev.result, o.bootstrap, o.seed);
       if (o.verbose) std::cerr << kTool << ": bootstrap in " << fixed(clock.ms(), 1) << " ms\n";
     }

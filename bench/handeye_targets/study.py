@@ -196,6 +196,25 @@ def main():
         d = "data/handeye/tabb2017_rwhe_dataset1"
         robots = read_matrices(os.path.join(d, "ROBOT_POSES.txt"), invert=True)
         targets = read_matrices(os.path.join(d, "TARGET_POSES.txt"))
+        # Every method on all 88 poses against Tabb's result (OpenCV's regression thresholds are
+        # 1 deg and 50 mm): X = T_tool_camera = Z^-1, Y = T_base_target = X_Tabb^-1.
+        tokens = open(os.path.join(d, "rwhe_AA_RPI", "transformations.txt")).read().split()
+        i = tokens.index("X")
+        y_ref = inv(np.array([float(v) for v in tokens[i + 1:i + 17]]).reshape(4, 4))
+        i = tokens.index("Z")
+        x_ref = inv(np.array([float(v) for v in tokens[i + 2:i + 18]]).reshape(4, 4))
+        full = {k: v[:2] for k, v in kdereg_calibrations(exe, robots, targets, "eye-in-hand", tmp).items()}
+        full.update(opencv_calibrations(robots, targets, "eye-in-hand"))
+        rows = []
+        results["tabb_reference"] = {}
+        for m in METHODS:
+            x, y = full[m]
+            dev = [angle_deg(x, x_ref), np.linalg.norm(x[:3, 3] - x_ref[:3, 3]),
+                   angle_deg(y, y_ref), np.linalg.norm(y[:3, 3] - y_ref[:3, 3])]
+            results["tabb_reference"][m] = dev
+            rows.append([m] + ["%.3f" % v for v in dev])
+        print("Tabb dataset 1, all 88 poses: X and Y against Tabb's result (deg, mm)")
+        print(table(rows, ["method", "X rot.", "X transl.", "Y rot.", "Y transl."]) + "\n")
         e = cross_validate(exe, robots, targets, "eye-in-hand", args.folds, 1, tmp, pixels=True)
         rows = []
         results["tabb"] = {}
