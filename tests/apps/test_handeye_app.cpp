@@ -319,7 +319,8 @@ TEST_F(HandeyeApp, UsageErrorsExitWithTwo) {
        {std::string("--no-such-option"), std::string(""), jinPoses("--method best"),
         jinPoses("--cv 1"), jinPoses("--euler zyz"), jinPoses("--pose-format euler"),
         jinPoses("--iterations two"), jinPoses("--leave-one-out maybe"),
-        jinPoses("-o " + path("x.csv")), jinPoses("--mounting flying")}) {
+        jinPoses("-o " + path("x.csv")), jinPoses("--mounting flying"),
+        jinPoses("--rotation-scale 100"), jinPoses("--target-pose-format rvec")}) {
     const ToolRun r = handeye(args);
     EXPECT_EQ(r.code, 2) << args << ": " << r.err;
     EXPECT_NE(r.err.find("usage error"), std::string::npos) << r.err;
