@@ -356,8 +356,9 @@ TEST_F(HandeyeApp, TabbTargetPosesWithinOpenCvThresholdsOfTabbsResult) {
   const double deg = 3.14159265358979323846 / 180.0;
   for (const char* method : {"kde", "lse"}) {
     SCOPED_TRACE(method);
+    const std::string test = kTabb + "/ROBOT_POSES.txt," + kTabb + "/TARGET_POSES.txt";
     const ToolRun r = handeye(tabbArgs(std::string("--method ") + method + " -o " + path("t.json") +
-                                       " -o " + path("t.yaml") + " --cv 5"));
+                                       " -o " + path("t.yaml") + " --cv 5 --bootstrap 10 --test " + test));
     ASSERT_EQ(r.code, 0) << r.err;
     const auto j = nlohmann::json::parse(readFile(path("t.json")));
     EXPECT_EQ(j.at("mode"), "target_poses");
@@ -381,6 +382,11 @@ TEST_F(HandeyeApp, TabbTargetPosesWithinOpenCvThresholdsOfTabbsResult) {
     EXPECT_EQ(j.at("cross_validation").at("rotation_deg").at("count"), 88);
     EXPECT_LT(j.at("cross_validation").at("rotation_deg").at("median").get<double>(), 1.0);
     EXPECT_TRUE(YAML::LoadFile(path("t.yaml"))["parameters"]["eye_on_hand"].as<bool>());
+    EXPECT_EQ(j.at("uncertainty").at("replicates").get<int>() + j.at("uncertainty").at("failed").get<int>(), 10);
+    EXPECT_GT(j.at("uncertainty").at("rotation_deg").get<double>(), 0.0);
+    // The calibration set as its own test set: the test errors are the residuals.
+    EXPECT_NEAR(j.at("test").at(0).at("translation").at("mean").get<double>(),
+                j.at("summary").at("translation_residual").at("mean").get<double>(), 1e-9);
   }
 }
 

@@ -278,6 +278,27 @@ TEST(TargetPoseInput, MismatchedCountsAndTooFewSamples) {
   EXPECT_THROW(calibrateTargetPoses(d), InvalidInput);
 }
 
+TEST(TargetPoseEvaluation, BootstrapSpreadMatchesTheActualError) {
+  // Over 20 OpenCV-style noisy sets of 30 poses, the bootstrap's standard error and the actual
+  // error of X agree in size (RMS over the sets, within a factor 2).
+  std::mt19937 rng(9);
+  double se_sq = 0.0, err_sq = 0.0;
+  for (int set = 0; set < 20; ++set) {
+    const Simulated s = simulateOpenCv(rng, Mounting::EyeInHand, 30, true);
+    const TargetPoseResult r = calibrateTargetPoses(s.data);
+    const Uncertainty u = bootstrapTargetPoses(s.data, Params{}, r.transform, 30, 1);
+    EXPECT_EQ(u.replicates + u.failed, 30);
+    se_sq += u.translation_norm * u.translation_norm;
+    err_sq += (r.transform.translation() - s.X.translation()).squaredNorm();
+  }
+  const double ratio = std::sqrt(se_sq / err_sq);
+  EXPECT_GT(ratio, 0.5);
+  EXPECT_LT(ratio, 2.0);
+  std::mt19937 rng2(1);
+  const Simulated s = simulateOpenCv(rng2, Mounting::EyeInHand, 10, true);
+  EXPECT_THROW(bootstrapTargetPoses(s.data, Params{}, s.X, 1, 1), InvalidInput);
+}
+
 TEST(TargetPoseEvaluation, CrossValidationOfNoiseFreeDataIsExactAndMasksSamples) {
   std::mt19937 rng(2);
   const Simulated s = simulateOpenCv(rng, Mounting::EyeToHand, 20, false);
