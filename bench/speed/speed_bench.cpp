@@ -273,7 +273,7 @@ void BM_Interleaved(benchmark::State& state) {
 }
 BENCHMARK(BM_Interleaved)
     ->Arg(150)->Arg(10000)->Arg(100000)->Arg(1000000)
-    ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(5.0);
 
 // ------------------------------------------------------------------ hand-eye scale (core API)
 void BM_HandEye150(benchmark::State& state) {
@@ -414,8 +414,7 @@ void BM_IcpPaired(benchmark::State& state) {
     i.setInputSource(src);
   }
   Cloud out;
-  double sum_ratio = 0.0;
-  int runs = 0;
+  std::vector<double> ratios;
   for (auto _ : state) {
     double seconds[2];
     for (int k = 0; k < 2; ++k) {
@@ -424,12 +423,13 @@ void BM_IcpPaired(benchmark::State& state) {
       seconds[k] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       benchmark::DoNotOptimize(out.data());
     }
-    sum_ratio += seconds[1] / seconds[0];
-    ++runs;
+    ratios.push_back(seconds[1] / seconds[0]);
   }
-  state.counters["ratio"] = sum_ratio / runs;
+  std::nth_element(ratios.begin(), ratios.begin() + static_cast<std::ptrdiff_t>(ratios.size() / 2),
+                   ratios.end());
+  state.counters["ratio"] = ratios[ratios.size() / 2];  // median of the paired runs
 }
-BENCHMARK(BM_IcpPaired)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_IcpPaired)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(5);
 
 // ICP on a cloud of 1,003,188 points made from cturtle: every point and five copies of it moved
 // by N(0, 3 mm) per axis (std::mt19937 seed 1), so the nearest neighbours stay on the scanned
