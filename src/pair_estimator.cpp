@@ -619,6 +619,62 @@ KDEREG_LOAD_STRIDED(loadFloat8, float, 8, 8)
 KDEREG_LOAD_STRIDED(loadDouble3, double, 3, 3)
 #undef KDEREG_LOAD_STRIDED
 
+// How many coordinates of a chunk are not finite (x − x is NaN for NaN and ±∞), in a loop that
+// vectorises.
+KDEREG_TARGET_CLONES
+double nonFinite(const Chunk& c) {
+  double bad = 0.0;
+  const int len = c.len;
+#pragma omp simd reduction(+ : bad)
+  for (int i = 0; i < len; ++i) {
+    const double z = (c.p[0][i] - c.p[0][i]) + (c.p[1][i] - c.p[1][i]) + (c.p[2][i] - c.p[2][i]) +
+                     (c.q[0][i] - c.q[0][i]) + (c.q[1][i] - c.q[1][i]) + (c.q[2][i] - c.q[2][i]);
+    bad += z == 0.0 ? 0.0 : 1.0;
+  }
+  return bad;
+}
+
+// The fixed-point linear-binning masses of a chunk's residuals at the 8 corners of their cells
+// (corner j = dx + 2 dy + 4 dz), in a loop that vectorises.
+struct Masses {
+  alignas(64) std::int64_t q[8][kChunk];
+};
+KDEREG_TARGET_CLONES
+void chunkMasses(const Cells& cells, int len, Masses& m) {
+#pragma omp simd
+  for (int i = 0; i < len; ++i) {
+    const double fx = cells.f[0][i], fy = cells.f[1][i], fz = cells.f[2][i];
+    const double gx = 1.0 - fx, gy = 1.0 - fy, gz = 1.0 - fz;
+    const double yz0 = gy * gz, yz1 = fy * gz, yz2 = gy * fz, yz3 = fy * fz;
+    m.q[0][i] = static_cast<std::int64_t>(gx * yz0 * kFixedPoint + 0.5);
+    m.q[1][i] = static_cast<std::int64_t>(fx * yz0 * kFixedPoint + 0.5);
+    m.q[2][i] = static_cast<std::int64_t>(gx * yz1 * kFixedPoint + 0.5);
+    m.q[3][i] = static_cast<std::int64_t>(fx * yz1 * kFixedPoint + 0.5);
+    m.q[4][i] = static_cast<std::int64_t>(gx * yz2 * kFixedPoint + 0.5);
+    m.q[5][i] = static_cast<std::int64_t>(fx * yz2 * kFixedPoint + 0.5);
+    m.q[6][i] = static_cast<std::int64_t>(gx * yz3 * kFixedPoint + 0.5);
+    m.q[7][i] = static_cast<std::int64_t>(fx * yz3 * kFixedPoint + 0.5);
+  }
+}
+
+// State bytes of a chunk as doubles (usable, accepted), and accepted flags back into them.
+KDEREG_TARGET_CLONES
+void stateFlags(const std::uint8_t* __restrict st, int len, double* __restrict usable,
+                double* __restrict was) {
+#pragma omp simd
+  for (int i = 0; i < len; ++i) {
+    usable[i] = (st[i] & kUsable) != 0 ? 1.0 : 0.0;
+    was[i] = (st[i] & kAccepted) != 0 ? 1.0 : 0.0;
+  }
+}
+KDEREG_TARGET_CLONES
+void storeAccepted(const double* __restrict now, int len, std::uint8_t* __restrict st) {
+#pragma omp simd
+  for (int i = 0; i < len; ++i) {
+    st[i] = static_cast<std::uint8_t>((st[i] & kUsable) | (now[i] != 0.0 ? kAccepted : 0));
+  }
+}
+
 // Everything one estimate on a typed view needs across its passes.
 template <typename S>
 class Passes {
@@ -657,6 +713,39 @@ class Passes {
         for (int a = 0; a < 3; ++a) p0_[a] = s[a], q0_[a] = d[a];
         break;
       }
+    }
+    if (!v_.si && !v_.ti && !v_.prior) {
+      // Strided pairs without index lists or priors: the chunk is loaded as if usable, and the
+      // (rare) non-finite pairs are then marked and zeroed; the unweighted fit moments are also
+      // the target spread's sums.
+      return blocks([&](Index b, Index e) {
+        Validity out;
+        Chunk c;
+        for (Index k0 = b; k0 < e; k0 += kChunk) {
+          const int len = static_cast<int>(std::min<Index>(kChunk, e - k0));
+          std::fill(state_.begin() + k0, state_.begin() + k0 + len, kUsable);
+          loadChunk(k0, len, c);
+          const double bad = nonFinite(c);
+          if (bad > 0.0) {
+            for (int i = 0; i < len; ++i) {
+              const bool ok = std::isfinite(c.p[0][i]) && std::isfinite(c.p[1][i]) &&
+                              std::isfinite(c.p[2][i]) && std::isfinite(c.q[0][i]) &&
+                              std::isfinite(c.q[1][i]) && std::isfinite(c.q[2][i]);
+              if (ok) continue;
+              state_[static_cast<std::size_t>(k0 + i)] = 0;
+              for (int a = 0; a < 3; ++a) c.p[a][i] = 0.0, c.q[a][i] = 0.0;
+              c.w[i] = 0.0;
+            }
+          }
+          chunkFit(c, out.fit.v);
+        }
+        const double* f = out.fit.v;
+        out.count = f[0];
+        out.sq[0] = f[4], out.sq[1] = f[5], out.sq[2] = f[6];
+        out.sqq = f[13] + f[16] + f[18];
+        out.max_prior = out.count > 0.0 ? 1.0 : 0.0;
+        return out;
+      });
     }
     return blocks([&](Index b, Index e) {
       Validity out;
@@ -750,21 +839,23 @@ class Passes {
       std::int64_t* cnt = counts_[static_cast<std::size_t>(tid)].data();
       Chunk c;
       Cells cells;
+      Masses masses;
       for (Index k0 = b; k0 < e; k0 += kChunk) {
         loadChunk(k0, std::min<Index>(kChunk, e - k0), c);
         chunkResiduals(c, r, c0);
         chunkCells(c, g.lo, g.inv, top, n0, n01, cells);
+        chunkMasses(cells, c.len, masses);
         for (int i = 0; i < c.len; ++i) {
           if (cells.cell[i] < 0) continue;
-          const double fx = cells.f[0][i], fy = cells.f[1][i], fz = cells.f[2][i];
-          const double yz[4] = {(1.0 - fy) * (1.0 - fz), fy * (1.0 - fz), (1.0 - fy) * fz,
-                                fy * fz};
           std::int64_t* at = cnt + cells.cell[i];
-          for (int j = 0; j < 4; ++j) {
-            std::int64_t* row = at + (j & 1) * n0 + (j >> 1) * n01;
-            row[0] += static_cast<std::int64_t>((1.0 - fx) * yz[j] * kFixedPoint + 0.5);
-            row[1] += static_cast<std::int64_t>(fx * yz[j] * kFixedPoint + 0.5);
-          }
+          at[0] += masses.q[0][i];
+          at[1] += masses.q[1][i];
+          at[n0] += masses.q[2][i];
+          at[n0 + 1] += masses.q[3][i];
+          at[n01] += masses.q[4][i];
+          at[n01 + 1] += masses.q[5][i];
+          at[n01 + n0] += masses.q[6][i];
+          at[n01 + n0 + 1] += masses.q[7][i];
         }
       }
     });
@@ -850,11 +941,12 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
       for (Index k0 = b; k0 < e; k0 += kChunk) {
         loadChunk(k0, std::min<Index>(kChunk, e - k0), c);
         chunkResiduals(c, r, c0);
-        for (int i = 0; i < c.len; ++i) {
-          const std::uint8_t st = state_[static_cast<std::size_t>(k0 + i)];
-          usable[i] = (st & kUsable) ? 1.0 : 0.0;
-          prior[i] = (st & kUsable) && v_.prior ? v_.w(k0 + i) : usable[i];
-          was[i] = (st & kAccepted) ? 1.0 : 0.0;
+        const std::uint8_t* st = state_.data() + k0;
+        stateFlags(st, c.len, usable, was);
+        if (v_.prior) {
+          for (int i = 0; i < c.len; ++i) prior[i] = usable[i] != 0.0 ? v_.w(k0 + i) : 0.0;
+        } else {
+          std::copy(usable, usable + c.len, prior);
         }
         double sums[5] = {0, 0, 0, 0, 0};
         chunkRule(c, iv, c2, usable, prior, was, now, norms + k0, sums);
@@ -863,10 +955,7 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
         out.sum_r2 += sums[2];
         out.sum_w += sums[3];
         out.sum_wr2 += sums[4];
-        for (int i = 0; i < c.len; ++i) {
-          std::uint8_t& st = state_[static_cast<std::size_t>(k0 + i)];
-          st = static_cast<std::uint8_t>((st & kUsable) | (now[i] != 0.0 ? kAccepted : 0));
-        }
+        storeAccepted(now, c.len, state_.data() + k0);
         chunkFit(c, out.fit.v);
         chunkScatter(c, out.scatter.v);
       }
@@ -1201,13 +1290,21 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
       t = next;
     }
     result.accepted.assign(static_cast<std::size_t>(n), false);
-    double wmax = 0.0;
-    for (Index k = 0; k < n; ++k) {
-      const bool acc = (state[static_cast<std::size_t>(k)] & kAccepted) != 0;
-      result.accepted[static_cast<std::size_t>(k)] = acc;
-      result.weights(k) = acc ? passes.prior(k) : 0.0;
-      wmax = std::max(wmax, result.weights(k));
-    }
+    // Blocks of kPassBlock (a multiple of 64) write disjoint words of the bit vector.
+    const double wmax_found = detail::blockSum(
+        0, n,
+        [&](Index b, Index e) {
+          double mx = 0.0;
+          for (Index k = b; k < e; ++k) {
+            const bool acc = (state[static_cast<std::size_t>(k)] & kAccepted) != 0;
+            result.accepted[static_cast<std::size_t>(k)] = acc;
+            result.weights(k) = acc ? passes.prior(k) : 0.0;
+            mx = std::max(mx, result.weights(k));
+          }
+          return mx;
+        },
+        [](double& x, double y) { x = std::max(x, y); });
+    double wmax = wmax_found;
     if (!(wmax > 0.0)) {  // the rule accepted nothing with a positive prior
       for (Index k = 0; k < n; ++k) {
         result.weights(k) = (state[static_cast<std::size_t>(k)] & kUsable) ? passes.prior(k) : 0.0;

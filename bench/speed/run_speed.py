@@ -60,7 +60,10 @@ def bench(build, flt, out, tunables=""):
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
     with open(out) as f:
         data = json.load(f)
-    return {b["name"].split("/real_time")[0]: b for b in data["benchmarks"]}, shown
+    def key(name):  # "BM_X/arg/min_time:5.000/real_time" -> "BM_X/arg"
+        return "/".join(p for p in name.split("/")
+                        if not p.startswith(("min_time:", "iterations:", "real_time")))
+    return {key(b["name"]): b for b in data["benchmarks"]}, shown
 
 
 def tool_icp(build, reps):
@@ -133,8 +136,7 @@ def main():
     s_ls = slope(1e4, inter["BM_Interleaved/10000"]["ls_ms"], 1e6,
                  inter["BM_Interleaved/1000000"]["ls_ms"])
     pair = {int(k.split("/")[1]): v for k, v in icp.items() if k.startswith("BM_IcpPaired/")}
-    million = icp["BM_IcpPairedMillion/iterations:3"] if "BM_IcpPairedMillion/iterations:3" in icp \
-        else next(v for k, v in icp.items() if k.startswith("BM_IcpPairedMillion"))
+    million = icp["BM_IcpPairedMillion"]
 
     doc = f"""# Benchmarks
 
