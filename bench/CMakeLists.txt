@@ -30,9 +30,9 @@ if(KDEREG_BUILD_PCL)
 endif()
 
 # ---------------------------------------------------------------- speed_bench: the speed suite
-# Google Benchmark: PCL's SVD vs kdereg (least squares, 3 rounds, defaults, exact KDE), hand-eye
-# scale, density evaluators, ICP end to end on cturtle; bench/speed/run_speed.py runs it and writes
-# docs/BENCHMARKS.md and docs/figures/speed.png.
+# Google Benchmark: PCL's SVD vs kdereg (interleaved calls of PCL's SVD, the floor, least squares,
+# Params::icp() and Params{}; hand-eye scale, density evaluators, ICP end to end on cturtle and on a
+# 10⁶-point cloud); bench/speed/run_speed.py runs it and writes docs/BENCHMARKS.md.
 if(KDEREG_BUILD_PCL)
   find_package(benchmark QUIET)
   if(benchmark_FOUND)
@@ -50,6 +50,10 @@ if(KDEREG_BUILD_PCL)
     target_compile_definitions(icp_replay PRIVATE
       KDEREG_SPEED_DATA_DIR="${PROJECT_SOURCE_DIR}/data/pcl")
     kdereg_set_warnings(icp_replay)
+    # The large-n passes' density against the exact sum (docs/BENCHMARKS.md).
+    add_executable(weights_vs_exact speed/weights_vs_exact.cpp)
+    target_link_libraries(weights_vs_exact PRIVATE kdereg::core)
+    kdereg_set_warnings(weights_vs_exact)
   else()
     message(STATUS "Google Benchmark not found: speed_bench is not built")
   endif()

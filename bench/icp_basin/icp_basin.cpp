@@ -88,7 +88,8 @@ void usage() {
                "                      default Params::icp(); keys paper, peraxis, handeye (Params{}),\n"
                "                      norefit (no acceptance refit), iters=N, loo=0|1, cap=C,\n"
                "                      rounds=N (acceptance rounds), thr=C (acceptance radius),\n"
-               "                      hscale=K (bandwidth factor), mult=P (prior weight\n"
+               "                      hscale=K (bandwidth factor), exact (exact density),\n"
+               "                      mult=P (prior weight\n"
                "                      1/m^P, m = correspondences sharing the target point);\n"
                "                      oracle: least squares on the correspondences between\n"
                "                      points with a true counterpart (ground-truth outlier\n"
@@ -179,6 +180,10 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
       multiplicity_power = value;
     } else if (key == "thr") {
       p.acceptance.threshold = value;
+    } else if (key == "exact") {
+      // The exact O(n²) density: from 2000 correspondences on this is the general path, the
+      // reference for the large-n passes' binned density (docs/ICP.md).
+      p.density.evaluator = kdereg::DensityEvaluator::Exact;
     } else {
       throw std::invalid_argument("unknown kde option " + kv + " in " + spec);
     }
