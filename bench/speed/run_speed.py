@@ -103,6 +103,8 @@ def main():
                            HUGETLB)
     icp, cmd_icp = bench(a.build, "BM_IcpPaired", os.path.join(jd, "speed_icp.json"))
     times, iters, ratios = tool_icp(a.build, a.tool_reps)
+    wexe = os.path.join(ROOT, a.build, "bench", "weights_vs_exact")
+    weights = subprocess.run([wexe], check=True, capture_output=True, text=True).stdout.strip()
     minutes = (time.time() - t0) / 60.0
 
     sizes = [150, 10000, 100000, 1000000]
@@ -206,13 +208,31 @@ SVD {million['svd_iterations']:.0f}, KDE {million['kde_iterations']:.0f}.
 
 Median of the paired ratios: {statistics.median(ratios):.2f}× (range {min(ratios):.2f}–{max(ratios):.2f}).
 
+## Large-n density against the exact sum
+
+`{os.path.relpath(wexe, ROOT)}`: n = 10⁴ pairs (σ = 0.5, points in a 200-unit cube), the large-n
+passes' binned density against the exact O(n²) sum (`DensityEvaluator::Exact`). For
+`Params::paper()` the density weights are the final weights: their largest difference, as a
+fraction of the largest weight, and the transforms' difference; for the default `Params::icp()`
+the transforms' difference and the accepted counts.
+
+{weights}
+
+The weights differ by up to about 1.2 % of the largest (trilinear instead of tricubic
+interpolation, and residuals outside the grid only keep their self term), while the transforms
+agree to 10⁻⁶ rad and 2·10⁻⁴ σ with the paper's preset and to rounding with the default, whose
+acceptance refit sees the same accepted set: the transform is what the user gets, and
+tests/core/test_fast_density.cpp asserts it (1e-5 rad, 1e-3 σ).
+
 ## How the large-n estimate is built
 
 From 2000 pairs on, the plugin's default reads the PCL clouds in place and makes one pass over the
 pairs per step (docs/ARCHITECTURE.md, "Large-n passes"): a least-squares pass, two passes per
 density round (binning; interpolation fused with the weighted fit's moments), and one pass per
 acceptance round (rule, refit moments and residual scatter together). At 10⁶ pairs with 10 %
-outliers that is 1 + 3·2 + 3 passes; the floor has 7. The acceptance rounds stop once at most 10⁻⁴
+outliers that is 1 + 3·2 + 3 = 10 passes; the floor has 7, on a fixed 64³ nearest-node grid and
+without a bandwidth rule, outlier handling or acceptance refit. Where the floor itself is not
+faster than PCL's SVD (see the tables), no three-round design can be. The acceptance rounds stop once at most 10⁻⁴
 of the decisions change (AcceptanceParams::settled_fraction: at 10⁶ pairs the set kept changing by
 274, 40, 2 and then 0 boundary pairs, each round moving the fit by about 10⁻³ of the noise).
 
