@@ -105,6 +105,10 @@ def main():
     times, iters, ratios = tool_icp(a.build, a.tool_reps)
     wexe = os.path.join(ROOT, a.build, "bench", "weights_vs_exact")
     weights = subprocess.run([wexe], check=True, capture_output=True, text=True).stdout.strip()
+    bexe = os.path.join(ROOT, a.build, "bench", "pairs_2e7")
+    big = subprocess.run(["/usr/bin/time", "-v", bexe], check=True, capture_output=True, text=True)
+    big_rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", big.stderr).group(1))
+    big_ms = float(re.search(r"estimate_ms ([0-9.]+)", big.stdout).group(1))
     minutes = (time.time() - t0) / 60.0
 
     sizes = [150, 10000, 100000, 1000000]
@@ -179,6 +183,9 @@ With huge pages for every heap allocation (`{cmd_huge}`):
   The default keeps one state byte per pair and its per-pair outputs (weights, residual norms,
   accepted flags: 16 bytes and a bit), plus the density grid.
 - Rotation error at 10⁶: {errors(inter)}.
+- 2·10⁷ pairs (`/usr/bin/time -v {os.path.relpath(bexe, ROOT)}`): one estimate of the default in
+  {big_ms / 1000:.2f} s, maximum resident set {big_rss / 1024:.0f} MiB for the whole process, the two
+  input clouds' 640 MB included.
 
 ## ICP end to end
 
@@ -186,13 +193,13 @@ With huge pages for every heap allocation (`{cmd_huge}`):
 10 iterations forced, max correspondence distance 0.1 m), SVD and KDE runs alternated; `ratio` =
 KDE time / SVD time, median.
 
-| estimator inside ICP | SVD ICP time | ratio KDE / SVD |
+| estimator inside ICP | one SVD run + one KDE run | ratio KDE / SVD |
 |---|---|---|
 """
     labels = {0: "3 density rounds, no refit", 1: "default (`Params::icp()`)", 2: "`Params{}`"}
     for k in sorted(pair):
         v = pair[k]
-        doc += f"| {labels.get(k, k)} | {v['real_time'] / 2:.0f} ms per pair of runs | {v['ratio']:.2f}× |\n"
+        doc += f"| {labels.get(k, k)} | {v['real_time']:.0f} ms | {v['ratio']:.2f}× |\n"
     doc += f"""
 The same on a 1,003,188-point cloud made from cturtle (every point and five copies moved by
 N(0, 3 mm), seed 1; `BM_IcpPairedMillion`): ratio {million['ratio']:.2f}×, ICP iterations
