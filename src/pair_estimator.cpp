@@ -657,6 +657,27 @@ void chunkMasses(const Cells& cells, int len, Masses& m) {
   }
 }
 
+// Residual norms of a chunk (NaN for pairs that are not usable, w = 0), and into sums Σ r², Σ w r²,
+// Σ w over the usable pairs with w = weights, in a loop that vectorises.
+KDEREG_TARGET_CLONES
+void chunkNorms(const Chunk& c, const double* __restrict weights, double* __restrict norms,
+                double* sums) {
+  double sr2 = 0, swr2 = 0, sw = 0;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const int len = c.len;
+#pragma omp simd reduction(+ : sr2, swr2, sw)
+  for (int i = 0; i < len; ++i) {
+    const double u = c.w[i] != 0.0 ? 1.0 : 0.0;
+    const double r2 = (c.e[0][i] * c.e[0][i] + c.e[1][i] * c.e[1][i] + c.e[2][i] * c.e[2][i]) * u;
+    norms[i] = u != 0.0 ? std::sqrt(r2) : nan;
+    const double w = u * weights[i];
+    sr2 += r2;
+    swr2 += w * r2;
+    sw += w;
+  }
+  sums[0] += sr2, sums[1] += swr2, sums[2] += sw;
+}
+
 // State bytes of a chunk as doubles (usable, accepted), and accepted flags back into them.
 KDEREG_TARGET_CLONES
 void stateFlags(const std::uint8_t* __restrict st, int len, double* __restrict usable,
@@ -975,7 +996,9 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
   struct Norms {
     double sum_r2 = 0.0, sum_wr2 = 0.0, sum_w = 0.0;
   };
-  Norms norms(const Eigen::Isometry3d& t, const double* weights, double* out_norms) {
+  // With fill_prior the weights are first set to the prior of usable pairs, 0 for the others.
+  Norms norms(const Eigen::Isometry3d& t, double* weights, double* out_norms,
+              bool fill_prior = false) {
     double r[9], c0[3];
     relativePose(t, r, c0);
     return blocksIndexed([&](Index, Index b, Index e) {
@@ -984,18 +1007,16 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
       for (Index k0 = b; k0 < e; k0 += kChunk) {
         loadChunk(k0, std::min<Index>(kChunk, e - k0), c);
         chunkResiduals(c, r, c0);
-        for (int i = 0; i < c.len; ++i) {
-          const Index k = k0 + i;
-          if (c.w[i] == 0.0) {
-            out_norms[k] = std::numeric_limits<double>::quiet_NaN();
-            continue;
+        if (fill_prior) {
+          for (int i = 0; i < c.len; ++i) {
+            weights[k0 + i] = v_.prior && c.w[i] != 0.0 ? v_.w(k0 + i) : c.w[i];
           }
-          const double r2 = c.e[0][i] * c.e[0][i] + c.e[1][i] * c.e[1][i] + c.e[2][i] * c.e[2][i];
-          out_norms[k] = std::sqrt(r2);
-          out.sum_r2 += r2;
-          out.sum_wr2 += weights[k] * r2;
-          out.sum_w += weights[k];
         }
+        double sums[3] = {0, 0, 0};
+        chunkNorms(c, weights + k0, out_norms + k0, sums);
+        out.sum_r2 += sums[0];
+        out.sum_wr2 += sums[1];
+        out.sum_w += sums[2];
       }
       return out;
     }, [](Norms& a, const Norms& o) {
@@ -1315,12 +1336,8 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
     }
     result.weights /= wmax;
   } else {
-    if (!have_round) {
-      for (Index k = 0; k < n; ++k) {
-        result.weights(k) = (state[static_cast<std::size_t>(k)] & kUsable) ? passes.prior(k) : 0.0;
-      }
-    }
-    const auto sums = passes.norms(t, result.weights.data(), result.residuals.data());
+    const auto sums =
+        passes.norms(t, result.weights.data(), result.residuals.data(), !have_round);
     result.rms = std::sqrt(sums.sum_r2 / md);
     result.weighted_rms = std::sqrt(sums.sum_wr2 / sums.sum_w);
     result.weights /= result.weights.maxCoeff();
