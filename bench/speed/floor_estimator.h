@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-// floor_estimator.h: the least work an estimator of issue 5's class ("3 reweighting rounds with
-// fast density weights") does at large n: a reference row for docs/BENCHMARKS.md, NOT an
+// floor_estimator.h: the least work an estimator of the large-n target's class ("3 reweighting
+// rounds with fast density weights") does at large n: a reference row for docs/BENCHMARKS.md, NOT an
 // estimator (no bandwidth rule, no outlier path, no validation, no determinism across threads,
 // nearest-node density). Like the ICP study's oracle, it answers one question: how fast could the
 // target's computation be at all on this machine, compared with PCL's SVD in the same run?

@@ -3,8 +3,9 @@
 //
 // Runs pcl::IterativeClosestPoint on cturtle.pcd (the speed suite's ICP set-up, icp_setup.h) with
 // TransformationEstimationKDE, records the correspondences of every estimator call, then times
-// kdereg::estimate on each recorded set (best of --reps) and prints one line per call. Session 6 found with it that one call in ten cost 6× the others
-// (a dense residual cluster on the binned evaluator's exact path; docs/BENCHMARKS.md).
+// kdereg::estimate on each recorded set (best of --reps) and prints one line per call: how the
+// cost of the calls of one registration is spread (it once showed one call in ten costing 6× the
+// others, a dense residual cluster on the general path's exact evaluation).
 //
 // Usage: icp_replay [--preset icp|default|rounds3] [--reps N] [--cloud FILE]
 #include <pcl/common/transforms.h>

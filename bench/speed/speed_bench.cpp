@@ -1,6 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// speed_bench: Google Benchmark suite of issue 5 (docs/BENCHMARKS.md, written by
-// bench/speed/run_speed.py).
+// speed_bench: the speed suite (docs/BENCHMARKS.md, written by bench/speed/run_speed.py).
 //
 // Pairs: n source points (pcl::PointXYZ, float) uniform in a 2 m cube, targets = T · source +
 // N(0, 5 mm) per axis, 10% of the targets replaced by gross errors uniform in the targets' cube.
