@@ -41,6 +41,20 @@ void validateParams(const Params& p) {
   throw InvalidInput(msg.str());
 }
 
+bool roundIsSmall(const Eigen::Isometry3d& next, const Eigen::Isometry3d& t, const Params& p,
+                  double target_spread) {
+  const double dr = rotationAngle(next, t);
+  const double dt = (next.translation() - t.translation()).norm();
+  return dr < p.tolerance && dt <= p.tolerance * target_spread;
+}
+
+void throwAllWeightsZero(int round, const Eigen::Vector3d& h) {
+  std::ostringstream msg;
+  msg << "kdereg::estimate: all density weights are zero in round " << round << " (bandwidth "
+      << h.transpose() << "): every residual is isolated; use a larger bandwidth or 0 for automatic";
+  throw DegenerateInput(msg.str());
+}
+
 }  // namespace detail
 
 namespace {
@@ -241,13 +255,7 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(+ : m))
       Eigen::VectorXd f = evaluateDensity(e, h, params.density);
       if (p0.size() != 0) f.array() *= p0.array();
       const double fmax = f.maxCoeff();
-      if (!(fmax > 0.0) || !std::isfinite(fmax)) {
-        std::ostringstream msg;
-        msg << "kdereg::estimate: all density weights are zero in round " << it + 1
-            << " (bandwidth " << h.transpose() << "): every residual is isolated; use a larger"
-            << " bandwidth or 0 for automatic";
-        throw DegenerateInput(msg.str());
-      }
+      if (!(fmax > 0.0) || !std::isfinite(fmax)) throwAllWeightsZero(it + 1, h);
       f /= fmax;
       if (params.weight_cap > 0.0) capWeights(f, params.weight_cap);
       Eigen::Isometry3d next;
@@ -260,10 +268,8 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(+ : m))
       result.bandwidths.push_back(h);
       result.iterations = it + 1;
       w = f;
-      const double dr = rotationAngle(next, t);
-      const double dt = (next.translation() - t.translation()).norm();
+      const bool small = roundIsSmall(next, t, params, target_spread);
       t = next;
-      const bool small = dr < params.tolerance && dt <= params.tolerance * target_spread;
       result.converged = small;
       if (small && params.early_stop) {
         result.termination = Termination::Converged;

@@ -11,6 +11,13 @@ namespace kdereg::detail {
 // InvalidInput for out-of-range Params fields.
 void validateParams(const Params& p);
 
+// Whether a reweighting round that moved the transform from `t` to `next` is below the tolerance
+// (rotation < tolerance rad, translation ≤ tolerance × the target spread).
+bool roundIsSmall(const Eigen::Isometry3d& next, const Eigen::Isometry3d& t, const Params& p,
+                  double target_spread);
+// DegenerateInput: every density weight of a round is zero.
+[[noreturn]] void throwAllWeightsZero(int round, const Eigen::Vector3d& h);
+
 // estimate() on 3×N doubles: least squares, consensus start, density rounds (exact or binned
 // density), acceptance refit, as docs/ARCHITECTURE.md's data flow.
 Result estimatePoints(const Points& source, const Points& target, const Params& params,

@@ -1238,11 +1238,7 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
       typename Passes<S>::Round round = passes.densityRound(
           t, sample, h, m, valid.max_prior, cut, accept ? nullptr : scratch.data());
       if (!(round.max_weight > 0.0) || !std::isfinite(round.max_weight)) {
-        std::ostringstream msg;
-        msg << "kdereg::estimate: all density weights are zero in round " << it + 1
-            << " (bandwidth " << h.transpose() << "): every residual is isolated; use a larger"
-            << " bandwidth or 0 for automatic";
-        throw DegenerateInput(msg.str());
+        detail::throwAllWeightsZero(it + 1, h);
       }
       Eigen::Isometry3d next;
       try {
@@ -1257,10 +1253,8 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
       last_from = t;
       have_round = true;
       if (!accept) result.weights.swap(scratch);
-      const double dr = rotationAngle(next, t);
-      const double dt = (next.translation() - t.translation()).norm();
+      const bool small = detail::roundIsSmall(next, t, params, target_spread);
       t = next;
-      const bool small = dr < params.tolerance && dt <= params.tolerance * target_spread;
       result.converged = small;
       if (small && params.early_stop) {
         result.termination = Termination::Converged;

@@ -111,13 +111,7 @@ Eigen::Isometry3d rigidFromMoments(const PairMoments& m, const Eigen::Vector3d& 
 namespace {
 
 // Weighted moments about a reference pair (p0, q0), and the first invalid input seen.
-struct Moments {
-  double sw = 0.0;
-  Eigen::Vector3d sp = Eigen::Vector3d::Zero();
-  Eigen::Vector3d sq = Eigen::Vector3d::Zero();
-  Eigen::Matrix3d spp = Eigen::Matrix3d::Zero();
-  Eigen::Matrix3d sqq = Eigen::Matrix3d::Zero();
-  Eigen::Matrix3d spq = Eigen::Matrix3d::Zero();
+struct Moments : detail::PairMoments {
   Eigen::Index positive = 0;
   Eigen::Index bad = -1;        // first index with a bad weight or a non-finite weighted pair
   bool bad_weight = false;      // which of the two
@@ -294,14 +288,7 @@ Eigen::Isometry3d fitImpl(const Points& source, const Points& target, const Weig
   if (!(sw > 0.0) || !std::isfinite(sw)) {
     throw DegenerateInput("kdereg::fitRigid: the weights sum to " + std::to_string(sw));
   }
-  detail::PairMoments pm;
-  pm.sw = sw;
-  pm.sp = total.sp;
-  pm.sq = total.sq;
-  pm.spp = total.spp;
-  pm.sqq = total.sqq;
-  pm.spq = total.spq;
-  return detail::rigidFromMoments(pm, p0, q0, degeneracy_ratio);
+  return detail::rigidFromMoments(total, p0, q0, degeneracy_ratio);
 }
 
 }  // namespace

@@ -23,19 +23,24 @@ static_assert(std::is_same<pcl::index_t, std::int32_t>::value,
 
 namespace detail_kde {
 
-// x, y, z of a cloud's points as (first coordinate, stride in floats), when they are three
-// consecutive floats at a fixed stride (every PCL point type with PCL_ADD_POINT4D); else false.
+// x, y, z of a cloud's points as (first coordinate, stride in floats), read in place when they
+// are three consecutive floats at a fixed stride (every PCL point type with PCL_ADD_POINT4D), else
+// copied once into 4-float rows of `copy`.
 template <typename PointT>
-bool xyzLayout(const pcl::PointCloud<PointT>& cloud, const float*& base, std::ptrdiff_t& stride) {
-  if (sizeof(PointT) % sizeof(float) != 0) return false;
+void xyzLayout(const pcl::PointCloud<PointT>& cloud, std::vector<float>& copy, const float*& base,
+               std::ptrdiff_t& stride) {
   stride = static_cast<std::ptrdiff_t>(sizeof(PointT) / sizeof(float));
-  if (cloud.empty()) {
-    base = nullptr;
-    return stride >= 3;
+  base = cloud.empty() ? nullptr : &cloud[0].x;
+  if (sizeof(PointT) % sizeof(float) == 0 && stride >= 3 &&
+      (cloud.empty() || (&cloud[0].y == base + 1 && &cloud[0].z == base + 2))) {
+    return;
   }
-  const PointT& p = cloud[0];
-  base = &p.x;
-  return &p.y == base + 1 && &p.z == base + 2 && stride >= 3;
+  copy.resize(4 * cloud.size());
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    copy[4 * i] = cloud[i].x, copy[4 * i + 1] = cloud[i].y, copy[4 * i + 2] = cloud[i].z;
+  }
+  base = copy.data();
+  stride = 4;
 }
 
 }  // namespace detail_kde
@@ -52,24 +57,8 @@ void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::run(
     const float* src = nullptr;
     const float* tgt = nullptr;
     std::ptrdiff_t src_stride = 4, tgt_stride = 4;
-    if (!detail_kde::xyzLayout(cloud_src, src, src_stride)) {
-      src_copy.resize(4 * cloud_src.size());
-      for (std::size_t i = 0; i < cloud_src.size(); ++i) {
-        src_copy[4 * i] = cloud_src[i].x, src_copy[4 * i + 1] = cloud_src[i].y,
-        src_copy[4 * i + 2] = cloud_src[i].z;
-      }
-      src = src_copy.data();
-      src_stride = 4;
-    }
-    if (!detail_kde::xyzLayout(cloud_tgt, tgt, tgt_stride)) {
-      tgt_copy.resize(4 * cloud_tgt.size());
-      for (std::size_t i = 0; i < cloud_tgt.size(); ++i) {
-        tgt_copy[4 * i] = cloud_tgt[i].x, tgt_copy[4 * i + 1] = cloud_tgt[i].y,
-        tgt_copy[4 * i + 2] = cloud_tgt[i].z;
-      }
-      tgt = tgt_copy.data();
-      tgt_stride = 4;
-    }
+    detail_kde::xyzLayout(cloud_src, src_copy, src, src_stride);
+    detail_kde::xyzLayout(cloud_tgt, tgt_copy, tgt, tgt_stride);
     view.type = kdereg::PairView::Type::Float;
     view.source = src;
     view.target = tgt;
