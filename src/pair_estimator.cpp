@@ -4,11 +4,11 @@
 // a pass over the pairs that recomputes the residuals instead of storing them:
 //   pass 0       validity of each pair (one state byte), least-squares moments;
 //   per round    a bandwidth from a deterministic subsample of residuals; pass A bins the
-//                residuals (linear binning, fixed point) on a grid over their bulk and collects the
-//                few outside it; the grid is convolved with the Gaussian; the outside residuals
-//                are summed exactly among themselves (cell list); pass B interpolates each
-//                residual's density (trilinear, its own kernel removed), and accumulates the
-//                weighted moments of the next fit and the moments of the acceptance rule's start;
+//                residuals (linear binning, fixed point) on a grid over their bulk; the grid is
+//                convolved with the Gaussian; pass B interpolates each residual's density
+//                (trilinear, its own kernel removed; a residual outside the grid, beyond the
+//                kernel's reach of every binned one, keeps its self term only) and accumulates
+//                the weighted moments of the next fit and the moments of the acceptance start;
 //   acceptance   one pass per round: the rule, the moments of the refit on the accepted pairs and
 //                of their residual covariance under the refit, the residual norms and flags.
 // Below kStreamMinPairs, and for the consensus start, the adaptive final loss and weight capping,
@@ -128,24 +128,9 @@ inline void load(const Typed<S>& v, Index k, double* s, double* d) {
   d[0] = b[0], d[1] = b[1], d[2] = b[2];
 }
 
-// Weighted moments of the fit (about the reference pair) and the unweighted sums of the target
-// spread.
+// Weighted moments of the fit about the reference pair (summed by chunkFit()).
 struct Fit {
   double v[28] = {};  // Σw, Σwp (3), Σwq (3), Σwppᵀ (6, upper), Σwqqᵀ (6), Σwpqᵀ (9)
-  void add(double w, const double* p, const double* q) {
-    v[0] += w;
-    const double wp[3] = {w * p[0], w * p[1], w * p[2]};
-    const double wq[3] = {w * q[0], w * q[1], w * q[2]};
-    v[1] += wp[0], v[2] += wp[1], v[3] += wp[2];
-    v[4] += wq[0], v[5] += wq[1], v[6] += wq[2];
-    v[7] += wp[0] * p[0], v[8] += wp[0] * p[1], v[9] += wp[0] * p[2];
-    v[10] += wp[1] * p[1], v[11] += wp[1] * p[2], v[12] += wp[2] * p[2];
-    v[13] += wq[0] * q[0], v[14] += wq[0] * q[1], v[15] += wq[0] * q[2];
-    v[16] += wq[1] * q[1], v[17] += wq[1] * q[2], v[18] += wq[2] * q[2];
-    for (int a = 0; a < 3; ++a) {
-      for (int b = 0; b < 3; ++b) v[19 + 3 * a + b] += wp[a] * q[b];
-    }
-  }
   void add(const Fit& o) {
     for (int k = 0; k < 28; ++k) v[k] += o.v[k];
   }
@@ -168,20 +153,9 @@ struct Fit {
 // (R', t') is e_i + D p_i + c, D = R' − R, c = D p0 + t' − t, so
 //   Σ e' e'ᵀ = See + (Sep Dᵀ + se cᵀ) + (…)ᵀ + D Spp Dᵀ + D sp cᵀ + c spᵀ Dᵀ + N c cᵀ.
 // Every term is formed from residuals and from the (small) change D, so no large sums cancel.
+// Summed by chunkScatter().
 struct Scatter {
   double v[28] = {};  // N, Σe (3), Σeeᵀ (6, upper), Σepᵀ (9), Σp (3), Σppᵀ (6, upper)
-  void add(const double* e, const double* p) {
-    v[0] += 1.0;
-    v[1] += e[0], v[2] += e[1], v[3] += e[2];
-    v[4] += e[0] * e[0], v[5] += e[0] * e[1], v[6] += e[0] * e[2];
-    v[7] += e[1] * e[1], v[8] += e[1] * e[2], v[9] += e[2] * e[2];
-    for (int a = 0; a < 3; ++a) {
-      for (int b = 0; b < 3; ++b) v[10 + 3 * a + b] += e[a] * p[b];
-    }
-    v[19] += p[0], v[20] += p[1], v[21] += p[2];
-    v[22] += p[0] * p[0], v[23] += p[0] * p[1], v[24] += p[0] * p[2];
-    v[25] += p[1] * p[1], v[26] += p[1] * p[2], v[27] += p[2] * p[2];
-  }
   void add(const Scatter& o) {
     for (int k = 0; k < 28; ++k) v[k] += o.v[k];
   }
@@ -844,8 +818,8 @@ class Passes {
     const Index nodes = g.nodes();
     double r[9], c0[3];
     relativePose(t, r, c0);
-    // Pass A: linear binning into one fixed-point grid per thread; the residuals outside the grid
-    // per block, in pair order.
+    // Pass A: linear binning into one fixed-point grid per thread (integer sums are exact in any
+    // order); residuals outside the grid are not binned.
     int threads = 1;
 #ifdef _OPENMP
     threads = blocks_ > 1 ? omp_get_max_threads() : 1;
