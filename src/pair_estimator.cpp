@@ -20,7 +20,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <cstring>
 #include <limits>
 #include <sstream>
 #include <type_traits>
@@ -355,7 +354,8 @@ KDEREG_OMP(omp parallel for schedule(static) firstprivate(line_in, line_out))
 // the next reuses.
 struct Workspace {
   std::vector<std::uint8_t> state;
-  std::vector<std::vector<std::int64_t>> counts;
+  std::vector<std::vector<std::int64_t>> counts;  // binned counts, one grid per thread
+  std::vector<double> values;                     // the convolved grid
 };
 Workspace& workspace() {
   static thread_local Workspace w;
@@ -854,11 +854,10 @@ class Passes {
         }
       }
     });
-    // The threads' counts summed (exactly, in integers) into the first grid, whose storage then
-    // holds the values as doubles.
-    std::int64_t* total = counts_[0].data();
-    double* values = reinterpret_cast<double*>(total);
-    static_assert(sizeof(double) == sizeof(std::int64_t), "grid values reuse the counts");
+    // The threads' counts summed exactly (in integers) and converted to the grid's values.
+    const std::int64_t* total = counts_[0].data();
+    ws_.values.resize(static_cast<std::size_t>(nodes));
+    double* values = ws_.values.data();
     {
       const auto& cs = counts_;
       const int nt = threads;
@@ -866,8 +865,7 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
       for (Index j = 0; j < nodes; ++j) {
         std::int64_t sum = total[j];
         for (int cc = 1; cc < nt; ++cc) sum += cs[static_cast<std::size_t>(cc)][static_cast<std::size_t>(j)];
-        const double val_j = static_cast<double>(sum) / kFixedPoint;
-        std::memcpy(values + j, &val_j, sizeof val_j);
+        values[j] = static_cast<double>(sum) / kFixedPoint;
       }
     }
     const Taps taps = tapsFor(g, h);
