@@ -199,21 +199,13 @@ struct Validity {
   }
 };
 
-// The density grid of one round: spacing, origin, node counts, the convolved values.
+// The density grid of one round: origin, nodes per unit length and node counts per axis (its
+// values live in the workspace; chunkCells() maps residuals onto it).
 struct Grid {
   double lo[3] = {0, 0, 0};
-  double inv[3] = {1, 1, 1};  // nodes per unit length
+  double inv[3] = {1, 1, 1};
   Index n[3] = {0, 0, 0};
   Index nodes() const { return n[0] * n[1] * n[2]; }
-  // Grid coordinates of e and whether linear binning keeps it inside.
-  bool coordinates(const double* e, double* g) const {
-    bool inside = true;
-    for (int k = 0; k < 3; ++k) {
-      g[k] = (e[k] - lo[k]) * inv[k];
-      inside = inside && g[k] >= 0.0 && g[k] < static_cast<double>(n[k] - 1);
-    }
-    return inside;
-  }
 };
 
 double median(std::vector<double>& v) {
@@ -310,12 +302,11 @@ Taps tapsFor(const Grid& grid, const Eigen::Vector3d& h) {
 
 void convolveAxis(double* grid, const Grid& g, int axis, const std::vector<double>& taps,
                   std::vector<double>& line_in, std::vector<double>& line_out) {
-  const Index n0 = g.n[0], n1 = g.n[1], n2 = g.n[2];
+  const Index n0 = g.n[0], n1 = g.n[1];
   const Index len = g.n[axis];
   const Index stride = axis == 0 ? 1 : (axis == 1 ? n0 : n0 * n1);
   const Index lines = g.nodes() / len;
   const int reach = static_cast<int>(taps.size()) - 1;
-  (void)n2;
 KDEREG_OMP(omp parallel for schedule(static) firstprivate(line_in, line_out))
   for (Index l = 0; l < lines; ++l) {
     Index base;
