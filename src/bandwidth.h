@@ -9,7 +9,8 @@
 namespace kdereg::detail {
 
 // selectBandwidth() for n residuals of which `sample` holds the subsample the robust scale is
-// taken from: the same rule, Scott's factor n^(−1/7) on the full n.
+// taken from: the same rule, Scott's factor n^(−1/7) on the full n; the isotropic rule's centre
+// (the spatial median) from 1024 to 2047 of the sampled residuals.
 Eigen::Vector3d bandwidthOfSample(const Points& sample, Eigen::Index n,
                                   const DensityParams& params, double scale_floor);
 

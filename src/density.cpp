@@ -142,8 +142,18 @@ Eigen::Vector3d spatialMedian(const Points& e, std::vector<double>& buffer) {
 }
 
 // Rotation-invariant robust scale: median ‖e_i − m‖ / sqrt(χ²₃ median), else the mean, floored.
-double isotropicScale(const Points& e, double floor, std::vector<double>& buffer) {
-  const Eigen::Vector3d m = spatialMedian(e, buffer);
+// The centre m is the spatial median of every centre_step-th residual (all with 1): an error of
+// δ in m changes the median distance by O(δ²/σ) only, so a subsample fixes it well enough.
+double isotropicScale(const Points& e, double floor, std::vector<double>& buffer,
+                      Eigen::Index centre_step) {
+  Eigen::Vector3d m;
+  if (centre_step > 1) {
+    Points centre(3, (e.cols() + centre_step - 1) / centre_step);
+    for (Eigen::Index j = 0; j < centre.cols(); ++j) centre.col(j) = e.col(j * centre_step);
+    m = spatialMedian(centre, buffer);
+  } else {
+    m = spatialMedian(e, buffer);
+  }
   const Eigen::Index n = e.cols();
   buffer.resize(static_cast<std::size_t>(n));
   double mean = 0.0;
@@ -177,13 +187,14 @@ void checkBandwidthParams(const DensityParams& params) {
   }
 }
 
-// The rule's scale on the residuals e (all of them or a subsample) times Scott's factor for n.
+// The rule's scale on the residuals e (all of them or a subsample) times Scott's factor for n;
+// the isotropic rule's centre from every centre_step-th of them.
 Eigen::Vector3d ruleBandwidth(const Points& e, Eigen::Index n, const DensityParams& params,
-                              double scale_floor) {
+                              double scale_floor, Eigen::Index centre_step = 1) {
   std::vector<double> buffer;
   const double scott = params.bandwidth_scale * std::pow(static_cast<double>(n), -1.0 / 7.0);
   if (params.rule == BandwidthRule::RobustScottIsotropic) {
-    return Eigen::Vector3d::Constant(isotropicScale(e, scale_floor, buffer) * scott);
+    return Eigen::Vector3d::Constant(isotropicScale(e, scale_floor, buffer, centre_step) * scott);
   }
   Eigen::Vector3d sigma;
   for (int k = 0; k < 3; ++k) sigma(k) = robustScale(e, k, scale_floor, buffer);
@@ -220,7 +231,9 @@ Eigen::Vector3d bandwidthOfSample(const Points& sample, Eigen::Index n,
   if (sample.cols() < 1 || n < 1) {
     throw InvalidInput("kdereg: no residuals to choose a bandwidth from");
   }
-  return ruleBandwidth(sample, n, params, scale_floor);
+  // The isotropic rule's centre from 1024 to 2047 of the sampled residuals.
+  const Eigen::Index centre_step = std::max<Eigen::Index>(1, sample.cols() / 1024);
+  return ruleBandwidth(sample, n, params, scale_floor, centre_step);
 }
 
 }  // namespace detail

@@ -6,14 +6,14 @@
 //   per round    a bandwidth from a deterministic subsample of residuals; pass A bins the
 //                residuals (linear binning, fixed point) on a grid over their bulk; the grid is
 //                convolved with the Gaussian; pass B interpolates each residual's density
-//                (trilinear, its own kernel removed; a residual outside the grid, beyond the
-//                kernel's reach of every binned one, keeps its self term only) and accumulates
+//                (trilinear, its own kernel removed; a residual outside the grid, which is the
+//                bulk's box plus one bandwidth, keeps its self term only) and accumulates
 //                the weighted moments of the next fit and the moments of the acceptance start;
 //   acceptance   one pass per round: the rule, the moments of the refit on the accepted pairs and
 //                of their residual covariance under the refit, the residual norms and flags.
 // Below kStreamMinPairs, and for the consensus start, the adaptive final loss and weight capping,
 // the pairs are copied into 3×N doubles and estimated by the general path (estimator.cpp).
-// Determinism: every floating-point sum is taken per block of detail::kPassBlock pairs and the
+// Determinism: every floating-point sum is taken per block of kStreamBlock pairs and the
 // blocks are added in order; the grid is summed in fixed point; so the thread count changes no
 // value.
 #include <Eigen/Cholesky>
@@ -64,6 +64,10 @@ using detail::kPassBlock;
 
 // Usable pairs from which the passes run (the binned density's own switch point).
 constexpr Index kStreamMinPairs = kBinnedDensityMinResiduals;
+// Pairs per block of the passes (a multiple of the chunk): the unit of the fixed-order sums and
+// of the threads' shares, small enough that the smallest sets the passes take are split over
+// two threads (10⁴ pairs: 5 blocks).
+constexpr Index kStreamBlock = 2048;
 constexpr std::uint8_t kUsable = 1;
 constexpr std::uint8_t kAccepted = 2;
 // Grid: nodes per bandwidth, kernel cut-off in bandwidths, bulk box in robust σ, box growth
@@ -72,11 +76,15 @@ constexpr double kCellsPerBandwidth = 1.5;
 constexpr double kTruncation = 4.0;
 constexpr double kBulkExtent = 4.0;
 constexpr double kGrowTail = 0.005;
+constexpr double kGridMargin = 1.0;  // bandwidths, see gridFor()
 constexpr Index kMaxGridNodes = Index(1) << 22;
 // Residuals the bandwidth rule and the grid's box are taken from: 4096 to 8191 (the scale's
 // relative error is about 1/sqrt(4096) = 1.6%, well inside the rule's own uncertainty), so that
 // the medians cost the same at any n.
 constexpr Index kStreamSample = 4096;
+// Of those, the grid's box is taken from 1024 to 2047 (one per window): the box is a size, its
+// quantiles need no more, and the selections cost the same as one median of the full sample.
+constexpr Index kGridSample = 1024;
 constexpr double kMadToSigma = 1.482602218505602;
 constexpr double kFixedPoint = 4294967296.0;  // 2³²: grid deposits in fixed point
 
@@ -220,15 +228,18 @@ double quantile(std::vector<double>& v, double q) {
   return *at;
 }
 
-// The grid of a round from the sampled residuals (at most 4096 of them): per axis the box median
-// ± kBulkExtent robust σ (1.4826 MAD), grown to the kGrowTail quantiles where that keeps at most one
-// node per pair, shrunk about its centre where even the MAD box exceeds kMaxGridNodes; then a
-// margin of the kernel's cut-off on every side.
+// The grid of a round from the sampled residuals (every step-th, about kGridSample of them): per
+// axis the box median ± kBulkExtent robust σ (1.4826 MAD), grown to the kGrowTail quantiles where
+// that keeps at most one node per pair, shrunk about its centre where even the MAD box exceeds
+// kMaxGridNodes; then a margin of kGridMargin bandwidths on every side. The margin is not the
+// kernel's cut-off: residuals beyond the box are in the tail (beyond 4 σ on an axis), their
+// densities under 1 % of the peak, and at 10⁴ pairs the cut-off's margin made 2.1 times the
+// nodes (41³ against 32³), the convolution being most of a round's fixed cost.
 Grid gridFor(const Points& sample, const Eigen::Vector3d& h, Index m) {
   Grid g;
   const Index budget = std::min<Index>(m, kMaxGridNodes);
   double box[2][3], grown[2][3];
-  const Index step = std::max<Index>(1, sample.cols() / 4096);
+  const Index step = std::max<Index>(1, sample.cols() / kGridSample);
   std::vector<double> v(static_cast<std::size_t>((sample.cols() + step - 1) / step));
   for (int k = 0; k < 3; ++k) {
     for (std::size_t j = 0; j < v.size(); ++j) v[j] = sample(k, static_cast<Index>(j) * step);
@@ -242,7 +253,7 @@ Grid gridFor(const Points& sample, const Eigen::Vector3d& h, Index m) {
     grown[0][k] = std::min(box[0][k], lo_q);
     grown[1][k] = std::max(box[1][k], hi_q);
   }
-  const double margin = kTruncation;  // bandwidths
+  const double margin = kGridMargin;  // bandwidths
   const auto nodesOf = [&](const double (*b)[3], Index* out) {
     double total = 1.0;
     for (int k = 0; k < 3; ++k) {
@@ -300,43 +311,139 @@ Taps tapsFor(const Grid& grid, const Eigen::Vector3d& h) {
   return t;
 }
 
-void convolveAxis(double* grid, const Grid& g, int axis, const std::vector<double>& taps,
-                  std::vector<double>& line_in, std::vector<double>& line_out) {
-  const Index n0 = g.n[0], n1 = g.n[1];
-  const Index len = g.n[axis];
-  const Index stride = axis == 0 ? 1 : (axis == 1 ? n0 : n0 * n1);
-  const Index lines = g.nodes() / len;
-  const int reach = static_cast<int>(taps.size()) - 1;
-KDEREG_OMP(omp parallel for schedule(static) firstprivate(line_in, line_out))
-  for (Index l = 0; l < lines; ++l) {
-    Index base;
-    if (axis == 0) {
-      base = l * n0;
-    } else if (axis == 1) {
-      base = (l / n0) * n0 * n1 + (l % n0);
-    } else {
-      base = l;
-    }
-    line_in.resize(static_cast<std::size_t>(len + 2 * reach));
-    line_out.resize(static_cast<std::size_t>(len));
-    std::fill(line_in.begin(), line_in.end(), 0.0);
+// One axis of the convolution as rows of `width` contiguous values: row i of `out` is
+// taps[0]·row i + Σ_{j=1..reach} taps[j]·(row i−j + row i+j) of `in` (rows beyond the ends are
+// zero), for rows 0 … len−1 at `pitch` apart. `nonzero[i]` says whether row i of `in` has a
+// non-zero value: zero rows are left out of the sums (adding their zeros would change no value),
+// and an output row with none in reach is zero (`out_nonzero[i]` says which are not). The inner
+// loops run along the rows and vectorise; each node's terms are added in the order of j, whatever
+// the axis.
+KDEREG_TARGET_CLONES
+void convolveRows(const double* __restrict in, double* __restrict out, Index len, Index width,
+                  Index pitch, const double* __restrict taps, int reach,
+                  const std::uint8_t* __restrict nonzero, std::uint8_t* __restrict out_nonzero) {
+  for (Index i = 0; i < len; ++i) {
+    double* __restrict o = out + i * pitch;
     bool any = false;
-    for (Index i = 0; i < len; ++i) {
-      const double x = grid[base + i * stride];
-      line_in[static_cast<std::size_t>(i + reach)] = x;
-      any = any || x != 0.0;
+    for (Index j = std::max<Index>(0, i - reach); j <= std::min<Index>(len - 1, i + reach); ++j) {
+      any = any || nonzero[j] != 0;
     }
-    if (!any) continue;
-    const double* in = line_in.data() + reach;
-    for (Index i = 0; i < len; ++i) {
-      double s = taps[0] * in[i];
-      for (int j = 1; j <= reach; ++j) s += taps[static_cast<std::size_t>(j)] * (in[i - j] + in[i + j]);
-      line_out[static_cast<std::size_t>(i)] = s;
+    out_nonzero[i] = any ? 1 : 0;
+    if (!any) {
+      for (Index x = 0; x < width; ++x) o[x] = 0.0;
+      continue;
     }
-    for (Index i = 0; i < len; ++i) {
-      grid[base + i * stride] = line_out[static_cast<std::size_t>(i)];
+    const double* __restrict c = in + i * pitch;
+    const double t0 = taps[0];
+    if (nonzero[i]) {
+      for (Index x = 0; x < width; ++x) o[x] = t0 * c[x];
+    } else {
+      for (Index x = 0; x < width; ++x) o[x] = 0.0;
+    }
+    for (int j = 1; j <= reach; ++j) {
+      const double t = taps[j];
+      const bool lo = i - j >= 0 && nonzero[i - j], hi = i + j < len && nonzero[i + j];
+      const double* __restrict a = in + (i - j) * pitch;
+      const double* __restrict b = in + (i + j) * pitch;
+      if (lo && hi) {
+        for (Index x = 0; x < width; ++x) o[x] += t * (a[x] + b[x]);
+      } else if (lo) {
+        for (Index x = 0; x < width; ++x) o[x] += t * a[x];
+      } else if (hi) {
+        for (Index x = 0; x < width; ++x) o[x] += t * b[x];
+      }
     }
   }
+}
+
+// The first axis, along which the values are contiguous: each line is copied into a buffer padded
+// with `reach` zeros on both sides, then convolved with the loop over the line innermost. Returns
+// whether the line has a non-zero value (a zero line stays zero).
+KDEREG_TARGET_CLONES
+bool convolveLine(const double* __restrict in, double* __restrict out, Index len,
+                  const double* __restrict taps, int reach, double* __restrict pad) {
+  bool any = false;
+  for (Index x = 0; x < len; ++x) any |= in[x] != 0.0;
+  if (!any) {
+    for (Index x = 0; x < len; ++x) out[x] = 0.0;
+    return false;
+  }
+  for (int j = 0; j < reach; ++j) pad[j] = 0.0, pad[len + reach + j] = 0.0;
+  for (Index x = 0; x < len; ++x) pad[x + reach] = in[x];
+  const double* __restrict c = pad + reach;
+  const double t0 = taps[0];
+  for (Index x = 0; x < len; ++x) out[x] = t0 * c[x];
+  for (int j = 1; j <= reach; ++j) {
+    const double t = taps[j];
+    for (Index x = 0; x < len; ++x) out[x] += t * (c[x - j] + c[x + j]);
+  }
+  return true;
+}
+
+// The separable convolution of the grid's values, axis by axis, between `values` and `other`
+// (same size); the result ends in `values`. The rows of n0 values that are zero are tracked from
+// axis to axis (`rows`, one flag per row), so that the empty parts of the grid cost one pass.
+// Every node's sum is the same for any thread count.
+void convolveGrid(std::vector<double>& values, std::vector<double>& other,
+                  std::vector<std::uint8_t>& rows, const Grid& g, const Taps& taps) {
+  const Index n0 = g.n[0], n1 = g.n[1], n2 = g.n[2];
+  const Index plane = n0 * n1;
+  other.resize(values.size());
+  rows.resize(static_cast<std::size_t>(2 * n1 * n2));
+  std::uint8_t* rows_a = rows.data();            // rows of the input of axes 0 and 2
+  std::uint8_t* rows_b = rows.data() + n1 * n2;  // rows of the input of axis 1
+  const bool parallel = g.nodes() > 8192;
+  {  // axis 0: values → other
+    const double* in = values.data();
+    double* out = other.data();
+    const int reach = static_cast<int>(taps.g[0].size()) - 1;
+    const Index lines = n1 * n2;
+KDEREG_OMP(omp parallel if (parallel))
+    {
+      std::vector<double> pad(static_cast<std::size_t>(n0 + 2 * reach));
+KDEREG_OMP(omp for schedule(static))
+      for (Index l = 0; l < lines; ++l) {
+        rows_b[l] = convolveLine(in + l * n0, out + l * n0, n0, taps.g[0].data(), reach,
+                                 pad.data()) ? 1 : 0;
+      }
+    }
+  }
+  {  // axis 1: other → values, rows of n0 within each plane
+    const double* in = other.data();
+    double* out = values.data();
+    const int reach = static_cast<int>(taps.g[1].size()) - 1;
+KDEREG_OMP(omp parallel for schedule(static) if (parallel))
+    for (Index z = 0; z < n2; ++z) {
+      convolveRows(in + z * plane, out + z * plane, n1, n0, n0, taps.g[1].data(), reach,
+                   rows_b + z * n1, rows_a + z * n1);
+    }
+  }
+  {  // axis 2: values → other, rows of whole planes, split into column ranges
+    const double* in = values.data();
+    double* out = other.data();
+    const int reach = static_cast<int>(taps.g[2].size()) - 1;
+    constexpr Index kColumns = 512;
+    const Index parts = (plane + kColumns - 1) / kColumns;
+KDEREG_OMP(omp parallel if (parallel))
+    {
+      std::vector<std::uint8_t> nonzero(static_cast<std::size_t>(n2)), unused(static_cast<std::size_t>(n2));
+KDEREG_OMP(omp for schedule(static))
+      for (Index part = 0; part < parts; ++part) {
+        const Index x0 = part * kColumns;
+        const Index width = std::min(kColumns, plane - x0);
+        // The part's columns lie in the rows y0 … y1 of each plane.
+        const Index y0 = x0 / n0, y1 = (x0 + width - 1) / n0;
+        for (Index z = 0; z < n2; ++z) {
+          std::uint8_t any = 0;
+          for (Index y = y0; y <= y1; ++y) any |= rows_a[z * n1 + y];
+          nonzero[static_cast<std::size_t>(z)] = any;
+        }
+        convolveRows(in + x0, out + x0, n2, width, plane, taps.g[2].data(), reach,
+                     nonzero.data(), unused.data());
+      }
+    }
+  }
+  values.swap(other);
 }
 
 // Buffers kept across the estimates of one calling thread, so that a registration calling the
@@ -347,6 +454,8 @@ struct Workspace {
   std::vector<std::uint8_t> state;
   std::vector<std::vector<std::int64_t>> counts;  // binned counts, one grid per thread
   std::vector<double> values;                     // the convolved grid
+  std::vector<double> other;                      // the convolution's intermediate axis
+  std::vector<std::uint8_t> rows;                 // the convolution's non-zero rows
 };
 Workspace& workspace() {
   static thread_local Workspace w;
@@ -358,6 +467,7 @@ Workspace& workspace() {
 // moment sums in vector lanes; their order is fixed by the chunk, so the thread count changes no
 // value, while machines with other vector widths differ in the last bits).
 constexpr int kChunk = 256;
+static_assert(kStreamBlock % kChunk == 0, "blocks are whole chunks");
 struct Chunk {
   alignas(64) double p[3][kChunk];
   alignas(64) double q[3][kChunk];
@@ -669,7 +779,7 @@ class Passes {
       : v_(view), params_(params), n_(static_cast<Index>(view.size)),
         ws_(workspace()), state_(ws_.state), counts_(ws_.counts) {
     state_.assign(view.size, 0);
-    blocks_ = (n_ + kPassBlock - 1) / kPassBlock;
+    blocks_ = (n_ + kStreamBlock - 1) / kStreamBlock;
   }
 
   // Pass 0: state bytes, least-squares moments, the target spread's sums, the first bad index
@@ -860,10 +970,8 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
       }
     }
     const Taps taps = tapsFor(g, h);
-    std::vector<double> line_in, line_out;
-    for (int axis = 0; axis < 3; ++axis) {
-      convolveAxis(values, g, axis, taps.g[axis], line_in, line_out);
-    }
+    convolveGrid(ws_.values, ws_.other, ws_.rows, g, taps);
+    values = ws_.values.data();
     double grid_max = 0.0;
     for (Index j = 0; j < nodes; ++j) grid_max = std::max(grid_max, values[j]);
     const bool loo = params_.density.leave_one_out;
@@ -1040,7 +1148,8 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
   }
   template <typename Pass>
   auto blocks(const Pass& pass) {
-    return detail::blockSum(0, n_, pass, [](auto& a, const auto& b) { a.add(b); });
+    return blocksIndexed([&](Index, Index b, Index e) { return pass(b, e); },
+                         [](auto& a, const auto& b) { a.add(b); });
   }
   // pass(block, begin, end) per block, results added in block order.
   template <typename Pass, typename Add>
@@ -1050,8 +1159,8 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
     std::vector<R> part(static_cast<std::size_t>(blocks_));
 KDEREG_OMP(omp parallel for schedule(static, 1))
     for (Index blk = 0; blk < blocks_; ++blk) {
-      const Index lo = blk * kPassBlock;
-      part[static_cast<std::size_t>(blk)] = pass(blk, lo, std::min(n_, lo + kPassBlock));
+      const Index lo = blk * kStreamBlock;
+      part[static_cast<std::size_t>(blk)] = pass(blk, lo, std::min(n_, lo + kStreamBlock));
     }
     R sum = part[0];
     for (std::size_t blk = 1; blk < part.size(); ++blk) add(sum, part[blk]);
@@ -1070,8 +1179,8 @@ KDEREG_OMP(omp parallel for schedule(static, 1))
 #ifdef _OPENMP
       tid = omp_get_thread_num();
 #endif
-      const Index lo = blk * kPassBlock;
-      fn(blk, lo, std::min(n_, lo + kPassBlock), tid);
+      const Index lo = blk * kStreamBlock;
+      fn(blk, lo, std::min(n_, lo + kStreamBlock), tid);
     }
   }
 
