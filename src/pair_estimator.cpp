@@ -913,8 +913,9 @@ class Passes {
     Scatter selected;
     double max_weight = 0.0;
   };
+  // `scatter`: whether to sum the acceptance start's moments (only the last round's are used).
   Round densityRound(const Eigen::Isometry3d& t, const Points& sample, const Eigen::Vector3d& h,
-                     Index m, double max_prior, double cut, double* weights_out) {
+                     Index m, double max_prior, double cut, double* weights_out, bool scatter) {
     Grid g = gridFor(sample, h, m);
     const Index nodes = g.nodes();
     double r[9], c0[3];
@@ -994,14 +995,16 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
         for (int i = 0; i < c.len; ++i) prior[i] = v_.prior ? v_.w(k0 + i) : 1.0;
         chunkDensity(c, cells, values, n0, n01, g0, g1, self_add, prior);
         double mx = out.max_weight;
-        for (int i = 0; i < c.len; ++i) {
-          mx = std::max(mx, c.w[i]);
-          c.sel[i] = c.w[i] >= cut_weight && c.w[i] > 0.0 ? 1.0 : 0.0;
-        }
+        for (int i = 0; i < c.len; ++i) mx = std::max(mx, c.w[i]);
         out.max_weight = mx;
         if (weights_out) std::copy(c.w, c.w + c.len, weights_out + k0);
         chunkFit(c, out.fit.v);
-        chunkScatter(c, out.selected.v);
+        if (scatter) {
+          for (int i = 0; i < c.len; ++i) {
+            c.sel[i] = c.w[i] >= cut_weight && c.w[i] > 0.0 ? 1.0 : 0.0;
+          }
+          chunkScatter(c, out.selected.v);
+        }
       }
       return out;
     }, [](Round& a, const Round& o) {
@@ -1307,8 +1310,10 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
     for (int it = 0; it < params.max_iterations; ++it) {
       const Points sample = passes.sampleResiduals(t, m);
       const Eigen::Vector3d h = detail::bandwidthOfSample(sample, m, params.density, scale_floor);
+      const bool final_round = it + 1 == params.max_iterations;
       typename Passes<S>::Round round = passes.densityRound(
-          t, sample, h, m, valid.max_prior, cut, accept ? nullptr : scratch.data());
+          t, sample, h, m, valid.max_prior, cut, accept ? nullptr : scratch.data(),
+          accept && final_round);
       if (!(round.max_weight > 0.0) || !std::isfinite(round.max_weight)) {
         detail::throwAllWeightsZero(it + 1, h);
       }
@@ -1330,6 +1335,12 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
       result.converged = small;
       if (small && params.early_stop) {
         result.termination = Termination::Converged;
+        if (accept && !final_round) {
+          // The acceptance start's moments of this round, which the pass above did not sum: the
+          // same round again (same transform, sample and bandwidth, so the same grid).
+          last.selected = passes.densityRound(last_from, sample, h, m, valid.max_prior, cut,
+                                              nullptr, true).selected;
+        }
         break;
       }
     }

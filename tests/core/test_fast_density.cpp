@@ -91,6 +91,28 @@ TEST_P(BinnedVsExact, TransformsAgree) {
   }
 }
 
+// A density round that converges before the last one ends the rounds early; the acceptance rule
+// then starts from that round's selection, which the large-n passes sum in a second pass over the
+// same grid. A loose tolerance makes the second round converge; with one refit round the accepted
+// set is the rule's second decision, one refit from that start.
+TEST(FastDensity, EarlyStopInTheLargeNPassesStartsTheAcceptanceAsTheExactPath) {
+  const Pairs p = makePairs(7, 10000, 0.2);
+  Params params = Params::icp();
+  params.tolerance = 1e-2;
+  params.acceptance.max_rounds = 1;
+  params.density.evaluator = DensityEvaluator::Exact;
+  const Result exact = estimate(p.source, p.target, params);
+  params.density.evaluator = DensityEvaluator::Binned;
+  const Result binned = estimate(p.source, p.target, params);
+  ASSERT_EQ(binned.termination, Termination::Converged);
+  EXPECT_LT(binned.iterations, params.max_iterations);
+  EXPECT_EQ(binned.iterations, exact.iterations);
+  EXPECT_TRUE(test::posesNear(binned.T_target_source, exact.T_target_source, 1e-5,
+                              1e-3 * p.sigma));
+  EXPECT_NEAR(static_cast<double>(binned.accepted_count),
+              static_cast<double>(exact.accepted_count), 1e-3 * 10000);
+}
+
 INSTANTIATE_TEST_SUITE_P(
     FastDensity, BinnedVsExact,
     ::testing::Values(Case{0.0, true}, Case{0.0, false}, Case{0.3, true}, Case{0.3, false}),
