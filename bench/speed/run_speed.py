@@ -141,6 +141,9 @@ def main():
                   inter["BM_Interleaved/1000000"]["icp_ms"])
     s_ls = slope(1e4, inter["BM_Interleaved/10000"]["ls_ms"], 1e6,
                  inter["BM_Interleaved/1000000"]["ls_ms"])
+    c4, c5 = inter["BM_Interleaved/10000"], inter["BM_Interleaved/100000"]
+    wmax = max(float(m.group(1)) for m in re.finditer(r"^\| [0-9]+ % \| \w+ \| ([0-9.]+) \|",
+                                                       weights, re.M))
     pair = {int(k.split("/")[1]): v for k, v in icp.items() if k.startswith("BM_IcpPaired/")}
     million = icp["BM_IcpPairedMillion"]
 
@@ -225,11 +228,11 @@ the transforms' difference and the accepted counts.
 
 {weights}
 
-The weights differ by up to about 1.2 % of the largest (trilinear instead of tricubic
-interpolation, and residuals outside the grid only keep their self term), while the transforms
-agree to 10⁻⁶ rad and 2·10⁻⁴ σ with the paper's preset and to rounding with the default, whose
-acceptance refit sees the same accepted set: the transform is what the user gets, and
-tests/core/test_fast_density.cpp asserts it (1e-5 rad, 1e-3 σ).
+The weights differ by up to {100 * wmax:.1f} % of the largest (trilinear instead of tricubic
+interpolation, and residuals outside the grid, which is the bulk's box plus one bandwidth, only keep
+their self term), while the transforms agree to 10⁻⁶ rad and 2·10⁻⁴ σ with the paper's preset and
+to rounding with the default, whose acceptance refit sees the same accepted set: the transform is
+what the user gets, and tests/core/test_fast_density.cpp asserts it (1e-5 rad, 1e-3 σ).
 
 ## How the large-n estimate is built
 
@@ -243,9 +246,16 @@ faster than PCL's SVD (see the tables), no three-round design can be. The accept
 of the decisions change (AcceptanceParams::settled_fraction: at 10⁶ pairs the set kept changing by
 274, 40, 2 and then 0 boundary pairs, each round moving the fit by about 10⁻³ of the noise).
 
-What stays above PCL's SVD at small n is fixed cost per round: the bandwidth rule's medians on a
-subsample of 4096 residuals and the density grid (about 5·10⁴ nodes at 10⁴ pairs, independent of n
-below that), which the SVD does not have.
+What stays above PCL's SVD at small n is, first, the passes themselves: `max_iterations = 0` is
+two of them (validity with the least-squares moments; the residual norms), so the default's at
+least 1 + 3·2 + 1 = 8 passes cost about 4 × its time, {4 * c4['ls_x_svd']:.2f}× PCL's SVD at 10⁴
+pairs and {4 * c5['ls_x_svd']:.2f}× at 10⁵, before anything else. Second, a fixed cost per round
+that the SVD does not have: the bandwidth rule (the spatial median and the median distance of
+4096–8191 sampled residuals), the grid's box (medians and quantiles of about 1024), and the
+convolution of the grid (about 3·10⁴ nodes at 10⁴ pairs, 3 axes × 13 taps per node). At 10⁴ pairs
+these are about a third of the default's instructions (`valgrind --tool=callgrind`, one thread),
+so a default at 2× PCL's SVD there would leave the three rounds less than PCL's own time for all of
+them.
 """
     with open(os.path.join(ROOT, "docs", "BENCHMARKS.md"), "w") as f:
         f.write(doc)
