@@ -595,6 +595,11 @@ void printSummary(const Options& o, const Input& in, const Evaluated& ev,
   e << "method " << ev.method << ": " << r.iterations << " weighting round(s), "
     << toString(r.termination);
   if (!r.bandwidths.empty()) e << ", last bandwidth " << vec3(r.bandwidths.back()) << " " << un;
+  if (r.pipeline_rounds > 0) {
+    e << "; " << r.pipeline_rounds << " pipeline round(s) (offsets refitted), " << r.accepted_count
+      << " of " << r.residuals.size() << " accepted, final loss " << toString(r.final_loss);
+    if (r.final_loss_k > 0.0) e << " " << fixed(r.final_loss_k, 3);
+  }
   e << "\n";
   const Eigen::Vector3d rpy = rpyFromRotation(r.transform.linear(), o.euler) * kRadToDeg;
   e << transformName(o) << ": translation " << vec3(r.transform.translation()) << " " << un
@@ -671,17 +676,26 @@ nlohmann::json methodJson(const Evaluated& ev) {
   const HandEyeResult& r = ev.result;
   nlohmann::json bw = nlohmann::json::array();
   for (const auto& h : r.bandwidths) bw.push_back({h.x(), h.y(), h.z()});
-  return {{"name", ev.method},
-          {"preset", presetName(presetOfMethod(ev.method))},
-          {"iterations", p.max_iterations},
-          {"bandwidth", p.density.bandwidth},
-          {"bandwidth_rule", p.density.rule == BandwidthRule::RobustScottIsotropic ? "isotropic" : "per-axis"},
-          {"leave_one_out", p.density.leave_one_out},
-          {"tolerance", p.tolerance},
-          {"early_stop", p.early_stop},
-          {"rounds_done", r.iterations},
-          {"termination", toString(r.termination)},
-          {"bandwidths", bw}};
+  nlohmann::json j = {{"name", ev.method},
+                      {"preset", presetName(presetOfMethod(ev.method))},
+                      {"iterations", p.max_iterations},
+                      {"bandwidth", p.density.bandwidth},
+                      {"bandwidth_rule", p.density.rule == BandwidthRule::RobustScottIsotropic ? "isotropic" : "per-axis"},
+                      {"leave_one_out", p.density.leave_one_out},
+                      {"tolerance", p.tolerance},
+                      {"early_stop", p.early_stop},
+                      {"rounds_done", r.iterations},
+                      {"termination", toString(r.termination)},
+                      {"bandwidths", bw}};
+  if (r.pipeline_rounds > 0) {
+    // Pose mode with the pipeline of estimate(): its rounds and the last round's decisions.
+    j["pipeline_rounds"] = r.pipeline_rounds;
+    j["accepted"] = r.accepted_count;
+    j["final_loss"] = toString(r.final_loss);
+    j["final_loss_k"] = r.final_loss_k;
+    j["consensus_samples"] = r.consensus_samples;
+  }
+  return j;
 }
 
 nlohmann::json calibrationJson(const Options& o, const Evaluated& ev) {

@@ -13,6 +13,14 @@
 // Writes a calibration-target set instead: DIR/poses.txt (T_base_tool, 4x4 row-major per row),
 // DIR/targets.txt (T_camera_target as x y z rx ry rz, OpenCV's tvec/rvec), DIR/truth.txt (X),
 // DIR/truth_target.txt (Y) and DIR/faults.txt (the corrupted rows and their fault).
+//
+//   kdereg_simulate --markers --out-dir DIR [--poses 55] [--marker-count 2] [--outlier-fraction 0.1] ...
+//
+// Writes a pose-mode set (robot poses + camera-measured markers with unknown offsets, eye-to-hand):
+// DIR/poses.txt (T_base_tool, 4x4 row-major per row), DIR/markers.txt (pose_index marker_id x y z),
+// DIR/pairs.txt (the same observations paired with the markers' true base-frame positions: the
+// point-pair view of the set), DIR/truth.txt (T_base_camera), DIR/truth_offsets.txt and
+// DIR/outliers.txt (the rows of markers.txt / pairs.txt with a gross error).
 
 #include <sys/stat.h>
 
@@ -47,6 +55,9 @@ struct Options {
   std::string mounting = "eye-in-hand";
   int poses = 40;
   double fault_fraction = 0.2, rotation_noise_deg = 0.1, robot_noise = 0.05;
+  // --markers
+  bool markers = false;
+  int marker_count = 2;
 };
 
 constexpr double kPi = 3.14159265358979323846;
@@ -233,6 +244,88 @@ int addGrossErrors(std::mt19937& rng, const Options& o, const Eigen::Isometry3d&
   return static_cast<int>(idx.size());
 }
 
+std::string pairsText(const PairSet& s, const std::string& what);
+
+// The pose-mode set: the ground truth of the point-pair set (groundTruth()), `marker_count`
+// markers on the tool 60–100 mm from the flange, and per pose the tool at a uniform point of the
+// workspace, turned up to 40° about a random axis from a common orientation; every marker is seen
+// in every pose with the point-pair set's camera noise, and --outlier-fraction of the observations
+// get the point-pair set's gross errors (addGrossErrors()). Robot poses carry 0.05 mm / 0.01° of
+// noise.
+std::string markerText(const Options& o) {
+  std::mt19937 rng(o.seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::normal_distribution<double> g(0.0, 1.0);
+  const Eigen::Isometry3d truth = groundTruth(rng, o);
+  std::vector<Eigen::Vector3d> offsets;
+  for (int m = 0; m < o.marker_count; ++m) {
+    offsets.push_back(Eigen::Vector3d(40 * u(rng), 40 * u(rng), 80 + 20 * u(rng)));
+  }
+  const Eigen::Matrix3d base_orientation = randomRotation(rng, kPi * u(rng));
+  std::vector<Eigen::Isometry3d> robot, measured;
+  PairSet obs;
+  std::vector<std::pair<int, int>> rows;  // pose, marker
+  const Eigen::Isometry3d T_camera_base = truth.inverse();
+  for (int i = 0; i < o.poses; ++i) {
+    Eigen::Isometry3d a = Eigen::Isometry3d::Identity();
+    a.linear() = randomRotation(rng, 40 * kDeg * std::abs(u(rng))) * base_orientation;
+    a.translation() = Eigen::Vector3d(600, 0, 300) + 0.5 * o.size * Eigen::Vector3d(u(rng), u(rng), u(rng));
+    robot.push_back(a);
+    Eigen::Isometry3d r = a;
+    r.linear() = r.linear() * randomRotation(rng, 0.01 * kDeg * std::abs(g(rng)));
+    r.translation() += o.robot_noise * Eigen::Vector3d(g(rng), g(rng), g(rng));
+    measured.push_back(r);
+    for (int m = 0; m < o.marker_count; ++m) {
+      const Eigen::Vector3d b = a * offsets[static_cast<std::size_t>(m)];
+      obs.base.push_back(b);
+      obs.camera.push_back(T_camera_base * b +
+                           Eigen::Vector3d(o.lateral * g(rng), o.lateral * g(rng), o.depth * g(rng)));
+      rows.emplace_back(i, m);
+    }
+  }
+  const PairSet clean = obs;
+  const int bad = addGrossErrors(rng, o, truth, obs);
+  std::ostringstream poses, markers, outliers, truth_offsets;
+  poses.precision(12);
+  markers.precision(12);
+  truth_offsets.precision(12);
+  poses << "# kdereg_simulate --markers: T_base_tool, 4x4 row-major (mm), seed " << o.seed << "\n";
+  for (const auto& r : measured) {
+    for (double v : poseToValues(r, PoseFormat::Matrix)) poses << v << " ";
+    poses << "\n";
+  }
+  markers << "# kdereg_simulate --markers: pose_index marker_id x y z (camera frame, mm), lateral "
+          << "noise " << o.lateral << " mm, depth " << o.depth << " mm, " << bad
+          << " gross errors (" << o.kind << ", " << o.magnitude << " mm)\n";
+  outliers << "# row (0-based data rows of markers.txt and pairs.txt) with a gross error\n";
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    markers << rows[k].first << " " << rows[k].second << " " << obs.camera[k].x() << " "
+            << obs.camera[k].y() << " " << obs.camera[k].z() << "\n";
+    if (obs.camera[k] != clean.camera[k]) outliers << k << "\n";
+  }
+  truth_offsets << "# marker_id x y z: true marker offsets in the tool frame, mm\n";
+  for (std::size_t m = 0; m < offsets.size(); ++m) {
+    truth_offsets << m << " " << offsets[m].x() << " " << offsets[m].y() << " " << offsets[m].z()
+                  << "\n";
+  }
+  const std::string dir = o.out_dir + "/";
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {dir + "poses.txt", poses.str()},
+      {dir + "markers.txt", markers.str()},
+      {dir + "pairs.txt", pairsText(obs, "the observations of markers.txt with the markers' true "
+                                         "base-frame positions")},
+      {dir + "outliers.txt", outliers.str()},
+      {dir + "truth_offsets.txt", truth_offsets.str()},
+      {dir + "truth.txt", "# ground truth T_base_camera (p_base = R p_camera + t), mm\n" +
+                              formatMatrix(truth.matrix())}};
+  for (const auto& [path, content] : files) writeFileAtomically(path, content);
+  std::cout << formatMatrix(truth.matrix());
+  std::ostringstream what;
+  what << o.poses << " eye-to-hand poses, " << o.marker_count << " markers, " << bad
+       << " gross errors of " << rows.size() << " observations";
+  return what.str();
+}
+
 std::string pairsText(const PairSet& s, const std::string& what) {
   std::ostringstream out;
   out.precision(10);
@@ -277,7 +370,12 @@ int run(int argc, char** argv) {
        "target-pose set: PnP rotation noise (deg, half-normal angle about a random axis); "
        "--lateral-noise / --depth-noise give its translation noise")
       ("robot-noise", po::value(&o.robot_noise)->default_value(o.robot_noise),
-       "target-pose set: robot translation noise sigma (mm; rotation 0.01 deg)");
+       "target-pose and marker sets: robot translation noise sigma (mm; rotation 0.01 deg)")
+      ("markers", po::bool_switch(&o.markers),
+       "write a pose-mode set (eye-to-hand robot poses + markers with unknown offsets; --poses, "
+       "--marker-count, camera noise and gross errors as the point-pair set) instead of point pairs")
+      ("marker-count", po::value(&o.marker_count)->default_value(o.marker_count),
+       "marker set: markers on the tool, each seen in every pose");
   po::variables_map vm;
   if (!parseCommandLine(argc, argv,
                         "kdereg_simulate: synthetic eye-to-hand point pairs with known T_base_camera\n"
@@ -308,6 +406,13 @@ int run(int argc, char** argv) {
       throw UsageError("--rotation-noise and --robot-noise must be >= 0");
     }
     std::cerr << "kdereg_simulate: wrote 5 files to " << o.out_dir << " (" << targetPoseText(o) << ")\n";
+    return 0;
+  }
+
+  if (o.markers) {
+    if (o.target_poses) throw UsageError("--markers and --target-poses exclude each other");
+    if (o.poses < 3 || o.marker_count < 1) throw UsageError("--poses >= 3, --marker-count >= 1");
+    std::cerr << "kdereg_simulate: wrote 6 files to " << o.out_dir << " (" << markerText(o) << ")\n";
     return 0;
   }
 

@@ -105,6 +105,16 @@ Points poseResiduals(const PoseProblem& p, const PoseState& s) {
   return e;
 }
 
+// b_j = B_j o_{m(j)}: the marker positions in the frame of X's parent, the pairs' targets.
+Points targetsOf(const PoseProblem& p, const PoseState& s) {
+  Points b(3, p.n);
+  for (Eigen::Index j = 0; j < p.n; ++j) {
+    b.col(j) = p.B[static_cast<std::size_t>(j)] *
+               Eigen::Vector3d(s.o.col(p.m[static_cast<std::size_t>(j)]));
+  }
+  return b;
+}
+
 // Given the rotation, t and the offsets solve a linear weighted least-squares problem:
 //   [I  −R_Bj (block m)] [t; o] = t_Bj − R c_j.
 // Throws DegenerateInput naming the worst-determined unknown when the system is ill-conditioned.
@@ -193,13 +203,9 @@ void solveOffsets(const PoseProblem& p, const Eigen::VectorXd& w, PoseState& s) 
 // Weighted joint solve from `s`: alternations of offsets and rigid fit, then Gauss-Newton.
 void solveWeighted(const PoseProblem& p, const Eigen::VectorXd& w, PoseState& s,
                    const Params& params, const PoseSolverOptions& options) {
-  Points target(3, p.n);
   for (int it = 0; it < options.alternations; ++it) {
     solveOffsets(p, w, s);
-    for (Eigen::Index j = 0; j < p.n; ++j) {
-      target.col(j) = p.B[static_cast<std::size_t>(j)] * Eigen::Vector3d(s.o.col(p.m[static_cast<std::size_t>(j)]));
-    }
-    s.X = fitRigid(p.c, target, w, params.degeneracy_ratio);
+    s.X = fitRigid(p.c, targetsOf(p, s), w, params.degeneracy_ratio);
   }
   const Eigen::Index dim = 6 + 3 * p.M;
   const double scale = 1.0 + s.X.translation().norm() + s.o.norm();
@@ -265,6 +271,19 @@ void finishStats(HandEyeResult& r) {
   r.weighted_rms = ws > 0.0 ? std::sqrt(wsq / ws) : kNaN;
 }
 
+// What estimate() reports about its rounds and decisions.
+void takeRounds(const Result& r, HandEyeResult& out) {
+  out.iterations = r.iterations;
+  out.bandwidths = r.bandwidths;
+  out.converged = r.converged;
+  out.termination = r.termination;
+  out.accepted = r.accepted;
+  out.accepted_count = r.accepted_count;
+  out.final_loss = r.final_loss;
+  out.final_loss_k = r.final_loss_k;
+  out.consensus_samples = r.consensus_samples;
+}
+
 }  // namespace
 
 const char* toString(Mounting mounting) {
@@ -303,10 +322,7 @@ HandEyeResult calibratePairs(const Points& camera, const Points& base, const Par
                          r.T_target_source.translation() - base;
   out.residuals = r.residuals;
   out.weights = r.weights;
-  out.bandwidths = r.bandwidths;
-  out.iterations = r.iterations;
-  out.converged = r.converged;
-  out.termination = r.termination;
+  takeRounds(r, out);
   out.rms = r.rms;
   out.weighted_rms = r.weighted_rms;
   return out;
@@ -314,11 +330,12 @@ HandEyeResult calibratePairs(const Points& camera, const Points& base, const Par
 
 namespace {
 
-// The reweighting loop of calibratePoses: least squares, then rounds of weights from the residual
-// vectors (`weigh(e, round, spread)`) and the weighted joint solve.
-template <class Weigh>
-HandEyeResult reweightPoses(const HandEyeData& data, const Params& params,
-                            const PoseSolverOptions& options, Weigh&& weigh) {
+// What both round rules share: the checks, the linear start and least squares, the cases that
+// stop there, and the result. `rounds(p, s, w, spread, out)` improves the state s from least
+// squares and leaves the final weights in w.
+template <class Rounds>
+HandEyeResult solvePoses(const HandEyeData& data, const Params& params,
+                         const PoseSolverOptions& options, Rounds&& rounds) {
   validateParams(params);
   const PoseProblem p = makeProblem(data, options);
   PoseState s = linearInit(p, options.min_conditioning);
@@ -326,7 +343,6 @@ HandEyeResult reweightPoses(const HandEyeData& data, const Params& params,
   solveWeighted(p, w, s, params, options);
 
   HandEyeResult out;
-  out.termination = Termination::MaxIterations;
   if (params.max_iterations == 0) {
     out.termination = Termination::LeastSquares;
     out.converged = true;
@@ -334,12 +350,29 @@ HandEyeResult reweightPoses(const HandEyeData& data, const Params& params,
     out.termination = Termination::TooFewPairs;
     out.converged = true;
   } else {
-    Points target(3, p.n);
-    for (Eigen::Index j = 0; j < p.n; ++j) {
-      target.col(j) = p.B[static_cast<std::size_t>(j)] * Eigen::Vector3d(s.o.col(p.m[static_cast<std::size_t>(j)]));
-    }
-    const double spread = std::sqrt((target.colwise() - target.rowwise().mean()).squaredNorm() /
-                                    static_cast<double>(p.n));
+    const Points b = targetsOf(p, s);
+    const double spread =
+        std::sqrt((b.colwise() - b.rowwise().mean()).squaredNorm() / static_cast<double>(p.n));
+    rounds(p, s, w, spread, out);
+  }
+  out.transform = s.X;
+  for (int m = 0; m < p.M; ++m) out.marker_offsets[p.ids[static_cast<std::size_t>(m)]] = s.o.col(m);
+  out.residual_vectors = poseResiduals(p, s);
+  out.residuals = out.residual_vectors.colwise().norm().transpose();
+  out.weights = w / w.maxCoeff();
+  finishStats(out);
+  return out;
+}
+
+// The paper's rounds (and any SampleWeighting): weights from the residual vectors
+// (`weigh(e, round, spread, out)`), then the weighted joint solve, params.max_iterations times.
+template <class Weigh>
+HandEyeResult reweightPoses(const HandEyeData& data, const Params& params,
+                            const PoseSolverOptions& options, Weigh&& weigh) {
+  return solvePoses(data, params, options, [&](const PoseProblem& p, PoseState& s,
+                                               Eigen::VectorXd& w, double spread,
+                                               HandEyeResult& out) {
+    out.termination = Termination::MaxIterations;
     for (int it = 0; it < params.max_iterations; ++it) {
       Eigen::VectorXd f = weigh(poseResiduals(p, s), it, spread, out);
       PoseState next = s;
@@ -360,20 +393,55 @@ HandEyeResult reweightPoses(const HandEyeData& data, const Params& params,
         break;
       }
     }
+  });
+}
+
+// The pipeline of estimate() in pose mode. For fixed offsets o the problem is the point-pair
+// problem c_j ↔ b_j = B_j o_{m(j)} with the same residual X c_j − b_j, so each round hands those
+// pairs to estimate() (consensus start, density rounds, acceptance refit, adaptive final loss) and
+// takes its final weights — 0 for rejected samples — into the joint weighted solve over (X, o),
+// which moves the offsets; the rounds end when the accepted set repeats and X moves less than the
+// tolerance.
+HandEyeResult pipelinePoses(const HandEyeData& data, const Params& params,
+                            const PoseSolverOptions& options) {
+  if (options.pipeline_rounds < 1) {
+    throw InvalidInput("kdereg::calibratePoses: pipeline_rounds is " +
+                       std::to_string(options.pipeline_rounds) + ", must be >= 1");
   }
-  out.transform = s.X;
-  for (int m = 0; m < p.M; ++m) out.marker_offsets[p.ids[static_cast<std::size_t>(m)]] = s.o.col(m);
-  out.residual_vectors = poseResiduals(p, s);
-  out.residuals = out.residual_vectors.colwise().norm().transpose();
-  out.weights = w / w.maxCoeff();
-  finishStats(out);
-  return out;
+  return solvePoses(data, params, options, [&](const PoseProblem& p, PoseState& s,
+                                               Eigen::VectorXd& w, double spread,
+                                               HandEyeResult& out) {
+    std::vector<bool> prev;
+    for (int round = 0; round < options.pipeline_rounds; ++round) {
+      Result r;
+      PoseState next = s;
+      try {
+        r = estimate(p.c, targetsOf(p, s), params);
+        solveWeighted(p, r.weights, next, params, options);
+      } catch (const DegenerateInput&) {
+        if (round == 0) out.termination = Termination::DegenerateWeights;
+        break;
+      }
+      const double dr = rotationAngle(next.X, s.X);
+      const double dt = (next.X.translation() - s.X.translation()).norm();
+      s = next;
+      w = r.weights;
+      out.pipeline_rounds = round + 1;
+      takeRounds(r, out);
+      out.converged = r.accepted == prev && dr < params.tolerance && dt <= params.tolerance * spread;
+      if (out.converged) break;
+      prev = r.accepted;
+    }
+  });
 }
 
 }  // namespace
 
 HandEyeResult calibratePoses(const HandEyeData& data, const Params& params,
                              const PoseSolverOptions& options) {
+  if (params.consensus.enabled || params.acceptance.enabled) {
+    return pipelinePoses(data, params, options);
+  }
   return reweightPoses(data, params, options,
                        [&](const Points& e, int it, double spread, HandEyeResult& out) {
     const Eigen::Vector3d h = selectBandwidth(e, params.density, 1e-9 * spread);

@@ -10,7 +10,8 @@ distance in mm; on Tabb's data also the reprojection of the board's corners in p
 Methods: kdereg kde (the default) and lse (least squares of the same model), run as the built
 kdereg_handeye on files of the training folds; OpenCV calibrateHandEye (TSAI, PARK, HORAUD,
 ANDREFF, DANIILIDIS: X only, Y then averaged over the training poses, Y_k = A_k X C_k, rotation by
-the chordal mean) and calibrateRobotWorldHandEye (SHAH, LI: X and Y).
+the chordal mean) and calibrateRobotWorldHandEye (SHAH, LI: X and Y). On Tabb's data also
+"kde S=147": kde with --rotation-scale 147.2, the size of Tabb's board (TABB_VARIANTS).
 
 Data: Tabb's dataset 1 (data/handeye/tabb2017_rwhe_dataset1, 88 eye-in-hand poses) and simulated
 sets of kdereg_simulate --target-poses with 0, 10, 20, 30 % faulty poses (board flip, robot pose of
@@ -37,6 +38,10 @@ HAND_EYE = [("TSAI", cv2.CALIB_HAND_EYE_TSAI), ("PARK", cv2.CALIB_HAND_EYE_PARK)
             ("DANIILIDIS", cv2.CALIB_HAND_EYE_DANIILIDIS)]
 ROBOT_WORLD = [("SHAH", cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH), ("LI", cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI)]
 METHODS = ["kde", "lse"] + [n for n, _ in HAND_EYE] + [n for n, _ in ROBOT_WORLD]
+# kde with the rotation scale set to the size of Tabb's board: S = 147.2 mm/rad, the RMS distance
+# of its 48 corners from the board's origin, so that s·|δθ| is the RMS displacement of the board's
+# own points that the rotation error causes (the default S is the camera distance, 1863 mm).
+TABB_VARIANTS = {"kde S=147": ["--rotation-scale", "147.2"]}
 
 # Tabb's camera (cali.txt) and board (README_input_format: 28.5 mm squares, 8 x 6): the corners of
 # an 8 x 6 grid at 28.5 mm in the target's plane, projected with the pinhole model (both the
@@ -123,15 +128,18 @@ def opencv_calibrations(robots, targets, mounting):
     return out
 
 
-def kdereg_calibrations(exe, robots, targets, mounting, tmp):
+def kdereg_calibrations(exe, robots, targets, mounting, tmp, variants=None):
+    """kde, lse and each of `variants` (name -> extra options of --method kde)."""
     write_matrices(os.path.join(tmp, "robots.txt"), robots)
     write_matrices(os.path.join(tmp, "targets.txt"), targets)
     out = {}
-    for method in ("kde", "lse"):
-        report = os.path.join(tmp, method + ".json")
+    runs = [("kde", ["--method", "kde"]), ("lse", ["--method", "lse"])]
+    runs += [(name, ["--method", "kde"] + extra) for name, extra in (variants or {}).items()]
+    for method, options in runs:
+        report = os.path.join(tmp, "report.json")
         subprocess.run([exe, "--poses", os.path.join(tmp, "robots.txt"), "--target-poses",
                         os.path.join(tmp, "targets.txt"), "--pose-format", "matrix", "--mounting",
-                        mounting, "--method", method, "-o", report],
+                        mounting, "-o", report] + options,
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         j = json.load(open(report))
         out[method] = (np.array(j["transform"]), np.array(j["target_pose"]),
@@ -150,17 +158,18 @@ def reprojection_px(pred, meas):
 FAILED = {}  # method -> folds whose calibration was not finite (their poses are left out)
 
 
-def cross_validate(exe, robots, targets, mounting, folds, seed, tmp, pixels=False):
+def cross_validate(exe, robots, targets, mounting, folds, seed, tmp, pixels=False, variants=None):
     """Per method, per held-out pose: (rotation deg, translation mm, pixels or nan)."""
     n = len(robots)
     order = np.random.default_rng(seed).permutation(n)
-    errors = {m: np.full((n, 3), np.nan) for m in METHODS}
+    errors = {m: np.full((n, 3), np.nan) for m in METHODS + list(variants or {})}
     for f in range(folds):
         test = order[f::folds]
         train = np.setdiff1d(order, test)
         tr_r = [robots[i] for i in train]
         tr_c = [targets[i] for i in train]
-        cal = {k: v[:2] for k, v in kdereg_calibrations(exe, tr_r, tr_c, mounting, tmp).items()}
+        cal = {k: v[:2] for k, v in
+               kdereg_calibrations(exe, tr_r, tr_c, mounting, tmp, variants).items()}
         cal.update(opencv_calibrations(tr_r, tr_c, mounting))
         for m, xy in cal.items():
             if xy is None:
@@ -204,11 +213,12 @@ def main():
         y_ref = inv(np.array([float(v) for v in tokens[i + 1:i + 17]]).reshape(4, 4))
         i = tokens.index("Z")
         x_ref = inv(np.array([float(v) for v in tokens[i + 2:i + 18]]).reshape(4, 4))
-        full = {k: v[:2] for k, v in kdereg_calibrations(exe, robots, targets, "eye-in-hand", tmp).items()}
+        full = {k: v[:2] for k, v in
+                kdereg_calibrations(exe, robots, targets, "eye-in-hand", tmp, TABB_VARIANTS).items()}
         full.update(opencv_calibrations(robots, targets, "eye-in-hand"))
         rows = []
         results["tabb_reference"] = {}
-        for m in METHODS:
+        for m in METHODS + list(TABB_VARIANTS):
             x, y = full[m]
             dev = [angle_deg(x, x_ref), np.linalg.norm(x[:3, 3] - x_ref[:3, 3]),
                    angle_deg(y, y_ref), np.linalg.norm(y[:3, 3] - y_ref[:3, 3])]
@@ -216,10 +226,11 @@ def main():
             rows.append([m] + ["%.3f" % v for v in dev])
         print("Tabb dataset 1, all 88 poses: X and Y against Tabb's result (deg, mm)")
         print(table(rows, ["method", "X rot.", "X transl.", "Y rot.", "Y transl."]) + "\n")
-        e = cross_validate(exe, robots, targets, "eye-in-hand", args.folds, 1, tmp, pixels=True)
+        e = cross_validate(exe, robots, targets, "eye-in-hand", args.folds, 1, tmp, pixels=True,
+                           variants=TABB_VARIANTS)
         rows = []
         results["tabb"] = {}
-        for m in METHODS:
+        for m in METHODS + list(TABB_VARIANTS):
             mean = np.nanmean(e[m], axis=0)
             med = np.nanmedian(e[m], axis=0)
             results["tabb"][m] = {"rotation_deg": mean[0], "translation_mm": mean[1], "pixels": mean[2],

@@ -67,6 +67,11 @@ struct PoseSolverOptions {
   /// Smallest allowed ratio of singular values of the (translation, offsets) system; below it the
   /// poses do not rotate enough to determine an offset (about 1e-3 ≈ 0.1° of rotation spread).
   double min_conditioning = 1e-3;
+  /// Rounds at most of the robust pipeline (calibratePoses() with the consensus start or the
+  /// acceptance refit on): each round runs estimate() on the pairs c_j ↔ B_j o_m for the current
+  /// offsets and refits X and the offsets jointly with its weights; they stop when the accepted set
+  /// repeats and X moves by less than Params::tolerance. Must be ≥ 1.
+  int pipeline_rounds = 20;
 };
 
 /// \brief A hand-eye calibration and what it did to each sample.
@@ -87,6 +92,16 @@ struct HandEyeResult {
   Termination termination = Termination::LeastSquares;
   double rms = 0.0;           ///< sqrt(mean r²) over the used samples
   double weighted_rms = 0.0;  ///< sqrt(Σ w r² / Σ w)
+  /// As estimate() reports them (pose mode: of the last pipeline round): the acceptance rule's
+  /// decision per sample (empty when it did not run), the accepted count, the final loss, the
+  /// consensus start's minimal samples; and the pipeline rounds done in pose mode
+  /// (PoseSolverOptions::pipeline_rounds; 0 without the pipeline).
+  std::vector<bool> accepted;
+  std::size_t accepted_count = 0;
+  FinalLoss final_loss = FinalLoss::LeastSquares;
+  double final_loss_k = 0.0;
+  int consensus_samples = 0;
+  int pipeline_rounds = 0;
 };
 
 /// \brief Calibration from point pairs: estimate() of camera → base, T_base_camera.
@@ -99,10 +114,17 @@ HandEyeResult calibratePairs(const Points& camera, const Points& base, const Par
 ///   min over X, o  Σ_j w_j ‖X c_j − B_j o_{m(j)}‖²
 /// 1. linear initialisation: the equations R c + t − R_B o = t_B are linear in (R as 9 numbers, t,
 ///    o); their least-squares solution, R projected onto SO(3), then t and o re-solved for that R;
-/// 2. least squares (w = 1), then each of params.max_iterations rounds: residuals e_j,
-///    h = selectBandwidth(e), w = densityWeights(e, h) (paper eq. 20), and the weighted problem
-///    solved by alternating o_m = Σ w_j R_Bjᵀ(X c_j − t_Bj) / Σ w_j with X = fitRigid(c, B o, w)
-///    (eqs. 21-23), then a joint Gauss-Newton polish over (X, o).
+/// 2. least squares (w = 1): the weighted problem below with w = 1;
+/// 3. with the consensus start or the acceptance refit on (the default Params{}): the pipeline of
+///    estimate(). For fixed offsets the problem is the point-pair problem c_j ↔ b_j = B_j o_{m(j)}
+///    with the same residual X c_j − b_j; each round runs estimate(c, b, params) (consensus start,
+///    density rounds, acceptance refit, adaptive final loss) and solves the weighted problem with
+///    its final weights (0 for rejected samples), which moves the offsets, until the accepted set
+///    repeats and X moves by less than params.tolerance (PoseSolverOptions::pipeline_rounds);
+///    with both off (Params::paper()): params.max_iterations rounds of residuals e_j,
+///    h = selectBandwidth(e), w = densityWeights(e, h) (paper eq. 20) and the weighted problem;
+/// the weighted problem is solved by alternating o_m = Σ w_j R_Bjᵀ(X c_j − t_Bj) / Σ w_j with
+/// X = fitRigid(c, B o, w) (eqs. 21-23), then a joint Gauss-Newton polish over (X, o).
 /// \throws InvalidInput fewer than 3 samples, a marker seen in fewer than min_poses_per_marker
 ///         poses, a pose index out of range, non-finite values, invalid params
 /// \throws DegenerateInput collinear camera points, or poses without enough rotation to determine

@@ -41,6 +41,7 @@ struct Simulated {
   HandEyeData data;
   Eigen::Isometry3d truth;
   std::map<int, Eigen::Vector3d> offsets;
+  std::vector<Eigen::Index> gross;  ///< observations with a gross error
 };
 
 // Every pose sees every marker; camera noise sigma (mm), then `outliers` fraction of the
@@ -73,7 +74,7 @@ Simulated simulatePoses(std::uint32_t seed, Mounting mounting, int poses, double
   s.data.camera.resize(3, static_cast<Eigen::Index>(cams.size()));
   for (std::size_t k = 0; k < cams.size(); ++k) s.data.camera.col(static_cast<Eigen::Index>(k)) = cams[k];
   if (sigma > 0.0) s.data.camera = test::addNoise(rng, s.data.camera, sigma);
-  if (outliers > 0.0) test::addGrossErrors(rng, s.data.camera, outliers, 40.0);
+  if (outliers > 0.0) s.gross = test::addGrossErrors(rng, s.data.camera, outliers, 40.0);
   return s;
 }
 
@@ -215,6 +216,36 @@ TEST_P(PoseSolver, KdeResistsGrossErrorsWhereLeastSquaresDoesNot) {
   int flagged = 0;
   for (Eigen::Index i = 0; i < kde.residuals.size(); ++i) flagged += kde.residuals(i) > thr;
   EXPECT_GE(flagged, static_cast<int>(0.1 * static_cast<double>(kde.residuals.size())));
+}
+
+// The default runs the pipeline of estimate(): its acceptance rule rejects exactly the gross
+// errors (40 mm against 0.15 mm of noise), and the result is then the fit of the clean
+// observations, as close to their least-squares fit as the final loss allows.
+TEST_P(PoseSolver, DefaultRejectsTheGrossErrorsAndFitsTheRest) {
+  const Simulated s = simulatePoses(22, GetParam(), 40, 0.2, 0.15);
+  const HandEyeResult kde = calibratePoses(s.data, Params{});
+  ASSERT_EQ(kde.accepted.size(), s.data.size());
+  std::vector<bool> expected(s.data.size(), true);
+  for (Eigen::Index i : s.gross) expected[static_cast<std::size_t>(i)] = false;
+  EXPECT_EQ(kde.accepted, expected);
+  EXPECT_EQ(kde.accepted_count, s.data.size() - s.gross.size());
+  EXPECT_GE(kde.pipeline_rounds, 2);  // a round that repeats the accepted set ends the rounds
+  EXPECT_TRUE(kde.converged);
+  for (std::size_t i = 0; i < expected.size(); ++i) {
+    if (!expected[i]) {
+      EXPECT_EQ(kde.weights(static_cast<Eigen::Index>(i)), 0.0);
+    }
+  }
+  std::vector<std::size_t> clean;
+  for (std::size_t i = 0; i < expected.size(); ++i) {
+    if (expected[i]) clean.push_back(i);
+  }
+  const HandEyeResult oracle = calibratePoses(s.data.subset(clean), Params::leastSquares());
+  EXPECT_TRUE(posesNear(kde.transform, oracle.transform, 0.01 * kPi / 180.0, 0.05));
+  EXPECT_LT(worstOffsetError(kde, oracle.marker_offsets), 0.05);
+  PoseSolverOptions bad;
+  bad.pipeline_rounds = 0;
+  EXPECT_THROW(calibratePoses(s.data, Params{}, bad), InvalidInput);
 }
 
 // Another weight rule through the same loop: weights that zero the gross errors (known here)

@@ -4,6 +4,8 @@
 // identifiability check and the cross-validation.
 #include <gtest/gtest.h>
 
+#include <Eigen/SVD>
+
 #include <cmath>
 #include <random>
 #include <string>
@@ -264,6 +266,38 @@ TEST(TargetPoseInput, RejectsRotationsAboutOneAxisWithTheNumbers) {
     const std::string what = e.what();
     EXPECT_NE(what.find("one axis"), std::string::npos) << what;
     EXPECT_NE(what.find("sigma2 = 0 deg"), std::string::npos) << what;
+  }
+}
+
+// The identifiability condition is two non-parallel rotation axes, not three: robot rotations
+// about the tool's x and y axes only (relative rotation vectors in a plane, σ₃ = 0, a set a
+// 3-D span rule would reject) determine X and Y exactly.
+TEST_P(TargetPoses, TwoRotationAxesDetermineXAndY) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Simulated s = simulateOpenCv(rng, GetParam(), 10, false);
+  const Eigen::Isometry3d first = s.data.robot[0];
+  Eigen::Matrix3Xd w(3, 9);
+  for (std::size_t k = 0; k < s.data.size(); ++k) {
+    Eigen::Isometry3d robot = first;
+    if (k > 0) {
+      const Eigen::Vector3d axis = k % 2 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+      robot.linear() = first.linear() * Eigen::AngleAxisd(0.5 * u(rng), axis).toRotationMatrix();
+      robot.translation() += Eigen::Vector3d(u(rng), u(rng), u(rng));
+      const Eigen::AngleAxisd relative(first.linear().transpose() * robot.linear());
+      w.col(static_cast<Eigen::Index>(k - 1)) = relative.angle() * relative.axis();
+    }
+    s.data.robot[k] = robot;
+    s.data.target[k] = predictTargetPose(s.X, s.Y, robot, GetParam());
+  }
+  const Eigen::Vector3d sv = Eigen::JacobiSVD<Eigen::Matrix3Xd>(w).singularValues();
+  EXPECT_LT(sv(2), 1e-12 * sv(0));
+  EXPECT_NO_THROW(checkRotationSpan(s.data, 1e-2));
+  for (const Params& p : {Params::leastSquares(), Params{}}) {
+    const TargetPoseResult r = calibrateTargetPoses(s.data, p);
+    EXPECT_LT(rvecDiff(r.transform, s.X), 1e-8);
+    EXPECT_LT((r.transform.translation() - s.X.translation()).norm(), 1e-8);
+    EXPECT_TRUE(posesNear(r.target_pose, s.Y, 1e-8, 1e-8));
   }
 }
 
