@@ -426,7 +426,8 @@ void checkRotationSpan(const TargetPoseData& data, double min_ratio) {
         << s1 * rms * kRadToDeg << " deg and sigma2 = " << s2 * rms * kRadToDeg
         << " deg (RMS over " << n - 1 << " relative rotations), sigma2/sigma1 = "
         << (s1 > 0.0 ? s2 / s1 : 0.0) << " < " << min_ratio
-        << "; X and Y need rotations about at least two non-parallel axes";
+        << "; X and Y need rotations about at least two non-parallel axes (a third is not "
+           "needed)";
     throw DegenerateInput(msg.str());
   }
 }
