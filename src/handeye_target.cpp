@@ -305,7 +305,10 @@ Matrix6d covarianceOf(const std::vector<Vector6d>& e, const std::vector<bool>& u
   }
   S /= std::max(m - 2.0, 1.0);  // m/(m − 2) for the 12 parameters over 6-D residuals
   const double lambda = shrinkage_pairs > 0.0 ? std::min(1.0, shrinkage_pairs / std::max(m, 1.0)) : 0.0;
-  S = (1.0 - lambda) * S + lambda * (S.trace() / 6.0) * Matrix6d::Identity();
+  // Towards the diagonal, not (tr S / 6) I: the rotation rows are radians times the rotation
+  // scale, the translation rows lengths, so a trace mixes the two and would make the whitened fit
+  // depend on the scale; the diagonal keeps each coordinate's own variance.
+  S = (1.0 - lambda) * S + lambda * Matrix6d(S.diagonal().asDiagonal());
   S += floor * floor * Matrix6d::Identity();
   return S;
 }

@@ -123,7 +123,7 @@ void closedFormTargetPoses(const TargetPoseData& data, const Eigen::VectorXd& we
 ///    (paper eq. 20, leave-one-out per params.density), weighted Gauss-Newton refit;
 /// 4. acceptance refit (params.acceptance.enabled): accept k iff e_kᵀ Σ⁻¹ e_k ≤ c²
 ///    (c = params.acceptance.threshold), Σ the 6×6 covariance of the accepted samples' residuals
-///    scaled by m/(m−2) for the 12 fitted parameters and shrunk towards (tr Σ/6) I with weight
+///    scaled by m/(m−2) for the 12 fitted parameters and shrunk towards its diagonal with weight
 ///    min(1, shrinkage_pairs/m); least squares on the accepted samples; repeated until the set
 ///    repeats. Rejected samples are the flagged outliers.
 /// \throws InvalidInput fewer than 3 samples, mismatched counts, non-finite poses, bad options
