@@ -20,6 +20,7 @@ the table gives the median and the 90th percentile over the seeds.
 Usage (from the repository root, after building kdereg_handeye and kdereg_simulate):
   /usr/bin/python3 bench/handeye_markers/study.py [--build build] [--seeds 50] [--out FILE.md]
       [--handeye PATH (another kdereg_handeye to run, e.g. of an older build)]
+      [--fractions 0,0.1,0.2,0.3]
 """
 import argparse
 import os
@@ -54,12 +55,15 @@ def main():
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--out", default="")
     ap.add_argument("--handeye", default="", help="another kdereg_handeye (e.g. an older build)")
+    ap.add_argument("--fractions", default=",".join(str(f) for f in FRACTIONS),
+                    help="comma-separated gross-error fractions")
     a = ap.parse_args()
+    fractions = [float(f) for f in a.fractions.split(",")]
     sim = os.path.join(a.build, "apps", "kdereg_simulate")
     he = a.handeye or os.path.join(a.build, "apps", "kdereg_handeye")
-    res = {(f, m): [] for f in FRACTIONS for m in METHODS}
+    res = {(f, m): [] for f in fractions for m in METHODS}
     with tempfile.TemporaryDirectory() as tmp:
-        for f in FRACTIONS:
+        for f in fractions:
             for seed in range(1, a.seeds + 1):
                 d = os.path.join(tmp, f"s{seed}")
                 truth = read_matrix(run([sim, "--markers", "--out-dir", d, "--seed", str(seed),
@@ -82,7 +86,7 @@ def main():
                     res[(f, m)].append(errors(read_matrix(run(cmd)), truth))
     lines = ["| gross errors | method | rotation median / p90 (deg) | translation median / p90 (mm) |",
              "|---|---|---|---|"]
-    for f in FRACTIONS:
+    for f in fractions:
         for m in METHODS:
             e = np.array(res[(f, m)])
             lines.append(f"| {int(round(100 * f))} % | {m} | {np.median(e[:, 0]):.4f} / "
