@@ -5,8 +5,10 @@
 // rejectors (median distance ×4 + sample consensus, as in PCL's IterativeClosestPointWithRejectors
 // test), offset bin (rotation and translation grow together) and seeded random start, ICP is started
 // from the ground truth perturbed by the offset. A run succeeds when the final pose is within 1° and
-// 1 % of the bounding-box diagonal of the ground truth. Every estimator sees the same starts.
-// Output: CSV on stdout (one row per cell), a Markdown summary on stderr. See docs/ICP.md.
+// 1 % of the bounding-box diagonal of the ground truth. Every estimator sees the same starts, so
+// the estimators are compared start by start (paired; report.py).
+// Output: CSV on stdout, one row per start: success, final rotation / translation error, ICP
+// iterations. Progress on stderr. See docs/ICP.md.
 #include <pcl/common/common.h>
 #include <pcl/common/transforms.h>
 #include <pcl/console/print.h>
@@ -51,7 +53,7 @@ struct Options {
   int points = 200;        // subsample size of the milk / cturtle clouds
   int threads = 2;
   int icp_iterations = 50;  // PCL's ICP tests use 50
-  std::vector<std::string> datasets = {"bun0_bun0", "bun0_bun4", "milk", "cturtle"};
+  std::vector<std::string> datasets = {"bun0_bun0", "bun0_bun4", "milk", "cturtle", "office1"};
   std::vector<std::string> conditions = {"clean", "outliers30", "overlap60"};
   std::vector<std::string> estimators = {"svd", "welsch", "kde", "kde:norefit"};
   std::vector<int> rejectors = {0, 1};
@@ -72,13 +74,15 @@ void usage() {
   std::fprintf(stderr,
                "usage: icp_basin [options] > results.csv\n"
                "  --data DIR          folder with bun0.pcd bun4.pcd milk_color.pcd cturtle_subset.pcd\n"
+               "                      office1_subset.pcd\n"
                "                      (default: the repository's data/pcl)\n"
                "  --starts N          random starts per offset bin (default 20)\n"
                "  --bins K            offset bins over 0-45 deg / 0-10 %% diagonal (default 3)\n"
-               "  --points N          random subset of milk/cturtle used as source and target (default 200)\n"
+               "  --points N          random subset of milk/cturtle/office1 used as source and target\n"
+               "                      (default 200)\n"
                "  --threads T         worker threads (default 2)\n"
                "  --icp-iterations N  ICP's maximum iterations (default 50, as PCL's tests)\n"
-               "  --datasets a,b      of bun0_bun0,bun0_bun4,milk,cturtle (default all)\n"
+               "  --datasets a,b      of bun0_bun0,bun0_bun4,milk,cturtle,office1 (default all)\n"
                "  --conditions a,b    of clean,outliers30,overlap60 (default all)\n"
                "  --rejectors 0,1     without (0) / with (1) PCL's rejectors (default both)\n"
                "  --diagnose FILE     write (Markdown) per KDE cell the share of the ICP calls'\n"
@@ -90,7 +94,10 @@ void usage() {
                "                      rounds=N (acceptance rounds), thr=C (acceptance radius),\n"
                "                      hscale=K (bandwidth factor), exact (exact density),\n"
                "                      mult=P (prior weight\n"
-               "                      1/m^P, m = correspondences sharing the target point);\n"
+               "                      1/m^P, m = correspondences sharing the target point),\n"
+               "                      anneal=S (bandwidth factor S times the preset's on ICP's\n"
+               "                      first call, times decay=G (default 0.7) per call, down\n"
+               "                      to 1);\n"
                "                      oracle: least squares on the correspondences between\n"
                "                      points with a true counterpart (ground-truth outlier\n"
                "                      mask; a reference, not an estimator)\n"
@@ -105,7 +112,9 @@ using Mask = std::shared_ptr<const std::vector<char>>;
 // set, counts of how many true-inlier / outlier correspondences keep weight > 0.5.
 class StudyKDE : public KDE {
  public:
-  StudyKDE(const kdereg::Params& p, double multiplicity_power) : KDE(p), power_(multiplicity_power) {
+  StudyKDE(const kdereg::Params& p, double multiplicity_power, double anneal, double decay)
+      : KDE(p), power_(multiplicity_power), base_scale_(p.density.bandwidth_scale), factor_(anneal),
+        decay_(decay) {
     if (power_ > 0.0) setUseCorrespondenceWeights(true);
   }
   void setMasks(Mask source_inlier, Mask target_inlier) {
@@ -114,6 +123,14 @@ class StudyKDE : public KDE {
   }
   void estimateRigidTransformation(const Cloud& src, const Cloud& tgt, const pcl::Correspondences& c,
                                    Matrix4& m) const override {
+    if (factor_ > 1.0) {
+      // Study prototype of an annealed bandwidth: one object per registration, one call per ICP
+      // iteration, so the call count is ICP's iteration.
+      kdereg::Params p = getParams();
+      p.density.bandwidth_scale = base_scale_ * factor_;
+      const_cast<StudyKDE*>(this)->setParams(p);
+      factor_ = std::max(1.0, factor_ * decay_);
+    }
     if (power_ > 0.0) {
       std::vector<int> count(tgt.size(), 0);
       for (const auto& x : c) ++count[static_cast<std::size_t>(x.index_match)];
@@ -140,6 +157,9 @@ class StudyKDE : public KDE {
 
  private:
   double power_;
+  double base_scale_;
+  mutable double factor_;
+  double decay_;
   Mask source_inlier_, target_inlier_;
   mutable long inliers_ = 0, inliers_kept_ = 0, outliers_ = 0, outliers_kept_ = 0;
 };
@@ -152,7 +172,7 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
   const std::vector<std::string> parts = split(spec, ':');
   if (parts.empty() || parts[0] != "kde") throw std::invalid_argument("unknown estimator " + spec);
   kdereg::Params p = kdereg::Params::icp();  // the plugin's default
-  double multiplicity_power = 0.0;
+  double multiplicity_power = 0.0, anneal = 1.0, decay = 0.7;
   for (std::size_t i = 1; i < parts.size(); ++i) {
     const std::string& kv = parts[i];
     const std::size_t eq = kv.find('=');
@@ -178,6 +198,10 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
       p.acceptance.max_rounds = static_cast<int>(value);
     } else if (key == "mult") {
       multiplicity_power = value;
+    } else if (key == "anneal") {
+      anneal = value;
+    } else if (key == "decay") {
+      decay = value;
     } else if (key == "thr") {
       p.acceptance.threshold = value;
     } else if (key == "exact") {
@@ -188,7 +212,8 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
       throw std::invalid_argument("unknown kde option " + kv + " in " + spec);
     }
   }
-  return pcl::make_shared<StudyKDE>(p, multiplicity_power);
+  if (!(decay > 0.0 && decay <= 1.0)) throw std::invalid_argument("decay must be in (0, 1] in " + spec);
+  return pcl::make_shared<StudyKDE>(p, multiplicity_power, anneal, decay);
 }
 
 // ------------------------------------------------------------------------------------- data
@@ -236,6 +261,9 @@ DataSet makeDataSet(const std::string& name, const std::string& dir) {
     d.resample = true;
   } else if (name == "cturtle") {
     d.source = d.target = load(dir + "/cturtle_subset.pcd");
+    d.resample = true;
+  } else if (name == "office1") {
+    d.source = d.target = load(dir + "/office1_subset.pcd");
     d.resample = true;
   } else {
     throw std::invalid_argument("unknown data set " + name);
@@ -381,10 +409,23 @@ Trial makeTrial(const DataSet& d, const std::string& condition, int bin, int bin
   return t;
 }
 
+// PCL's ICP with its iteration count readable.
+class CountingIcp : public pcl::IterativeClosestPoint<Point, Point> {
+ public:
+  int iterations() const { return nr_iterations_; }
+};
+
+struct Outcome {
+  bool success = false;
+  double rot_deg = 0.0;     // final rotation error
+  double trans_pct = 0.0;   // final translation error, % of the diagonal
+  int iterations = 0;       // ICP iterations until it stopped
+};
+
 // Runs ICP once; with `counts` (KDE rows under --diagnose) adds the kept-pair counts to it.
-bool runIcp(const Trial& t, const std::string& estimator, bool rejectors, int iterations,
+Outcome runIcp(const Trial& t, const std::string& estimator, bool rejectors, int iterations,
             std::array<long, 4>* counts) {
-  pcl::IterativeClosestPoint<Point, Point> icp;
+  CountingIcp icp;
   std::shared_ptr<StudyKDE> kde;
   if (estimator == "oracle") {
     icp.setTransformationEstimation(pcl::make_shared<kdereg_bench::TransformationEstimationOracle<Point>>(
@@ -419,7 +460,12 @@ bool runIcp(const Trial& t, const std::string& estimator, bool rejectors, int it
     const std::array<long, 4> c = kde->counts();
     for (std::size_t k = 0; k < 4; ++k) (*counts)[k] += c[k];
   }
-  return rot < 1.0 && trans < 0.01;
+  Outcome out;
+  out.success = rot < 1.0 && trans < 0.01;
+  out.rot_deg = rot;
+  out.trans_pct = 100.0 * trans;
+  out.iterations = icp.iterations();
+  return out;
 }
 
 }  // namespace
@@ -484,7 +530,8 @@ int main(int argc, char** argv) {
     struct Cell {
       std::size_t set;
       std::string condition, estimator;
-      int rejectors, bin, successes = 0;
+      int rejectors, bin;
+      std::vector<Outcome> outcomes;
       std::array<long, 4> counts{};  // --diagnose: inlier pairs, kept, outlier pairs, kept
     };
     std::vector<Cell> cells;
@@ -502,13 +549,11 @@ int main(int argc, char** argv) {
     const auto work = [&]() {
       for (std::size_t k = next_cell++; k < cells.size(); k = next_cell++) {
         Cell& cell = cells[k];
-        int ok = 0;
         for (int start = 0; start < o.starts; ++start) {
           const Trial t = makeTrial(sets[cell.set], cell.condition, cell.bin, o.bins, start, o.points);
-          ok += runIcp(t, cell.estimator, cell.rejectors != 0, o.icp_iterations,
-                       !o.diagnose.empty() ? &cell.counts : nullptr) ? 1 : 0;
+          cell.outcomes.push_back(runIcp(t, cell.estimator, cell.rejectors != 0, o.icp_iterations,
+                                         !o.diagnose.empty() ? &cell.counts : nullptr));
         }
-        cell.successes = ok;
         const std::lock_guard<std::mutex> lock(print_mutex);
         ++done;
         if (done % 20 == 0 || done == cells.size()) {
@@ -521,13 +566,17 @@ int main(int argc, char** argv) {
     for (int i = 0; i < o.threads; ++i) pool.emplace_back(work);
     for (auto& th : pool) th.join();
 
-    std::printf("dataset,condition,rejectors,estimator,bin,rot_lo_deg,rot_hi_deg,trans_lo_pct,"
-                "trans_hi_pct,successes,runs\n");
+    // Bin k spans [45 k / bins, 45 (k + 1) / bins) degrees and [10 k / bins, 10 (k + 1) / bins) %
+    // of the diagonal; report.py recomputes the labels from the number of bins.
+    std::printf("dataset,condition,rejectors,estimator,bins,bin,start,success,rot_err_deg,"
+                "trans_err_pct,iterations\n");
     for (const auto& c : cells) {
-      const double lo = static_cast<double>(c.bin) / o.bins, hi = static_cast<double>(c.bin + 1) / o.bins;
-      std::printf("%s,%s,%d,%s,%d,%.1f,%.1f,%.1f,%.1f,%d,%d\n", sets[c.set].name.c_str(),
-                  c.condition.c_str(), c.rejectors, c.estimator.c_str(), c.bin, 45 * lo, 45 * hi,
-                  10 * lo, 10 * hi, c.successes, o.starts);
+      for (std::size_t s = 0; s < c.outcomes.size(); ++s) {
+        const Outcome& r = c.outcomes[s];
+        std::printf("%s,%s,%d,%s,%d,%d,%zu,%d,%.4g,%.4g,%d\n", sets[c.set].name.c_str(),
+                    c.condition.c_str(), c.rejectors, c.estimator.c_str(), o.bins, c.bin, s,
+                    r.success ? 1 : 0, r.rot_deg, r.trans_pct, r.iterations);
+      }
     }
     if (!o.diagnose.empty()) {
       FILE* out = std::fopen(o.diagnose.c_str(), "w");

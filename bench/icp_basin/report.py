@@ -1,53 +1,125 @@
 #!/usr/bin/env python3
 # SPDX-License-Identifier: BSD-3-Clause
-"""Turns icp_basin's CSV into Markdown tables (stdout) and, with --plots DIR, PNG curves.
+"""Turns icp_basin's per-start CSV (plain or .gz) into Markdown tables (stdout) and, with
+--plots DIR, PNG curves.
 
-usage: report.py results.csv [--plots docs/figures]
+usage: report.py results.csv[.gz] [--plots docs/figures]
 
-Tables: one per data set and condition, rows = estimator x rejectors, columns = offset bins,
-cells = successes / runs in percent. The target check marks a KDE row that misses a target of
-the study (docs/ICP.md; clean: >= SVD in every bin; outliers / overlap: > SVD and > Welsch in every bin where
-SVD < 95 %, or 100 %, which cannot be exceeded); a summary of the misses per KDE row comes
-first. The `oracle` row (ground-truth outlier mask) is a reference and has no target. Plotting needs matplotlib (python3-matplotlib); the tables do not.
+Every estimator sees the same starts, so a KDE row is compared with SVD (and Welsch) start by
+start. In one offset bin of a data/condition/rejector cell, b = starts where the reference succeeds
+and KDE fails, c = the reverse. KDE is significantly worse when b - c > 1.645 sqrt(b + c)
+(McNemar's test, one-sided, 5 %), significantly better when c - b > 1.645 sqrt(b + c).
+
+Targets per KDE row (docs/ICP.md):
+  clean cells           never significantly worse than SVD in any bin; where both succeed, median
+                        final rotation and translation error <= SVD's and median ICP iterations
+                        <= 1.2 x SVD's (pooled over the bins of the cell)
+  outliers / overlap    significantly better than SVD in every bin where SVD succeeds < 90 %,
+                        never significantly worse than Welsch
+The `oracle` row (ground-truth outlier mask) is a reference and has no target. Plotting needs
+matplotlib (python3-matplotlib); the tables do not.
 """
 import csv
+import gzip
+import math
+import statistics
 import sys
 from collections import OrderedDict, defaultdict
 
+Z = 1.645  # one-sided 5 %
+
 
 def load(path):
-    cells = defaultdict(dict)  # (dataset, condition) -> {(estimator, rejectors): {bin: (ok, n)}}
-    bins = {}
-    with open(path) as f:
+    """{(dataset, condition, rejectors): {estimator: {bin: {start: (ok, rot, trans, iters)}}}}"""
+    opener = gzip.open if path.endswith(".gz") else open
+    cells = OrderedDict()
+    nbins = 0
+    with opener(path, "rt") as f:
         for r in csv.DictReader(f):
-            key = (r["dataset"], r["condition"])
-            row = (r["estimator"], int(r["rejectors"]))
-            b = int(r["bin"])
-            cells[key].setdefault(row, {})[b] = (int(r["successes"]), int(r["runs"]))
-            bins[b] = "%s-%s deg / %s-%s %%" % (r["rot_lo_deg"], r["rot_hi_deg"],
-                                                r["trans_lo_pct"], r["trans_hi_pct"])
-    return cells, OrderedDict(sorted(bins.items()))
+            key = (r["dataset"], r["condition"], int(r["rejectors"]))
+            nbins = int(r["bins"])
+            per = cells.setdefault(key, OrderedDict()).setdefault(r["estimator"], defaultdict(dict))
+            per[int(r["bin"])][int(r["start"])] = (int(r["success"]), float(r["rot_err_deg"]),
+                                                    float(r["trans_err_pct"]), int(r["iterations"]))
+    return cells, nbins
 
 
-def target_misses(condition, rows, est, rej, bins):
-    """Bins in which KDE row (est, rej) misses its target."""
-    misses = []
-    svd = rows.get(("svd", rej))
-    welsch = rows.get(("welsch", rej))
-    if svd is None:
-        return misses
-    for b in bins:
-        k = rows[(est, rej)][b][0] / rows[(est, rej)][b][1]
-        s = svd[b][0] / svd[b][1]
-        if condition == "clean":
-            if k < s:
-                misses.append(b)
-        elif s < 0.95:
-            w = welsch[b][0] / welsch[b][1] if welsch else -1
-            # 100 % cannot be exceeded: a KDE row at 100 % meets the target even when Welsch ties.
-            if not (k >= 1.0 or (k > s and k > w)):
-                misses.append(b)
-    return misses
+def bin_label(b, nbins):
+    lo, hi = b / nbins, (b + 1) / nbins
+    return "%.0f-%.0f° / %.1f-%.1f %%" % (45 * lo, 45 * hi, 10 * lo, 10 * hi)
+
+
+def mcnemar(ref, est):
+    """(b, c, verdict) over the starts both rows ran; verdict 'worse', 'better' or 'tie'."""
+    starts = sorted(set(ref) & set(est))
+    b = sum(1 for s in starts if ref[s][0] and not est[s][0])
+    c = sum(1 for s in starts if est[s][0] and not ref[s][0])
+    bound = Z * math.sqrt(b + c)
+    verdict = "worse" if b - c > bound else "better" if c - b > bound else "tie"
+    return b, c, verdict
+
+
+def rate(per_bin):
+    return sum(v[0] for v in per_bin.values()) / max(1, len(per_bin))
+
+
+def both_succeed(ref, est):
+    """Per start where both succeed: (ref outcome, est outcome), pooled over the bins."""
+    pairs = []
+    for b in ref:
+        if b not in est:
+            continue
+        for s, r in ref[b].items():
+            e = est[b].get(s)
+            if e and r[0] and e[0]:
+                pairs.append((r, e))
+    return pairs
+
+
+def medians(pairs, side):
+    """Medians of rotation error, translation error, iterations of one side (0 ref, 1 est)."""
+    if not pairs:
+        return None
+    return tuple(statistics.median(p[side][k] for p in pairs) for k in (1, 2, 3))
+
+
+def check(key, rows, est, nbins):
+    """(list of missed targets as text, per-bin verdicts vs svd, per-bin verdicts vs welsch)."""
+    _, cond, _ = key
+    svd, welsch = rows.get("svd"), rows.get("welsch")
+    missed = []
+    vs_svd = {b: mcnemar(svd[b], rows[est][b]) for b in range(nbins)} if svd else {}
+    vs_welsch = {b: mcnemar(welsch[b], rows[est][b]) for b in range(nbins)} if welsch else {}
+    if cond == "clean":
+        worse = [b for b, v in vs_svd.items() if v[2] == "worse"]
+        if worse:
+            missed.append("worse than SVD in bin " + ",".join(map(str, worse)))
+        if svd:
+            pairs = both_succeed(svd, rows[est])
+            ms, me = medians(pairs, 0), medians(pairs, 1)
+            if ms and me:
+                if me[0] > ms[0]:
+                    missed.append("rotation error")
+                if me[1] > ms[1]:
+                    missed.append("translation error")
+                if me[2] > 1.2 * ms[2]:
+                    missed.append("iterations")
+    else:
+        need = [b for b in range(nbins) if svd and rate(svd[b]) < 0.9 and vs_svd[b][2] != "better"]
+        if need:
+            missed.append("not better than SVD in bin " + ",".join(map(str, need)))
+        worse = [b for b, v in vs_welsch.items() if v[2] == "worse"]
+        if worse:
+            missed.append("worse than Welsch in bin " + ",".join(map(str, worse)))
+    return missed, vs_svd, vs_welsch
+
+
+def cell_name(key):
+    ds, cond, rej = key
+    return "%s %s%s" % (ds, cond, ", rejectors" if rej else "")
+
+
+MARK = {"worse": "**worse**", "better": "better", "tie": "tie"}
 
 
 def main():
@@ -60,53 +132,106 @@ def main():
         i = args.index("--plots")
         plots = args[i + 1]
         del args[i:i + 2]
-    cells, bins = load(args[0])
-    # Summary: per KDE row, the data/condition/rejector cells in which it misses a target.
-    kde_rows = sorted({e for rows in cells.values() for (e, _) in rows if e.startswith("kde")})
-    total = sum(1 for rows in cells.values() for r in (0, 1) if ("svd", r) in rows)
-    print("| KDE row | cells missing a target (of %d) | which (bins) |" % total)
+    cells, nbins = load(args[0])
+    kde_rows = sorted({e for rows in cells.values() for e in rows if e.startswith("kde")})
+    n_starts = max(len(v) for rows in cells.values() for per in rows.values() for v in per.values())
+
+    print("%d starts per offset bin; b = starts where the reference succeeds and the KDE row "
+          "fails, c = the reverse; verdict by McNemar's one-sided test at 5 %% "
+          "(|b − c| > 1.645 √(b + c)).\n" % n_starts)
+    print("| KDE row | cells missing a target (of %d) | which |" % len(cells))
     print("|---|---|---|")
     for e in kde_rows:
         missed = []
-        for (ds, cond), rows in cells.items():
-            for rej in (0, 1):
-                if (e, rej) in rows and ("svd", rej) in rows:
-                    m = target_misses(cond, rows, e, rej, bins)
-                    if m:
-                        missed.append("%s %s%s (%s)" % (ds, cond, " rej" if rej else "",
-                                                        ",".join(str(b) for b in m)))
+        for key, rows in cells.items():
+            if e in rows:
+                m, _, _ = check(key, rows, e, nbins)
+                if m:
+                    missed.append("%s (%s)" % (cell_name(key), "; ".join(m)))
         print("| %s | %d | %s |" % (e, len(missed), "; ".join(missed)))
-    for (ds, cond), rows in cells.items():
-        print("\n#### %s, %s\n" % (ds, cond))
-        print("| estimator | rejectors | " + " | ".join(bins.values()) + " | target |")
-        print("|---|---|" + "---|" * len(bins) + "---|")
-        for (est, rej), per_bin in sorted(rows.items(), key=lambda kv: (kv[0][1], kv[0][0])):
-            pct = ["%d" % round(100.0 * per_bin[b][0] / per_bin[b][1]) for b in bins]
-            mark = ""
+
+    print("\nCounts of significant differences, all cells and bins (better / tie / worse):\n")
+    print("| KDE row | vs SVD | vs Welsch |")
+    print("|---|---|---|")
+    for e in kde_rows:
+        tally = {"svd": defaultdict(int), "welsch": defaultdict(int)}
+        for key, rows in cells.items():
+            if e not in rows:
+                continue
+            _, vs_svd, vs_welsch = check(key, rows, e, nbins)
+            for v in vs_svd.values():
+                tally["svd"][v[2]] += 1
+            for v in vs_welsch.values():
+                tally["welsch"][v[2]] += 1
+        print("| %s | %s | %s |" % (e, *("%d / %d / %d" % (t["better"], t["tie"], t["worse"])
+                                         for t in (tally["svd"], tally["welsch"]))))
+
+    for key, rows in cells.items():
+        ds, cond, rej = key
+        print("\n#### %s\n" % cell_name(key))
+        print("Success % per bin; for KDE rows `b/c verdict` against SVD" +
+              ("" if cond == "clean" else " and against Welsch") + ".\n")
+        head = ["estimator"] + [bin_label(b, nbins) for b in range(nbins)]
+        if cond != "clean":
+            head += ["vs Welsch, bin %d" % b for b in range(nbins)]
+        head += ["target"]
+        print("| " + " | ".join(head) + " |")
+        print("|" + "---|" * len(head))
+        for est, per in rows.items():
+            line = [est]
             if est.startswith("kde"):
-                m = target_misses(cond, rows, est, rej, bins)
-                mark = "met" if not m else "missed in bin " + ",".join(str(b) for b in m)
-            print("| %s | %s | %s | %s |" % (est, "yes" if rej else "no", " | ".join(pct), mark))
+                missed, vs_svd, vs_welsch = check(key, rows, est, nbins)
+                for b in range(nbins):
+                    s = "%d" % round(100 * rate(per[b]))
+                    if b in vs_svd:
+                        v = vs_svd[b]
+                        s += " · %d/%d %s" % (v[0], v[1], MARK[v[2]])
+                    line.append(s)
+                if cond != "clean":
+                    for b in range(nbins):
+                        v = vs_welsch.get(b)
+                        line.append("%d/%d %s" % (v[0], v[1], MARK[v[2]]) if v else "")
+                line.append("met" if not missed else "; ".join(missed))
+            else:
+                line += ["%d" % round(100 * rate(per[b])) for b in range(nbins)]
+                if cond != "clean":
+                    line += [""] * nbins
+                line.append("")
+            print("| " + " | ".join(line) + " |")
+        if cond == "clean" and "svd" in rows:
+            print("\nWhere both succeed (all bins): median final rotation error (°), translation "
+                  "error (% of the diagonal), ICP iterations, SVD vs the row.\n")
+            print("| estimator | starts | rotation ° (SVD / row) | translation % (SVD / row) | "
+                  "iterations (SVD / row) |")
+            print("|---|---|---|---|---|")
+            for est in rows:
+                if est == "svd":
+                    continue
+                pairs = both_succeed(rows["svd"], rows[est])
+                ms, me = medians(pairs, 0), medians(pairs, 1)
+                if not ms:
+                    print("| %s | 0 | | | |" % est)
+                    continue
+                print("| %s | %d | %.3g / %.3g | %.3g / %.3g | %g / %g |" % (
+                    est, len(pairs), ms[0], me[0], ms[1], me[1], ms[2], me[2]))
+
     if plots:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
         import os
         os.makedirs(plots, exist_ok=True)
-        keys = list(cells.keys())
         for rej in (0, 1):
-            fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.4), sharey=True)
+            keys = [k for k in cells if k[2] == rej]
+            fig, axes = plt.subplots(1, len(keys), figsize=(3.0 * len(keys), 3.4), sharey=True)
             if len(keys) == 1:
                 axes = [axes]
-            for ax, (ds, cond) in zip(axes, keys):
-                rows = cells[(ds, cond)]
-                for (est, r), per_bin in sorted(rows.items()):
-                    if r != rej:
-                        continue
-                    x = [45.0 * (b + 0.5) / len(bins) for b in bins]
-                    y = [100.0 * per_bin[b][0] / per_bin[b][1] for b in bins]
+            for ax, key in zip(axes, keys):
+                for est, per in cells[key].items():
+                    x = [45.0 * (b + 0.5) / nbins for b in range(nbins)]
+                    y = [100.0 * rate(per[b]) for b in range(nbins)]
                     ax.plot(x, y, marker="o", label=est, linestyle="--" if est == "oracle" else "-")
-                ax.set_title("%s\n%s" % (ds, cond), fontsize=9)
+                ax.set_title("%s\n%s" % (key[0], key[1]), fontsize=9)
                 ax.set_xlabel("offset: rotation deg\n(translation = rot/450 of diagonal)", fontsize=7)
                 ax.set_ylim(-5, 105)
                 ax.grid(alpha=0.3)
