@@ -97,7 +97,9 @@ void usage() {
                "                      1/m^P, m = correspondences sharing the target point),\n"
                "                      anneal=S (bandwidth factor S times the preset's on ICP's\n"
                "                      first call, times decay=G (default 0.7) per call, down\n"
-               "                      to 1);\n"
+               "                      to 1; with narrow=F only after a call whose increment\n"
+               "                      moved the points by less than F x the bandwidth, RMS;\n"
+               "                      athr=1 scales the acceptance radius by the same factor);\n"
                "                      oracle: least squares on the correspondences between\n"
                "                      points with a true counterpart (ground-truth outlier\n"
                "                      mask; a reference, not an estimator)\n"
@@ -112,9 +114,10 @@ using Mask = std::shared_ptr<const std::vector<char>>;
 // set, counts of how many true-inlier / outlier correspondences keep weight > 0.5.
 class StudyKDE : public KDE {
  public:
-  StudyKDE(const kdereg::Params& p, double multiplicity_power, double anneal, double decay)
+  StudyKDE(const kdereg::Params& p, double multiplicity_power, double anneal, double decay,
+           double narrow)
       : KDE(p), power_(multiplicity_power), base_scale_(p.density.bandwidth_scale), factor_(anneal),
-        decay_(decay) {
+        decay_(decay), narrow_(narrow), base_threshold_(p.acceptance.threshold) {
     if (power_ > 0.0) setUseCorrespondenceWeights(true);
   }
   void setMasks(Mask source_inlier, Mask target_inlier) {
@@ -128,8 +131,9 @@ class StudyKDE : public KDE {
       // iteration, so the call count is ICP's iteration.
       kdereg::Params p = getParams();
       p.density.bandwidth_scale = base_scale_ * factor_;
+      if (anneal_threshold_) p.acceptance.threshold = base_threshold_ * factor_;
       const_cast<StudyKDE*>(this)->setParams(p);
-      factor_ = std::max(1.0, factor_ * decay_);
+      if (narrow_ <= 0.0) factor_ = std::max(1.0, factor_ * decay_);
     }
     if (power_ > 0.0) {
       std::vector<int> count(tgt.size(), 0);
@@ -141,6 +145,22 @@ class StudyKDE : public KDE {
       KDE::estimateRigidTransformation(src, tgt, weighted, m);
     } else {
       KDE::estimateRigidTransformation(src, tgt, c, m);
+    }
+    if (factor_ > 1.0 && narrow_ > 0.0) {
+      // Narrow once the increment moves the source points (RMS) less than narrow × bandwidth.
+      const kdereg::Result r = getLastResult();
+      double h = 0.0;
+      if (!r.bandwidths.empty()) h = r.bandwidths.back().mean();
+      const Eigen::Matrix3d R = m.topLeftCorner<3, 3>().cast<double>();
+      const Eigen::Vector3d t = m.topRightCorner<3, 1>().cast<double>();
+      double sum = 0.0;
+      for (const auto& x : c) {
+        const Point& q = src[static_cast<std::size_t>(x.index_query)];
+        const Eigen::Vector3d p(q.x, q.y, q.z);
+        sum += (R * p + t - p).squaredNorm();
+      }
+      const double rms = c.empty() ? 0.0 : std::sqrt(sum / static_cast<double>(c.size()));
+      if (rms < narrow_ * h) factor_ = std::max(1.0, factor_ * decay_);
     }
     if (!source_inlier_) return;
     const Eigen::VectorXd w = getWeights();
@@ -160,6 +180,11 @@ class StudyKDE : public KDE {
   double base_scale_;
   mutable double factor_;
   double decay_;
+  double narrow_;
+  double base_threshold_;
+ public:
+  bool anneal_threshold_ = false;  // scale the acceptance radius by the same factor
+ private:
   Mask source_inlier_, target_inlier_;
   mutable long inliers_ = 0, inliers_kept_ = 0, outliers_ = 0, outliers_kept_ = 0;
 };
@@ -172,7 +197,8 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
   const std::vector<std::string> parts = split(spec, ':');
   if (parts.empty() || parts[0] != "kde") throw std::invalid_argument("unknown estimator " + spec);
   kdereg::Params p = kdereg::Params::icp();  // the plugin's default
-  double multiplicity_power = 0.0, anneal = 1.0, decay = 0.7;
+  double multiplicity_power = 0.0, anneal = 1.0, decay = 0.7, narrow = 0.0;
+  bool anneal_threshold = false;
   for (std::size_t i = 1; i < parts.size(); ++i) {
     const std::string& kv = parts[i];
     const std::size_t eq = kv.find('=');
@@ -202,6 +228,10 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
       anneal = value;
     } else if (key == "decay") {
       decay = value;
+    } else if (key == "narrow") {
+      narrow = value;
+    } else if (key == "athr") {
+      anneal_threshold = value != 0.0;
     } else if (key == "thr") {
       p.acceptance.threshold = value;
     } else if (key == "exact") {
@@ -213,7 +243,9 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
     }
   }
   if (!(decay > 0.0 && decay <= 1.0)) throw std::invalid_argument("decay must be in (0, 1] in " + spec);
-  return pcl::make_shared<StudyKDE>(p, multiplicity_power, anneal, decay);
+  auto e = pcl::make_shared<StudyKDE>(p, multiplicity_power, anneal, decay, narrow);
+  e->anneal_threshold_ = anneal_threshold;
+  return e;
 }
 
 // ------------------------------------------------------------------------------------- data
@@ -540,7 +572,7 @@ int main(int argc, char** argv) {
         if (c == "overlap60" && !sets[s].croppable) continue;
         for (int r : o.rejectors)
           for (const auto& e : o.estimators)
-            for (int b = 0; b < o.bins; ++b) cells.push_back({s, c, e, r, b});
+            for (int b = 0; b < o.bins; ++b) cells.push_back({s, c, e, r, b, {}, {}});
       }
     const auto t0 = std::chrono::steady_clock::now();
     std::atomic<std::size_t> next_cell{0};
