@@ -221,22 +221,29 @@ def main():
         import matplotlib.pyplot as plt
         import os
         os.makedirs(plots, exist_ok=True)
+        datasets = list(OrderedDict.fromkeys(k[0] for k in cells))
+        conditions = list(OrderedDict.fromkeys(k[1] for k in cells))
         for rej in (0, 1):
-            keys = [k for k in cells if k[2] == rej]
-            fig, axes = plt.subplots(1, len(keys), figsize=(3.0 * len(keys), 3.4), sharey=True)
-            if len(keys) == 1:
-                axes = [axes]
-            for ax, key in zip(axes, keys):
-                for est, per in cells[key].items():
-                    x = [45.0 * (b + 0.5) / nbins for b in range(nbins)]
-                    y = [100.0 * rate(per[b]) for b in range(nbins)]
-                    ax.plot(x, y, marker="o", label=est, linestyle="--" if est == "oracle" else "-")
-                ax.set_title("%s\n%s" % (key[0], key[1]), fontsize=9)
-                ax.set_xlabel("offset: rotation deg\n(translation = rot/450 of diagonal)", fontsize=7)
-                ax.set_ylim(-5, 105)
-                ax.grid(alpha=0.3)
-            axes[0].set_ylabel("ICP success %")
-            axes[-1].legend(fontsize=7, loc="lower left")
+            fig, axes = plt.subplots(len(conditions), len(datasets), squeeze=False,
+                                     figsize=(2.6 * len(datasets), 2.5 * len(conditions)), sharey=True)
+            for i, cond in enumerate(conditions):
+                for j, ds in enumerate(datasets):
+                    ax = axes[i][j]
+                    key = (ds, cond, rej)
+                    if key not in cells:
+                        ax.axis("off")
+                        continue
+                    for est, per in cells[key].items():
+                        x = [45.0 * (b + 0.5) / nbins for b in range(nbins)]
+                        y = [100.0 * rate(per[b]) for b in range(nbins)]
+                        ax.plot(x, y, marker="o", label=est, linestyle="--" if est == "oracle" else "-")
+                    ax.set_title("%s, %s" % (ds, cond), fontsize=8)
+                    ax.set_ylim(-5, 105)
+                    ax.grid(alpha=0.3)
+                    if i == len(conditions) - 1:
+                        ax.set_xlabel("rotation offset, deg", fontsize=7)
+                axes[i][0].set_ylabel("ICP success %", fontsize=7)
+            axes[0][0].legend(fontsize=6, loc="lower left")
             fig.suptitle("ICP %s PCL's rejectors" % ("with" if rej else "without"), fontsize=10)
             fig.tight_layout()
             out = os.path.join(plots, "icp_basin_%s.png" % ("rejectors" if rej else "plain"))
