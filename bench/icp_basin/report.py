@@ -166,6 +166,28 @@ def main():
         print("| %s | %s | %s |" % (e, *("%d / %d / %d" % (t["better"], t["tie"], t["worse"])
                                          for t in (tally["svd"], tally["welsch"]))))
 
+    others = [e for e in kde_rows if e != "kde"]
+    if others and any("kde" in rows for rows in cells.values()):
+        print("\nOther KDE rows against the plugin's default `kde`, start by start (b = starts where "
+              "`kde` succeeds and the row fails, c = the reverse; bins where the row is significantly "
+              "better / ties / is significantly worse; the sums of b and c over all bins):\n")
+        print("| KDE row | clean: better / tie / worse | outliers, overlap: better / tie / worse "
+              "| Σb | Σc |")
+        print("|---|---|---|---|---|")
+        for e in others:
+            tally = {True: defaultdict(int), False: defaultdict(int)}
+            sb = sc = 0
+            for key, rows in cells.items():
+                if e not in rows or "kde" not in rows:
+                    continue
+                for b in range(nbins):
+                    v = mcnemar(rows["kde"][b], rows[e][b])
+                    tally[key[1] == "clean"][v[2]] += 1
+                    sb += v[0]
+                    sc += v[1]
+            print("| %s | %s | %s | %d | %d |" % (e, *("%d / %d / %d" % (t["better"], t["tie"], t["worse"])
+                                                    for t in (tally[True], tally[False])), sb, sc))
+
     for key, rows in cells.items():
         ds, cond, rej = key
         print("\n#### %s\n" % cell_name(key))
