@@ -117,7 +117,8 @@ class StudyKDE : public KDE {
   StudyKDE(const kdereg::Params& p, double multiplicity_power, double anneal, double decay,
            double narrow)
       : KDE(p), power_(multiplicity_power), base_scale_(p.density.bandwidth_scale), factor_(anneal),
-        decay_(decay), narrow_(narrow), base_threshold_(p.acceptance.threshold) {
+        decay_(decay), narrow_(narrow), base_threshold_(p.acceptance.threshold),
+        annealing_(anneal > 1.0) {
     if (power_ > 0.0) setUseCorrespondenceWeights(true);
   }
   void setMasks(Mask source_inlier, Mask target_inlier) {
@@ -126,9 +127,10 @@ class StudyKDE : public KDE {
   }
   void estimateRigidTransformation(const Cloud& src, const Cloud& tgt, const pcl::Correspondences& c,
                                    Matrix4& m) const override {
-    if (factor_ > 1.0) {
+    if (annealing_) {
       // Study prototype of an annealed bandwidth: one object per registration, one call per ICP
-      // iteration, so the call count is ICP's iteration.
+      // iteration, so the call count is ICP's iteration. Once the factor reaches 1 the preset's
+      // own values are set again and kept.
       kdereg::Params p = getParams();
       p.density.bandwidth_scale = base_scale_ * factor_;
       if (anneal_threshold_) p.acceptance.threshold = base_threshold_ * factor_;
@@ -146,7 +148,7 @@ class StudyKDE : public KDE {
     } else {
       KDE::estimateRigidTransformation(src, tgt, c, m);
     }
-    if (factor_ > 1.0 && narrow_ > 0.0) {
+    if (annealing_ && narrow_ > 0.0) {
       // Narrow once the increment moves the source points (RMS) less than narrow × bandwidth.
       const kdereg::Result r = getLastResult();
       double h = 0.0;
@@ -182,6 +184,7 @@ class StudyKDE : public KDE {
   double decay_;
   double narrow_;
   double base_threshold_;
+  bool annealing_;
  public:
   bool anneal_threshold_ = false;  // scale the acceptance radius by the same factor
  private:
