@@ -9,9 +9,10 @@ each a single run in which the compared estimators alternate, so that every rati
 made under the same machine conditions:
   1. speed_bench BM_Interleaved/{150,1e4,1e5,1e6}: PCL's SVD, the floor, the plugin with
      max_iterations = 0, the plugin's default (Params::icp()) and Params{} called in turn on the same
-     pairs (10 % gross outliers); medians of the calls. Twice: with glibc's default heap, and with
-     GLIBC_TUNABLES=glibc.malloc.hugetlb=1 (huge pages: PCL's SVD then pays almost no page faults,
-     the setting where PCL is fastest).
+     pairs (10 % gross outliers); medians of the calls. Three times: with glibc's default heap; with
+     GLIBC_TUNABLES=glibc.malloc.hugetlb=1 (huge pages: fewer page faults); and with glibc's mmap
+     and trim thresholds raised (NOFAULT: every call's memory is reused from the heap, so no call
+     pays page faults, the setting where PCL's SVD is fastest).
   2. speed_bench BM_IcpPaired (cturtle, 10 forced iterations) and BM_IcpPairedMillion (a 1e6-point
      cloud made from cturtle): SVD and KDE ICP runs alternated, median ratio.
   3. kdereg_icp on cturtle with the docs/TOOLS.md command, --estimator svd and kde alternated five
@@ -31,6 +32,7 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 HUGETLB = "glibc.malloc.hugetlb=1"
+NOFAULT = "glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=4294967296"
 TOOLS_GUESS = ("0.999446771477 -0.0281098115557 0.0177760929186 0.03 0.0282962930805 "
                "0.99954622829 -0.0103275025863 -0.02 -0.017477722479 0.0108247866523 "
                "0.999788654272 0.01 0 0 0 1")
@@ -101,6 +103,8 @@ def main():
     inter, cmd_inter = bench(a.build, "BM_Interleaved/", os.path.join(jd, "speed_interleaved.json"))
     huge, cmd_huge = bench(a.build, "BM_Interleaved/", os.path.join(jd, "speed_hugetlb.json"),
                            HUGETLB)
+    nofault, cmd_nofault = bench(a.build, "BM_Interleaved/",
+                                 os.path.join(jd, "speed_nofault.json"), NOFAULT)
     icp, cmd_icp = bench(a.build, "BM_IcpPaired", os.path.join(jd, "speed_icp.json"))
     times, iters, ratios = tool_icp(a.build, a.tool_reps)
     wexe = os.path.join(ROOT, a.build, "bench", "weights_vs_exact")
@@ -153,8 +157,8 @@ What the estimator costs against PCL's `TransformationEstimationSVD`, measured w
 below. Every ratio is taken within one run, with the compared estimators called in turn, because
 the hosts differ (a page fault costs about 1.2 µs on one VM and 14 µs on another, which changes PCL's
 time several-fold) and a VM's speed drifts. The targets are ratios, and the host that counts is the
-one where PCL is fastest; the huge-page table below is the setting in which PCL's SVD pays almost no
-page faults on this host.
+one where PCL is fastest: the last table below is the setting in which no call pays page faults
+(glibc keeps the freed memory and hands it out again), where PCL's SVD is fastest on this host.
 
 Reproduce (about {minutes:.0f} minutes): build with `-DKDEREG_BUILD_BENCH=ON`, then
 
@@ -179,6 +183,11 @@ any design can reach.
 With huge pages for every heap allocation (`{cmd_huge}`):
 
 {table(huge)}
+
+With glibc's mmap threshold at 32 MiB and its trim threshold at 4 GiB, so that every call reuses
+heap memory and pays no page faults (`{cmd_nofault}`):
+
+{table(nofault)}
 
 - Scaling of the default from 10⁴ to 10⁶ pairs: log-log slope {s_icp:.2f} (max_iterations = 0:
   {s_ls:.2f}).
