@@ -17,6 +17,7 @@
 #include <pcl/registration/correspondence_rejection_median_distance.h>
 #include <pcl/registration/correspondence_rejection_sample_consensus.h>
 #include <pcl/registration/icp.h>
+#include <pcl/registration/icp_kde.h>
 #include <pcl/registration/transformation_estimation_kde.h>
 #include <pcl/registration/transformation_estimation_svd.h>
 
@@ -100,6 +101,9 @@ void usage() {
                "                      to 1; with narrow=F only after a call whose increment\n"
                "                      moved the points by less than F x the bandwidth, RMS;\n"
                "                      athr=1 scales the acceptance radius by the same factor);\n"
+               "                      icp_kde[:kde options]: pcl::IterativeClosestPointKDE\n"
+               "                      (ICP with kde[:options], then least squares from its\n"
+               "                      result, the pose with the higher alignment score kept);\n"
                "                      oracle: least squares on the correspondences between\n"
                "                      points with a true counterpart (ground-truth outlier\n"
                "                      mask; a reference, not an estimator)\n"
@@ -450,6 +454,11 @@ class CountingIcp : public pcl::IterativeClosestPoint<Point, Point> {
   int iterations() const { return nr_iterations_; }
 };
 
+// "icp_kde[:kde options]": pcl::IterativeClosestPointKDE (robust phase, least-squares refinement,
+// the better-scoring pose kept), its robust phase the estimator "kde[:kde options]".
+bool isIcpKde(const std::string& spec) { return spec.rfind("icp_kde", 0) == 0; }
+std::string robustSpecOf(const std::string& spec) { return "kde" + spec.substr(7); }
+
 struct Outcome {
   bool success = false;
   double rot_deg = 0.0;     // final rotation error
@@ -460,13 +469,17 @@ struct Outcome {
 // Runs ICP once; with `counts` (KDE rows under --diagnose) adds the kept-pair counts to it.
 Outcome runIcp(const Trial& t, const std::string& estimator, bool rejectors, int iterations,
             std::array<long, 4>* counts) {
-  CountingIcp icp;
+  CountingIcp plain_icp;
+  pcl::IterativeClosestPointKDE<Point, Point> kde_icp;
+  const bool two_phase = isIcpKde(estimator);
+  pcl::IterativeClosestPoint<Point, Point>& icp =
+      two_phase ? static_cast<pcl::IterativeClosestPoint<Point, Point>&>(kde_icp) : plain_icp;
   std::shared_ptr<StudyKDE> kde;
   if (estimator == "oracle") {
     icp.setTransformationEstimation(pcl::make_shared<kdereg_bench::TransformationEstimationOracle<Point>>(
         t.source_inlier, t.target_inlier));
   } else {
-    const Estimation::Ptr e = makeEstimator(estimator);
+    const Estimation::Ptr e = makeEstimator(two_phase ? robustSpecOf(estimator) : estimator);
     kde = std::dynamic_pointer_cast<StudyKDE>(e);
     if (kde && counts) kde->setMasks(t.source_inlier, t.target_inlier);
     icp.setTransformationEstimation(e);
@@ -499,7 +512,7 @@ Outcome runIcp(const Trial& t, const std::string& estimator, bool rejectors, int
   out.success = rot < 1.0 && trans < 0.01;
   out.rot_deg = rot;
   out.trans_pct = 100.0 * trans;
-  out.iterations = icp.iterations();
+  out.iterations = two_phase ? kde_icp.getFinalNumIterations() : plain_icp.iterations();
   return out;
 }
 
@@ -556,7 +569,7 @@ int main(int argc, char** argv) {
   pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
   try {
     for (const auto& e : o.estimators) {
-      if (e != "oracle") makeEstimator(e);
+      if (e != "oracle") makeEstimator(isIcpKde(e) ? robustSpecOf(e) : e);
     }
     std::vector<DataSet> sets;
     for (const auto& name : o.datasets) sets.push_back(makeDataSet(name, o.data_dir));

@@ -133,7 +133,7 @@ def main():
         plots = args[i + 1]
         del args[i:i + 2]
     cells, nbins = load(args[0])
-    kde_rows = sorted({e for rows in cells.values() for e in rows if e.startswith("kde")})
+    kde_rows = sorted({e for rows in cells.values() for e in rows if e.startswith(("kde", "icp_kde"))})
     n_starts = max(len(v) for rows in cells.values() for per in rows.values() for v in per.values())
 
     print("%d starts per offset bin; b = starts where the reference succeeds and the KDE row "
@@ -201,7 +201,7 @@ def main():
         print("|" + "---|" * len(head))
         for est, per in rows.items():
             line = [est]
-            if est.startswith("kde"):
+            if est.startswith(("kde", "icp_kde")):
                 missed, vs_svd, vs_welsch = check(key, rows, est, nbins)
                 for b in range(nbins):
                     s = "%d" % round(100 * rate(per[b]))

@@ -1,0 +1,130 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#pragma once
+/// \file icp_kde.h
+/// \brief pcl::IterativeClosestPointKDE: pcl::IterativeClosestPoint with the kernel-density
+/// estimator, a least-squares refinement from its result, and the better of the two poses kept.
+
+#include <pcl/memory.h>
+#include <pcl/pcl_macros.h>
+#include <pcl/point_types.h>
+#include <pcl/registration/icp.h>
+#include <pcl/registration/transformation_estimation_kde.h>
+
+namespace pcl {
+
+/// \brief ICP that runs twice and keeps the better pose: first with the robust estimator
+/// (pcl::registration::TransformationEstimationKDE with kdereg::Params::icp(), the drop-in's
+/// default), then, from that result, with plain least squares; of the two final poses it keeps the
+/// one whose **alignment score** is higher, the robust one on a tie.
+///
+/// Why: the robust estimator drops the pairs with the largest residuals. Where the clouds overlap
+/// fully, those pairs are true pairs whose residuals are large only because the pose is still off,
+/// and on sparse clouds dropping them can leave ICP short of the true pose; least squares keeps
+/// them. Where the clouds overlap partially or the target holds outliers, least squares pulls the
+/// pose off the truth instead. Which case holds is a property of the unknown true pose, not of one
+/// set of pairs, but the two final poses can be compared: the score
+///
+///     s(T) = 1/n Σ_i exp(−d_i² / (2 δ²)),   d_i = distance from T·p_i to its nearest target point,
+///
+/// over all n source points (the input indices), is the smooth count of source points that land
+/// on the target; δ is the target's median nearest-neighbour spacing unless set. A pose biased by
+/// non-overlapping pairs or outliers lands fewer points on the target than the true pose does, and
+/// so does a pose short of the truth. docs/ICP.md has the measured effect.
+///
+/// Everything else is pcl::IterativeClosestPoint's: correspondence estimation, rejectors,
+/// convergence criteria, reciprocal correspondences. The maximum number of iterations bounds
+/// both phases together; getFinalNumIterations() returns their sum, hasConverged() the chosen
+/// phase's convergence. setTransformationEstimation() replaces the robust phase's estimator;
+/// setRefinementEstimation() the refinement's, and setRefinement(false) runs the robust phase
+/// alone (then this is plain ICP with the KDE estimator). Each align() starts from a clean state:
+/// nothing is carried from one registration to the next.
+template <typename PointSource, typename PointTarget, typename Scalar = float>
+class IterativeClosestPointKDE : public IterativeClosestPoint<PointSource, PointTarget, Scalar> {
+ public:
+  using Base = IterativeClosestPoint<PointSource, PointTarget, Scalar>;
+  using Ptr = shared_ptr<IterativeClosestPointKDE<PointSource, PointTarget, Scalar>>;
+  using ConstPtr = shared_ptr<const IterativeClosestPointKDE<PointSource, PointTarget, Scalar>>;
+  using typename Base::Matrix4;
+  using typename Base::PointCloudSource;
+  using TransformationEstimationPtr = typename Base::TransformationEstimationPtr;
+  using KDE = registration::TransformationEstimationKDE<PointSource, PointTarget, Scalar>;
+
+  /// Which phase's pose align() returned.
+  enum class Phase { None, Robust, Refined };
+
+  IterativeClosestPointKDE();
+  ~IterativeClosestPointKDE() override = default;
+
+  /// Run the least-squares refinement and keep the better pose (default true).
+  void setRefinement(bool on) { refinement_ = on; }
+  bool getRefinement() const { return refinement_; }
+  /// Estimator of the refinement phase (default TransformationEstimationKDE with
+  /// kdereg::Params::leastSquares(), i.e. the SVD fit in double precision). Null is an error.
+  void setRefinementEstimation(const TransformationEstimationPtr& e);
+  TransformationEstimationPtr getRefinementEstimation() const { return refinement_estimation_; }
+  /// δ of the alignment score in the clouds' units; 0 (default) = the target's median
+  /// nearest-neighbour spacing, measured on up to 2000 evenly spaced target points per align().
+  /// Negative or non-finite values are an error (std::invalid_argument).
+  void setScoreScale(double delta);
+  double getScoreScale() const { return score_scale_; }
+
+  /// Phase whose pose the last align() returned (None before the first, or if it failed early).
+  Phase getChosenPhase() const { return chosen_; }
+  /// Alignment scores of the last align()'s robust and refined poses (refined: NaN when the
+  /// refinement did not run), and the δ used.
+  double getRobustScore() const { return robust_score_; }
+  double getRefinedScore() const { return refined_score_; }
+  double getLastScoreScale() const { return last_delta_; }
+  /// ICP iterations of the last align(), both phases together.
+  int getFinalNumIterations() const { return nr_iterations_; }
+  /// Iterations of the last align()'s robust and refinement phases.
+  int getRobustIterations() const { return robust_iterations_; }
+  int getRefinementIterations() const { return refinement_iterations_; }
+
+  /// The alignment score s(T) of `transformation` (source → target) against the current target,
+  /// with δ = `delta` (> 0). Needs the clouds set (initCompute()); returns NaN if they are not.
+  double alignmentScore(const Matrix4& transformation, double delta);
+  /// The target's median nearest-neighbour spacing (the default δ); NaN without a target.
+  double targetSpacing();
+
+ protected:
+  void computeTransformation(PointCloudSource& output, const Matrix4& guess) override;
+
+  using Base::converged_;
+  using Base::final_transformation_;
+  using Base::indices_;
+  using Base::input_;
+  using Base::max_iterations_;
+  using Base::nr_iterations_;
+  using Base::reg_name_;
+  using Base::target_;
+  using Base::transformation_estimation_;
+  using Base::tree_;
+
+ private:
+  bool refinement_ = true;
+  TransformationEstimationPtr refinement_estimation_;
+  double score_scale_ = 0.0;
+
+  Phase chosen_ = Phase::None;
+  double robust_score_ = 0.0, refined_score_ = 0.0, last_delta_ = 0.0;
+  int robust_iterations_ = 0, refinement_iterations_ = 0;
+};
+
+}  // namespace pcl
+
+#ifdef PCL_NO_PRECOMPILE
+#include <pcl/registration/impl/icp_kde.hpp>
+#else
+// Precompiled for these point types with Scalar = float, as PCL precompiles its own ICP; other
+// types and scalars need PCL_NO_PRECOMPILE.
+#define KDEREG_EXTERN_ICP(T) extern template class pcl::IterativeClosestPointKDE<T, T, float>;
+KDEREG_EXTERN_ICP(pcl::PointXYZ)
+KDEREG_EXTERN_ICP(pcl::PointXYZI)
+KDEREG_EXTERN_ICP(pcl::PointXYZRGB)
+KDEREG_EXTERN_ICP(pcl::PointXYZRGBA)
+KDEREG_EXTERN_ICP(pcl::PointNormal)
+KDEREG_EXTERN_ICP(pcl::PointXYZINormal)
+KDEREG_EXTERN_ICP(pcl::PointXYZRGBNormal)
+#undef KDEREG_EXTERN_ICP
+#endif

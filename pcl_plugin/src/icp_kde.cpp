@@ -1,0 +1,14 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// Explicit instantiations of IterativeClosestPointKDE for PCL's common point types.
+#include <pcl/registration/impl/icp_kde.hpp>
+
+// Scalar = float only, as PCL precompiles its own ICP; other scalars need PCL_NO_PRECOMPILE.
+#define KDEREG_INSTANTIATE(T) template class pcl::IterativeClosestPointKDE<T, T, float>;
+KDEREG_INSTANTIATE(pcl::PointXYZ)
+KDEREG_INSTANTIATE(pcl::PointXYZI)
+KDEREG_INSTANTIATE(pcl::PointXYZRGB)
+KDEREG_INSTANTIATE(pcl::PointXYZRGBA)
+KDEREG_INSTANTIATE(pcl::PointNormal)
+KDEREG_INSTANTIATE(pcl::PointXYZINormal)
+KDEREG_INSTANTIATE(pcl::PointXYZRGBNormal)
+#undef KDEREG_INSTANTIATE
