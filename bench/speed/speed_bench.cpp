@@ -16,6 +16,7 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
 #include <pcl/registration/icp.h>
+#include <pcl/registration/icp_kde.h>
 #include <pcl/registration/transformation_estimation_kde.h>
 #include <pcl/registration/transformation_estimation_svd.h>
 
@@ -487,6 +488,55 @@ void BM_IcpPairedMillion(benchmark::State& state) {
   state.counters["pairs"] = static_cast<double>(src->size());
 }
 BENCHMARK(BM_IcpPairedMillion)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+
+// pcl::IterativeClosestPointKDE (robust phase, least-squares refinement, score) against
+// pcl::IterativeClosestPoint with PCL's SVD, alternating as above: `ratio` is its time over the SVD
+// run's, `iterations` both phases together, `robust` / `refinement` each phase's.
+// Arg: 0 = cturtle, 1 = the 1,003,188-point cloud.
+void BM_IcpPairedTwoPhase(benchmark::State& state) {
+  const Cloud& target = state.range(0) == 0 ? turtle() : turtleMillion();
+  Cloud::Ptr src(new Cloud), tgt(new Cloud(target));
+  pcl::transformPointCloud(target, *src, kIcpMove);
+  auto svd = std::make_shared<Counting<SVD>>();
+  pcl::IterativeClosestPoint<Point, Point> plain;
+  plain.setTransformationEstimation(svd);
+  pcl::IterativeClosestPointKDE<Point, Point> two_phase;
+  // Both run to convergence (transformation epsilon 1e-8, at most 50 iterations), not a fixed
+  // count, so the refinement gets the iterations the robust phase leaves.
+  for (pcl::IterativeClosestPoint<Point, Point>* icp : {&plain, static_cast<pcl::IterativeClosestPoint<Point, Point>*>(&two_phase)}) {
+    configureIcp(*icp, tgt);
+    icp->setMaximumIterations(50);
+    icp->setTransformationEpsilon(1e-8);
+  }
+  plain.setInputSource(src);
+  two_phase.setInputSource(src);
+  Cloud out;
+  std::vector<double> ratio;
+  for (auto _ : state) {
+    svd->calls = 0;
+    auto t0 = std::chrono::steady_clock::now();
+    plain.align(out);
+    const double svd_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    benchmark::DoNotOptimize(out.data());
+    t0 = std::chrono::steady_clock::now();
+    two_phase.align(out);
+    ratio.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() /
+                    svd_seconds);
+    benchmark::DoNotOptimize(out.data());
+  }
+  std::nth_element(ratio.begin(), ratio.begin() + static_cast<std::ptrdiff_t>(ratio.size() / 2),
+                   ratio.end());
+  state.counters["ratio"] = ratio[ratio.size() / 2];
+  state.counters["svd_iterations"] = svd->calls;
+  state.counters["iterations"] = two_phase.getFinalNumIterations();
+  state.counters["robust"] = two_phase.getRobustIterations();
+  state.counters["refinement"] = two_phase.getRefinementIterations();
+  state.counters["refined_kept"] = two_phase.getChosenPhase() ==
+                                   pcl::IterativeClosestPointKDE<Point, Point>::Phase::Refined;
+  state.counters["err_deg"] = rotationErrorDeg(two_phase.getFinalTransformation(),
+                                               kIcpMove.inverse().matrix());
+}
+BENCHMARK(BM_IcpPairedTwoPhase)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 
 BENCHMARK(BM_IcpSVD)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_IcpKdePlugin)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();

@@ -1,7 +1,9 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// ICP with TransformationEstimationKDE as a drop-in estimator, built against the installed package.
+// ICP with TransformationEstimationKDE as a drop-in estimator, and pcl::IterativeClosestPointKDE
+// (robust phase + least-squares refinement), built against the installed package.
 #include <pcl/io/pcd_io.h>
 #include <pcl/registration/icp.h>
+#include <pcl/registration/icp_kde.h>
 #include <pcl/registration/transformation_estimation_kde.h>
 
 #include <iostream>
@@ -32,5 +34,20 @@ int main(int argc, char** argv) {
     return 1;
   }
   std::cout << icp.getFinalTransformation() << "\n";
+
+  pcl::IterativeClosestPointKDE<pcl::PointXYZ, pcl::PointXYZ> two_phase;
+  two_phase.setInputSource(src);
+  two_phase.setInputTarget(tgt);
+  two_phase.setMaxCorrespondenceDistance(0.05);
+  two_phase.setMaximumIterations(50);
+  two_phase.setTransformationEpsilon(1e-8);
+  two_phase.align(aligned);
+  if (!two_phase.hasConverged()) {
+    std::cerr << "icp_with_kdereg: IterativeClosestPointKDE did not converge\n";
+    return 1;
+  }
+  std::cout << "IterativeClosestPointKDE (" << two_phase.getFinalNumIterations() << " iterations, "
+            << (two_phase.getChosenPhase() == decltype(two_phase)::Phase::Refined ? "refined" : "robust")
+            << " pose kept):\n" << two_phase.getFinalTransformation() << "\n";
   return 0;
 }

@@ -1,0 +1,253 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// pcl::IterativeClosestPointKDE: the robust phase, the least-squares refinement, the score that
+// picks between them, the iteration budget and the clean state of each align().
+#include <gtest/gtest.h>
+#include <pcl/common/common.h>
+#include <pcl/common/transforms.h>
+#include <pcl/registration/icp.h>
+#include <pcl/registration/icp_kde.h>
+#include <pcl/registration/transformation_estimation_kde.h>
+
+#include <cmath>
+#include <numeric>
+#include <random>
+#include <stdexcept>
+
+#include "pcl/pcl_test_utils.h"
+#include "test_utils.h"
+
+namespace {
+using Point = pcl::PointXYZ;
+using Cloud = pcl::PointCloud<Point>;
+using IcpKde = pcl::IterativeClosestPointKDE<Point, Point>;
+using KDE = pcl::registration::TransformationEstimationKDE<Point, Point>;
+using kdereg::test::toIsometry;
+
+double diagonalOf(const Cloud& c) {
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(c, lo, hi);
+  return static_cast<double>((hi - lo).head<3>().norm());
+}
+
+// A rotation of `deg` about a random axis through the centroid of `c` and a shift of `shift_frac`
+// of the diagonal in a random direction.
+Eigen::Isometry3d offsetOf(const Cloud& c, double deg, double shift_frac, std::mt19937& rng) {
+  std::normal_distribution<double> g(0.0, 1.0);
+  const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+  const Eigen::Vector3d dir = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+  Eigen::Vector4f c4;
+  pcl::compute3DCentroid(c, c4);
+  const Eigen::Vector3d centre = c4.head<3>().cast<double>();
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.linear() = Eigen::AngleAxisd(deg * M_PI / 180.0, axis).toRotationMatrix();
+  t.translation() = centre - t.linear() * centre + shift_frac * diagonalOf(c) * dir;
+  return t;
+}
+
+Cloud::Ptr randomSubset(const Cloud& c, std::size_t n, std::mt19937& rng) {
+  std::vector<std::size_t> idx(c.size());
+  std::iota(idx.begin(), idx.end(), 0);
+  std::shuffle(idx.begin(), idx.end(), rng);
+  Cloud::Ptr out(new Cloud);
+  for (std::size_t k = 0; k < std::min(n, idx.size()); ++k) out->push_back(c[idx[k]]);
+  return out;
+}
+
+template <typename Icp>
+void configure(Icp& icp, const Cloud::Ptr& src, const Cloud::Ptr& tgt, double max_distance) {
+  icp.setInputSource(src);
+  icp.setInputTarget(tgt);
+  icp.setMaximumIterations(50);
+  icp.setTransformationEpsilon(1e-8);
+  icp.setMaxCorrespondenceDistance(max_distance);
+}
+
+bool near(const Eigen::Isometry3d& t, const Eigen::Isometry3d& truth, double diagonal) {
+  return kdereg::rotationAngle(t, truth) * 180.0 / M_PI < 1.0 &&
+         kdereg::test::translationError(t, truth) < 0.01 * diagonal;
+}
+
+// Sparse clean scans (200 points of cturtle, source = target) with 30-45° offsets: the robust
+// estimator alone drops the true pairs with the largest residuals and stops short of the truth in
+// many starts that least squares wins; the refinement recovers them (docs/ICP.md, clean cturtle).
+TEST(IcpKde, RecoversTheCleanSparseStartsTheRobustEstimatorAloneLoses) {
+  const Cloud::Ptr full = kdereg::test::loadTestCloud<Point>("cturtle_subset.pcd");
+  int kde_ok = 0, svd_ok = 0, two_phase_ok = 0, refined = 0;
+  const int starts = 40;
+  for (int s = 0; s < starts; ++s) {
+    std::mt19937 rng(1000u + static_cast<unsigned>(s));
+    const Cloud::Ptr cloud = randomSubset(*full, 200, rng);
+    const double diagonal = diagonalOf(*cloud);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    const double frac = (2.0 + u(rng)) / 3.0;
+    const Eigen::Isometry3d guess = offsetOf(*cloud, 45.0 * frac, 0.1 * frac, rng);
+    const Eigen::Isometry3d truth = Eigen::Isometry3d::Identity();
+    Cloud aligned;
+
+    pcl::IterativeClosestPoint<Point, Point> kde_icp, svd_icp;
+    kde_icp.setTransformationEstimation(pcl::make_shared<KDE>());
+    configure(kde_icp, cloud, cloud, 0.62 * diagonal);
+    kde_icp.align(aligned, guess.matrix().cast<float>());
+    configure(svd_icp, cloud, cloud, 0.62 * diagonal);
+    svd_icp.align(aligned, guess.matrix().cast<float>());
+    IcpKde icp;
+    configure(icp, cloud, cloud, 0.62 * diagonal);
+    icp.align(aligned, guess.matrix().cast<float>());
+
+    const bool ok = near(toIsometry(icp.getFinalTransformation()), truth, diagonal);
+    kde_ok += near(toIsometry(kde_icp.getFinalTransformation()), truth, diagonal);
+    svd_ok += near(toIsometry(svd_icp.getFinalTransformation()), truth, diagonal);
+    two_phase_ok += ok;
+    refined += icp.getChosenPhase() == IcpKde::Phase::Refined;
+    // At the truth every source point lands exactly on its copy: the score is 1.
+    if (ok) {
+      EXPECT_NEAR(std::max(icp.getRobustScore(), icp.getRefinedScore()), 1.0, 1e-6) << "start " << s;
+    }
+  }
+  std::printf("[ measured ] %d starts: successes KDE alone %d, SVD %d, IterativeClosestPointKDE %d "
+              "(refined pose kept %d)\n", starts, kde_ok, svd_ok, two_phase_ok, refined);
+  EXPECT_LT(kde_ok + 3, svd_ok) << "the premise: the robust estimator alone loses clean starts";
+  EXPECT_GE(two_phase_ok, svd_ok - 1);
+  EXPECT_GT(refined, 0);
+}
+
+// Partial overlap: least squares from the robust result is pulled off the truth by the pairs
+// without a counterpart, lands fewer points on the target, and the robust pose is kept.
+TEST(IcpKde, KeepsTheRobustPoseAtPartialOverlap) {
+  const Cloud::Ptr bun0 = kdereg::test::loadTestCloud<Point>("bun0.pcd");
+  const double diagonal = diagonalOf(*bun0);
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(*bun0, lo, hi);
+  const float span = hi.x() - lo.x();
+  Cloud::Ptr src(new Cloud), tgt(new Cloud);
+  for (const auto& p : *bun0) {
+    if (p.x <= lo.x() + 0.8f * span) src->push_back(p);
+    if (p.x >= lo.x() + 0.2f * span) tgt->push_back(p);
+  }
+  int kept_robust = 0;
+  for (unsigned seed = 0; seed < 4; ++seed) {
+    std::mt19937 rng(seed);
+    const Eigen::Isometry3d guess = offsetOf(*src, 10.0, 0.03, rng);
+    Cloud aligned;
+    pcl::IterativeClosestPoint<Point, Point> kde_icp, svd_icp;
+    kde_icp.setTransformationEstimation(pcl::make_shared<KDE>());
+    configure(kde_icp, src, tgt, 0.62 * diagonal);
+    kde_icp.align(aligned, guess.matrix().cast<float>());
+    configure(svd_icp, src, tgt, 0.62 * diagonal);
+    svd_icp.align(aligned, guess.matrix().cast<float>());
+    IcpKde icp;
+    configure(icp, src, tgt, 0.62 * diagonal);
+    icp.align(aligned, guess.matrix().cast<float>());
+    const Eigen::Isometry3d truth = Eigen::Isometry3d::Identity();
+    const double err_icp = kdereg::rotationAngle(toIsometry(icp.getFinalTransformation()), truth);
+    const double err_svd = kdereg::rotationAngle(toIsometry(svd_icp.getFinalTransformation()), truth);
+    std::printf("[ measured ] seed %u: rotation error IterativeClosestPointKDE %.3g deg, SVD %.3g deg;"
+                " scores robust %.4f refined %.4f\n", seed, err_icp * 180.0 / M_PI,
+                err_svd * 180.0 / M_PI, icp.getRobustScore(), icp.getRefinedScore());
+    EXPECT_LT(err_icp, err_svd) << "seed " << seed;
+    EXPECT_GT(icp.getRefinementIterations(), 0) << "seed " << seed;
+    if (icp.getChosenPhase() == IcpKde::Phase::Robust) {
+      ++kept_robust;
+      EXPECT_GE(icp.getRobustScore(), icp.getRefinedScore());
+      // The robust pose is the plain KDE ICP's, bit for bit.
+      EXPECT_EQ(icp.getFinalTransformation(), kde_icp.getFinalTransformation()) << "seed " << seed;
+    }
+  }
+  EXPECT_GE(kept_robust, 3);
+}
+
+TEST(IcpKde, WithoutRefinementIsPlainIcpWithTheKdeEstimator) {
+  const Cloud::Ptr bun0 = kdereg::test::loadTestCloud<Point>("bun0.pcd");
+  const Cloud::Ptr bun4 = kdereg::test::loadTestCloud<Point>("bun4.pcd");
+  Cloud a, b;
+  pcl::IterativeClosestPoint<Point, Point> plain;
+  plain.setTransformationEstimation(pcl::make_shared<KDE>());
+  configure(plain, bun0, bun4, 0.05);
+  plain.align(a);
+  IcpKde icp;
+  icp.setRefinement(false);
+  configure(icp, bun0, bun4, 0.05);
+  icp.align(b);
+  EXPECT_EQ(icp.getFinalTransformation(), plain.getFinalTransformation());
+  EXPECT_EQ(icp.hasConverged(), plain.hasConverged());
+  EXPECT_EQ(icp.getChosenPhase(), IcpKde::Phase::Robust);
+  EXPECT_EQ(icp.getRefinementIterations(), 0);
+  EXPECT_TRUE(std::isnan(icp.getRefinedScore()));
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].getVector3fMap(), b[i].getVector3fMap()) << i;
+  }
+}
+
+TEST(IcpKde, BothPhasesShareTheIterationBudget) {
+  const Cloud::Ptr bun0 = kdereg::test::loadTestCloud<Point>("bun0.pcd");
+  const Cloud::Ptr bun4 = kdereg::test::loadTestCloud<Point>("bun4.pcd");
+  IcpKde icp;
+  configure(icp, bun0, bun4, 0.05);
+  Cloud aligned;
+  icp.align(aligned);
+  const int robust = icp.getRobustIterations();
+  ASSERT_GT(robust, 0);
+  EXPECT_GT(icp.getRefinementIterations(), 0);
+  EXPECT_EQ(icp.getFinalNumIterations(), robust + icp.getRefinementIterations());
+  EXPECT_LE(icp.getFinalNumIterations(), 50);
+  EXPECT_EQ(icp.getMaximumIterations(), 50);  // restored after the refinement
+  // A budget the robust phase uses up leaves no refinement.
+  icp.setMaximumIterations(robust);
+  icp.align(aligned);
+  EXPECT_EQ(icp.getRobustIterations(), robust);
+  EXPECT_EQ(icp.getRefinementIterations(), 0);
+  EXPECT_EQ(icp.getChosenPhase(), IcpKde::Phase::Robust);
+}
+
+// Each align() starts clean: the same registration after another one gives the same result, and
+// the robust phase's estimator is back in place after the refinement.
+TEST(IcpKde, EachAlignStartsFromACleanState) {
+  const Cloud::Ptr bun0 = kdereg::test::loadTestCloud<Point>("bun0.pcd");
+  const Cloud::Ptr bun4 = kdereg::test::loadTestCloud<Point>("bun4.pcd");
+  IcpKde icp;
+  configure(icp, bun0, bun4, 0.05);
+  Cloud aligned;
+  icp.align(aligned);
+  const Eigen::Matrix4f first = icp.getFinalTransformation();
+  const int iterations = icp.getFinalNumIterations();
+  configure(icp, bun4, bun0, 0.05);
+  icp.align(aligned);
+  configure(icp, bun0, bun4, 0.05);
+  icp.align(aligned);
+  EXPECT_EQ(icp.getFinalTransformation(), first);
+  EXPECT_EQ(icp.getFinalNumIterations(), iterations);
+  // A refinement with a different estimator changes the refined pose but not the robust phase.
+  IcpKde other;
+  other.setRefinementEstimation(pcl::make_shared<KDE>(kdereg::Params::paper()));
+  configure(other, bun0, bun4, 0.05);
+  other.align(aligned);
+  EXPECT_EQ(other.getRobustIterations(), icp.getRobustIterations());
+  EXPECT_EQ(other.getRobustScore(), icp.getRobustScore());
+}
+
+TEST(IcpKde, RejectsBadOptions) {
+  IcpKde icp;
+  EXPECT_THROW(icp.setScoreScale(-1.0), std::invalid_argument);
+  EXPECT_THROW(icp.setScoreScale(std::nan("")), std::invalid_argument);
+  EXPECT_THROW(icp.setRefinementEstimation(nullptr), std::invalid_argument);
+  EXPECT_NO_THROW(icp.setScoreScale(0.0));
+  EXPECT_EQ(icp.getChosenPhase(), IcpKde::Phase::None);
+}
+
+TEST(IcpKde, AFixedScoreScaleIsUsed) {
+  const Cloud::Ptr bun0 = kdereg::test::loadTestCloud<Point>("bun0.pcd");
+  IcpKde icp;
+  configure(icp, bun0, bun0, 0.05);
+  Cloud aligned;
+  icp.align(aligned);
+  const double spacing = icp.getLastScoreScale();
+  EXPECT_GT(spacing, 0.0);
+  EXPECT_LT(spacing, 0.05 * diagonalOf(*bun0));  // bun0: 397 points, 2.5 % of the diagonal
+  icp.setScoreScale(0.5 * spacing);
+  icp.align(aligned);
+  EXPECT_EQ(icp.getLastScoreScale(), 0.5 * spacing);
+  EXPECT_NEAR(icp.getRobustScore(), 1.0, 1e-6);  // source = target, identity
+}
+
+}  // namespace
