@@ -8,12 +8,15 @@
 #include <pcl/registration/correspondence_rejection_one_to_one.h>
 #include <pcl/registration/correspondence_rejection_trimmed.h>
 #include <pcl/registration/icp.h>
+#include <pcl/registration/icp_kde.h>
 #include <pcl/registration/transformation_estimation_kde.h>
 #include <pcl/registration/transformation_estimation_svd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -29,7 +32,22 @@ using namespace kdereg::apps;
 using Point = pcl::PointXYZ;
 using Cloud = pcl::PointCloud<Point>;
 using Icp = pcl::IterativeClosestPoint<Point, Point>;
+using IcpKde = pcl::IterativeClosestPointKDE<Point, Point>;
 using Kde = pcl::registration::TransformationEstimationKDE<Point, Point>;
+
+// The estimator with a count of its ICP calls, so that the log tells the two phases of
+// --two-phase apart (the refinement's estimator is another object).
+class CountedKde : public Kde {
+ public:
+  using Kde::Kde;
+  using Kde::estimateRigidTransformation;
+  void estimateRigidTransformation(const Cloud& src, const Cloud& tgt,
+                                   const pcl::Correspondences& c, Matrix4& m) const override {
+    ++calls;
+    Kde::estimateRigidTransformation(src, tgt, c, m);
+  }
+  mutable std::size_t calls = 0;
+};
 using Criteria = pcl::registration::DefaultConvergenceCriteria<float>;
 
 constexpr const char* kTool = "kdereg_icp";
@@ -48,6 +66,7 @@ struct IcpSettings {
   double voxel_leaf = 0.0;
   std::vector<std::string> rejectors;
   bool reciprocal = false;
+  bool two_phase = false;
 };
 
 // One ICP iteration as seen from the visualisation callback, which PCL calls after each estimate.
@@ -56,6 +75,7 @@ struct IterationLog {
   double fitness = 0.0;  // mean squared correspondence distance after this iteration's update
   double ms = 0.0;
   bool has_kde = false;
+  bool refinement = false;  // --two-phase: an iteration of the least-squares refinement
   Eigen::Vector3d bandwidth = Eigen::Vector3d::Zero();
   int kde_rounds = 0;
   std::string termination;
@@ -168,7 +188,11 @@ int run(int argc, char** argv) {
        "median[:F] (squared distance <= F x median, F default 3) | trimmed:R (keep the best "
        "fraction R)")
       ("reciprocal", po::bool_switch(&s.reciprocal),
-       "use reciprocal correspondences only (setUseReciprocalCorrespondences)");
+       "use reciprocal correspondences only (setUseReciprocalCorrespondences)")
+      ("two-phase", po::bool_switch(&s.two_phase),
+       "pcl::IterativeClosestPointKDE: ICP with the KDE estimator, then least squares from its "
+       "result within the iterations left, keeping the pose that lands more source points on "
+       "the target (docs/ICP.md); needs a KDE estimator");
   if (!cl.parse(argc, argv, kUsage, icp_opts)) return 0;
   const EstimatorOptions& est = cl.estimator;
   const OutputOptions& out = cl.output;
@@ -179,6 +203,9 @@ int run(int argc, char** argv) {
   if (!(s.voxel_leaf >= 0.0)) throw UsageError("--voxel-leaf must be >= 0 (0 = off)");
   if (!(s.transformation_epsilon >= 0.0) || !(s.euclidean_fitness_epsilon >= 0.0)) {
     throw UsageError("--transformation-epsilon and --euclidean-fitness-epsilon must be >= 0");
+  }
+  if (s.two_phase && est.kind() != EstimatorKind::Kde) {
+    throw UsageError("--two-phase needs a KDE estimator (not --estimator svd)");
   }
   std::vector<pcl::registration::CorrespondenceRejector::Ptr> rejectors;
   for (const std::string& spec : s.rejectors) rejectors.push_back(makeRejector(spec));
@@ -210,10 +237,13 @@ int run(int argc, char** argv) {
   tree->setInputCloud(tgt);
   say("target k-d tree built in %.1f ms", step.ms());
 
-  Icp icp;
-  Kde::Ptr kde;
+  const std::unique_ptr<Icp> icp_object =
+      s.two_phase ? std::make_unique<IcpKde>() : std::make_unique<Icp>();
+  Icp& icp = *icp_object;
+  auto* two_phase = dynamic_cast<IcpKde*>(icp_object.get());
+  pcl::shared_ptr<CountedKde> kde;
   if (est.kind() == EstimatorKind::Kde) {
-    kde = pcl::make_shared<Kde>(est.params());
+    kde = pcl::make_shared<CountedKde>(est.params());
     icp.setTransformationEstimation(kde);
   } else {
     icp.setTransformationEstimation(
@@ -236,6 +266,7 @@ int run(int argc, char** argv) {
   std::vector<IterationLog> log;
   pcl::Indices last_sources;
   Eigen::VectorXd last_weights;
+  std::size_t kde_calls_seen = 0;
   Stopwatch iteration_clock;
   std::function<Icp::UpdateVisualizerCallbackSignature> callback =
       [&](const Cloud& moved, const pcl::Indices& si, const Cloud& target_cloud,
@@ -244,7 +275,11 @@ int run(int argc, char** argv) {
         IterationLog entry;
         entry.correspondences = si.size();
         entry.fitness = meanSquaredDistance(moved, si, target_cloud, ti);
-        if (kde) {
+        // With --two-phase an iteration in which the KDE estimator was not called is one of the
+        // least-squares refinement; the weights written are the robust phase's last.
+        entry.refinement = two_phase != nullptr && kde->calls == kde_calls_seen;
+        if (kde) kde_calls_seen = kde->calls;
+        if (kde && !entry.refinement) {
           if (!kde->lastEstimateSucceeded()) {
             throw kdereg::InvalidInput("ICP iteration " + std::to_string(log.size() + 1) +
                                        ": the KDE estimate failed: " + kde->getLastError());
@@ -257,12 +292,17 @@ int run(int argc, char** argv) {
             entry.bandwidth = r.bandwidths.back();
           }
           last_weights = r.weights;
+          last_sources = si;
+        } else if (!kde) {
+          last_sources = si;
         }
-        last_sources = si;
         entry.ms = iteration_clock.ms();
         iteration_clock.reset();
         log.push_back(entry);
-        if (entry.has_kde) {
+        if (entry.refinement) {
+          say("iteration %zu (least-squares refinement): %zu correspondences, fitness %.6g "
+              "(%.1f ms)", log.size(), entry.correspondences, entry.fitness, entry.ms);
+        } else if (entry.has_kde) {
           say("iteration %zu: %zu correspondences, fitness %.6g, bandwidth %.4g, %d KDE rounds "
               "(%.1f ms)", log.size(), entry.correspondences, entry.fitness,
               entry.bandwidth.maxCoeff(), entry.kde_rounds, entry.ms);
@@ -331,6 +371,16 @@ int run(int argc, char** argv) {
                                {"rejectors", s.rejectors},
                                {"reciprocal", s.reciprocal}};
     doc["settings"] = settings;
+    if (two_phase) {
+      const bool refined = two_phase->getChosenPhase() == IcpKde::Phase::Refined;
+      const auto number = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); };
+      doc["two_phase"] = {{"kept", refined ? "refined" : "robust"},
+                          {"robust_iterations", two_phase->getRobustIterations()},
+                          {"refinement_iterations", two_phase->getRefinementIterations()},
+                          {"robust_score", number(two_phase->getRobustScore())},
+                          {"refined_score", number(two_phase->getRefinedScore())},
+                          {"score_scale", number(two_phase->getLastScoreScale())}};
+    }
     nlohmann::json entries = nlohmann::json::array();
     for (std::size_t i = 0; i < log.size(); ++i) {
       const IterationLog& e = log[i];
@@ -339,7 +389,8 @@ int run(int argc, char** argv) {
                           {"fitness", e.fitness},
                           {"time_ms", e.ms}};
       j["bandwidth"] = e.has_kde ? vectorJson(e.bandwidth) : nlohmann::json();
-      if (kde) {
+      if (two_phase) j["phase"] = e.refinement ? "refinement" : "robust";
+      if (kde && !e.refinement) {
         j["kde_rounds"] = e.kde_rounds;
         j["kde_termination"] = e.termination;
       }
@@ -350,6 +401,14 @@ int run(int argc, char** argv) {
     writeJsonFile(out.json, doc);
   }
   say("outputs written in %.1f ms; total %.1f ms", step.ms(), total.ms());
+  if (two_phase) {
+    std::cerr << kTool << ": two-phase: " << two_phase->getRobustIterations() << " robust + "
+              << two_phase->getRefinementIterations() << " refinement iterations, alignment score "
+              << two_phase->getRobustScore() << " robust / " << two_phase->getRefinedScore()
+              << " refined (scale " << two_phase->getLastScoreScale() << "); kept the "
+              << (two_phase->getChosenPhase() == IcpKde::Phase::Refined ? "refined" : "robust")
+              << " pose\n";
+  }
   std::cerr << kTool << ": " << est.name() << ": " << (icp.hasConverged() ? "converged" : "did not converge")
             << " (" << stateName(state) << ") after " << log.size() << " iterations, fitness score "
             << fitness_score << "\n";

@@ -492,9 +492,9 @@ BENCHMARK(BM_IcpPairedMillion)->Unit(benchmark::kMillisecond)->UseRealTime()->It
 // pcl::IterativeClosestPointKDE (robust phase, least-squares refinement, score) against
 // pcl::IterativeClosestPoint with PCL's SVD, alternating as above: `ratio` is its time over the SVD
 // run's, `iterations` both phases together, `robust` / `refinement` each phase's.
-// Arg: 0 = cturtle, 1 = the 1,003,188-point cloud.
+// On cturtle; one pair per run, as each ICP runs to convergence (about half a minute on 2 cores).
 void BM_IcpPairedTwoPhase(benchmark::State& state) {
-  const Cloud& target = state.range(0) == 0 ? turtle() : turtleMillion();
+  const Cloud& target = turtle();
   Cloud::Ptr src(new Cloud), tgt(new Cloud(target));
   pcl::transformPointCloud(target, *src, kIcpMove);
   auto svd = std::make_shared<Counting<SVD>>();
@@ -535,8 +535,12 @@ void BM_IcpPairedTwoPhase(benchmark::State& state) {
                                    pcl::IterativeClosestPointKDE<Point, Point>::Phase::Refined;
   state.counters["err_deg"] = rotationErrorDeg(two_phase.getFinalTransformation(),
                                                kIcpMove.inverse().matrix());
+  state.counters["svd_err_deg"] = rotationErrorDeg(plain.getFinalTransformation(),
+                                                   kIcpMove.inverse().matrix());
+  state.counters["robust_score"] = two_phase.getRobustScore();
+  state.counters["refined_score"] = two_phase.getRefinedScore();
 }
-BENCHMARK(BM_IcpPairedTwoPhase)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+BENCHMARK(BM_IcpPairedTwoPhase)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 
 BENCHMARK(BM_IcpSVD)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_IcpKdePlugin)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();

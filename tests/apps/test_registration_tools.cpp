@@ -246,6 +246,46 @@ TEST_F(RegistrationTools, IcpWithKdeLogsTheBandwidthOfEveryIterationAndWritesWei
   EXPECT_FLOAT_EQ(hi, 1.0f);
 }
 
+// --two-phase (pcl::IterativeClosestPointKDE): the log marks each iteration's phase, the phases
+// add up to the iterations, and the pose is the robust phase's (the plain run's) unless the
+// refinement scored higher.
+TEST_F(RegistrationTools, IcpTwoPhaseReportsBothPhasesAndKeepsTheHigherScoringPose) {
+  const std::string common = kBun0 + " " + kBun4 + " --max-correspondence-distance 0.05";
+  const ToolRun plain = run(kIcp, common);
+  ASSERT_EQ(plain.code, 0) << plain.err;
+  const ToolRun r = run(kIcp, common + " --two-phase -v --json " + path("two.json"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = loadJson(path("two.json"));
+  const nlohmann::json& t = j.at("two_phase");
+  const int robust = t.at("robust_iterations").get<int>();
+  const int refinement = t.at("refinement_iterations").get<int>();
+  EXPECT_GT(robust, 0);
+  EXPECT_GT(refinement, 0);
+  EXPECT_EQ(static_cast<std::size_t>(robust + refinement), j.at("log").size());
+  EXPECT_EQ(j.at("iterations").get<int>(), robust + refinement);
+  for (std::size_t i = 0; i < j.at("log").size(); ++i) {
+    const nlohmann::json& e = j.at("log")[i];
+    const bool in_refinement = static_cast<int>(i) >= robust;
+    EXPECT_EQ(e.at("phase"), in_refinement ? "refinement" : "robust") << i;
+    EXPECT_EQ(e.contains("kde_rounds"), !in_refinement) << i;
+  }
+  EXPECT_NE(r.err.find("(least-squares refinement)"), std::string::npos) << r.err;
+  const double robust_score = t.at("robust_score").get<double>();
+  const double refined_score = t.at("refined_score").get<double>();
+  EXPECT_GT(t.at("score_scale").get<double>(), 0.0);
+  std::printf("[ measured ] kdereg_icp --two-phase bun0 -> bun4: %d + %d iterations, scores %.4f / "
+              "%.4f, kept %s\n", robust, refinement, robust_score, refined_score,
+              t.at("kept").get<std::string>().c_str());
+  if (t.at("kept") == "robust") {
+    EXPECT_GE(robust_score, refined_score);
+    EXPECT_TRUE(lastMatrix(r.out).isApprox(lastMatrix(plain.out), 1e-9)) << r.out << plain.out;
+  } else {
+    EXPECT_EQ(t.at("kept"), "refined");
+    EXPECT_GT(refined_score, robust_score);
+    EXPECT_FALSE(lastMatrix(r.out).isApprox(lastMatrix(plain.out), 1e-9));
+  }
+}
+
 // The estimator options reach the estimator: with the acceptance refit (Params::icp()'s default)
 // the final weights are the refit's 0/1 decisions; with --acceptance off they are density weights.
 TEST_F(RegistrationTools, IcpEstimatorOptionsReachTheEstimatorAndTheReport) {
@@ -776,6 +816,8 @@ const BadInput kBadInputs[] = {
     {"IcpUnwritableOutput", "icp", "{data}bun0.pcd {data}bun4.pcd --matrix {dir}/no/such/dir/m.txt",
      "cannot write to directory"},
     {"IcpBadOption", "icp", "{data}bun0.pcd {data}bun4.pcd --reject median:x", "median:x", 2},
+    {"IcpTwoPhaseWithSvd", "icp", "{data}bun0.pcd {data}bun4.pcd --two-phase --estimator svd",
+     "--two-phase needs a KDE estimator", 2},
     {"IcpBadBandwidthScale", "icp", "{data}bun0.pcd {data}bun4.pcd --bandwidth-scale 0",
      "--bandwidth-scale must be > 0", 2},
     {"IcpBadEvaluator", "icp", "{data}bun0.pcd {data}bun4.pcd --density-evaluator fast",
