@@ -13,7 +13,8 @@ made under the same machine conditions:
      GLIBC_TUNABLES=glibc.malloc.hugetlb=1 (huge pages: fewer page faults); and with glibc's mmap
      and trim thresholds raised (NOFAULT: every call's memory is reused from the heap, so no call
      pays page faults, the setting where PCL's SVD is fastest).
-  2. speed_bench BM_IcpPaired (cturtle, 10 forced iterations) and BM_IcpPairedMillion (a 1e6-point
+  2. speed_bench BM_IcpPaired (cturtle, 10 forced iterations), BM_IcpPairedTwoPhase
+     (IterativeClosestPointKDE, to convergence) and BM_IcpPairedMillion (a 1e6-point
      cloud made from cturtle): SVD and KDE ICP runs alternated, median ratio.
   3. kdereg_icp on cturtle with the docs/TOOLS.md command, --estimator svd and kde alternated five
      times each: ICP time (the tool's -v line) and ICP iterations.
@@ -150,6 +151,7 @@ def main():
                                                        weights, re.M))
     pair = {int(k.split("/")[1]): v for k, v in icp.items() if k.startswith("BM_IcpPaired/")}
     million = icp["BM_IcpPairedMillion"]
+    two = icp["BM_IcpPairedTwoPhase"]
 
     doc = f"""# Benchmarks
 
@@ -216,6 +218,16 @@ KDE time / SVD time, median.
 The same on a 1,003,188-point cloud made from cturtle (every point and five copies moved by
 N(0, 3 mm), seed 1; `BM_IcpPairedMillion`): ratio {million['ratio']:.2f}×, ICP iterations
 SVD {million['svd_iterations']:.0f}, KDE {million['kde_iterations']:.0f}.
+
+`pcl::IterativeClosestPointKDE` (robust phase, least-squares refinement, alignment score;
+`BM_IcpPairedTwoPhase`) against PCL's SVD ICP on cturtle with the same move and distance, both run
+to convergence (transformation epsilon 1e-8, at most 50 iterations), one SVD run + one subclass
+run {two['real_time'] / 1000:.1f} s, ratio {two['ratio']:.2f}×; SVD stopped after {two['svd_iterations']:.0f}
+iterations {two['svd_err_deg']:.2f}° from the truth, the subclass after {two['robust']:.0f} robust +
+{two['refinement']:.0f} refinement iterations {two['err_deg']:.2f}° from it ({'refined' if two['refined_kept'] else 'robust'} pose kept,
+scores {two['robust_score']:.4f} / {two['refined_score']:.4f}). On this dense cloud PCL's epsilon stops ICP
+far from the truth and the refinement spends the iterations left creeping; the time per iteration
+is the drop-in's (robust) or least squares' (refinement), see docs/ICP.md.
 
 `kdereg_icp` with the docs/TOOLS.md command on cturtle, `--estimator svd` and kde alternated
 {a.tool_reps} times (ICP time from `-v`):

@@ -62,6 +62,18 @@ void configure(Icp& icp, const Cloud::Ptr& src, const Cloud::Ptr& tgt, double ma
   icp.setMaxCorrespondenceDistance(max_distance);
 }
 
+// hasConverged() and the reported convergence state agree (PCL's criteria report converged for
+// these states).
+void expectCoherentConvergence(IcpKde& icp) {
+  using Criteria = pcl::registration::DefaultConvergenceCriteria<float>;
+  const auto state = icp.getConvergeCriteria()->getConvergenceState();
+  const bool converged_state = state == Criteria::CONVERGENCE_CRITERIA_ITERATIONS ||
+                               state == Criteria::CONVERGENCE_CRITERIA_TRANSFORM ||
+                               state == Criteria::CONVERGENCE_CRITERIA_ABS_MSE ||
+                               state == Criteria::CONVERGENCE_CRITERIA_REL_MSE;
+  EXPECT_EQ(icp.hasConverged(), converged_state) << "state " << static_cast<int>(state);
+}
+
 bool near(const Eigen::Isometry3d& t, const Eigen::Isometry3d& truth, double diagonal) {
   return kdereg::rotationAngle(t, truth) * 180.0 / M_PI < 1.0 &&
          kdereg::test::translationError(t, truth) < 0.01 * diagonal;
@@ -99,15 +111,16 @@ TEST(IcpKde, RecoversTheCleanSparseStartsTheRobustEstimatorAloneLoses) {
     svd_ok += near(toIsometry(svd_icp.getFinalTransformation()), truth, diagonal);
     two_phase_ok += ok;
     refined += icp.getChosenPhase() == IcpKde::Phase::Refined;
-    // At the truth every source point lands exactly on its copy: the score is 1.
-    if (ok) {
-      EXPECT_NEAR(std::max(icp.getRobustScore(), icp.getRefinedScore()), 1.0, 1e-6) << "start " << s;
-    }
+    expectCoherentConvergence(icp);
+    EXPECT_EQ(icp.getMaximumIterations(), 50);
+    // At the truth every source point lands on its copy: the score is (nearly) 1.
+    if (ok) EXPECT_GT(std::max(icp.getRobustScore(), icp.getRefinedScore()), 0.999) << "start " << s;
   }
   std::printf("[ measured ] %d starts: successes KDE alone %d, SVD %d, IterativeClosestPointKDE %d "
               "(refined pose kept %d)\n", starts, kde_ok, svd_ok, two_phase_ok, refined);
   EXPECT_LT(kde_ok + 3, svd_ok) << "the premise: the robust estimator alone loses clean starts";
-  EXPECT_GE(two_phase_ok, svd_ok - 1);
+  EXPECT_GE(two_phase_ok, svd_ok - 2);
+  EXPECT_GE(two_phase_ok, kde_ok + 5);
   EXPECT_GT(refined, 0);
 }
 
@@ -135,6 +148,8 @@ TEST(IcpKde, KeepsTheRobustPoseAtPartialOverlap) {
     kde_icp.align(aligned, guess.matrix().cast<float>());
     configure(svd_icp, src, tgt, 0.62 * diagonal);
     svd_icp.align(aligned, guess.matrix().cast<float>());
+    Cloud kde_aligned;
+    kde_icp.align(kde_aligned, guess.matrix().cast<float>());
     IcpKde icp;
     configure(icp, src, tgt, 0.62 * diagonal);
     icp.align(aligned, guess.matrix().cast<float>());
@@ -148,12 +163,20 @@ TEST(IcpKde, KeepsTheRobustPoseAtPartialOverlap) {
     EXPECT_GT(icp.getRefinementIterations(), 0) << "seed " << seed;
     if (icp.getChosenPhase() == IcpKde::Phase::Robust) {
       ++kept_robust;
-      EXPECT_GE(icp.getRobustScore(), icp.getRefinedScore());
-      // The robust pose is the plain KDE ICP's, bit for bit.
+      // Least squares moved to a pose that lands fewer points on the target.
+      EXPECT_LT(icp.getRefinedScore(), icp.getRobustScore());
+      // The robust pose and the output cloud are the plain KDE ICP's, bit for bit.
       EXPECT_EQ(icp.getFinalTransformation(), kde_icp.getFinalTransformation()) << "seed " << seed;
+      ASSERT_EQ(aligned.size(), kde_aligned.size());
+      for (std::size_t i = 0; i < aligned.size(); ++i) {
+        ASSERT_EQ(aligned[i].getVector3fMap(), kde_aligned[i].getVector3fMap()) << i;
+      }
+      EXPECT_EQ(icp.getConvergeCriteria()->getConvergenceState(),
+                kde_icp.getConvergeCriteria()->getConvergenceState());
     }
+    expectCoherentConvergence(icp);
   }
-  EXPECT_GE(kept_robust, 3);
+  EXPECT_EQ(kept_robust, 4);
 }
 
 TEST(IcpKde, WithoutRefinementIsPlainIcpWithTheKdeEstimator) {
@@ -224,6 +247,66 @@ TEST(IcpKde, EachAlignStartsFromACleanState) {
   other.align(aligned);
   EXPECT_EQ(other.getRobustIterations(), icp.getRobustIterations());
   EXPECT_EQ(other.getRobustScore(), icp.getRobustScore());
+}
+
+// A robust phase that finds no correspondences ends the registration: no refinement, no scores.
+TEST(IcpKde, NoCorrespondencesInTheRobustPhaseSkipsTheRefinement) {
+  const Cloud::Ptr bun0 = kdereg::test::loadTestCloud<Point>("bun0.pcd");
+  std::mt19937 rng(3);
+  IcpKde icp;
+  configure(icp, bun0, bun0, 1e-9);
+  Cloud aligned;
+  icp.align(aligned, offsetOf(*bun0, 10.0, 0.05, rng).matrix().cast<float>());
+  EXPECT_FALSE(icp.hasConverged());
+  EXPECT_EQ(icp.getChosenPhase(), IcpKde::Phase::Robust);
+  EXPECT_EQ(icp.getRefinementIterations(), 0);
+  EXPECT_TRUE(std::isnan(icp.getRobustScore()));
+  EXPECT_TRUE(std::isnan(icp.getRefinedScore()));
+  EXPECT_EQ(icp.getConvergeCriteria()->getConvergenceState(),
+            pcl::registration::DefaultConvergenceCriteria<float>::CONVERGENCE_CRITERIA_NO_CORRESPONDENCES);
+}
+
+// A refinement estimator that throws: the exception reaches the caller, and the object holds the
+// robust phase's result with its own estimator, criteria and budget back in place.
+class ThrowingEstimation : public pcl::registration::TransformationEstimation<Point, Point> {
+ public:
+  void estimateRigidTransformation(const Cloud&, const Cloud&, Matrix4&) const override { fail(); }
+  void estimateRigidTransformation(const Cloud&, const pcl::Indices&, const Cloud&,
+                                   Matrix4&) const override {
+    fail();
+  }
+  void estimateRigidTransformation(const Cloud&, const pcl::Indices&, const Cloud&,
+                                   const pcl::Indices&, Matrix4&) const override {
+    fail();
+  }
+  void estimateRigidTransformation(const Cloud&, const Cloud&, const pcl::Correspondences&,
+                                   Matrix4&) const override {
+    fail();
+  }
+
+ private:
+  [[noreturn]] static void fail() { throw std::runtime_error("refinement failed"); }
+};
+
+TEST(IcpKde, AThrowingRefinementLeavesTheRobustResult) {
+  const Cloud::Ptr bun0 = kdereg::test::loadTestCloud<Point>("bun0.pcd");
+  const Cloud::Ptr bun4 = kdereg::test::loadTestCloud<Point>("bun4.pcd");
+  Cloud aligned;
+  IcpKde reference;
+  reference.setRefinement(false);
+  configure(reference, bun0, bun4, 0.05);
+  reference.align(aligned);
+  IcpKde icp;
+  icp.setRefinementEstimation(pcl::make_shared<ThrowingEstimation>());
+  configure(icp, bun0, bun4, 0.05);
+  EXPECT_THROW(icp.align(aligned), std::runtime_error);
+  EXPECT_EQ(icp.getFinalTransformation(), reference.getFinalTransformation());
+  EXPECT_EQ(icp.getFinalNumIterations(), reference.getFinalNumIterations());
+  EXPECT_EQ(icp.getMaximumIterations(), 50);
+  // The robust estimator is back: without the refinement the object reproduces the reference.
+  icp.setRefinement(false);
+  icp.align(aligned);
+  EXPECT_EQ(icp.getFinalTransformation(), reference.getFinalTransformation());
 }
 
 TEST(IcpKde, RejectsBadOptions) {

@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // PCL's own ICP tests (test/registration/test_registration.cpp: ICP_translated,
 // IterativeClosestPoint, IterativeClosestPointWithRejectors) with TransformationEstimationKDE
-// injected, same data, settings and tolerances. Differences from PCL, all deliberate:
+// injected (and the last two also with pcl::IterativeClosestPointKDE in place of
+// pcl::IterativeClosestPoint), same data, settings and tolerances. Differences from PCL, all deliberate:
 // - random numbers come from a seeded std::mt19937 instead of rand() (newer PCL calls srand(0) in
 //   sampleRandomTransform, so all its 10 rejector cases are one and the same transform);
 // - IterativeClosestPoint: PCL's reference matrix is what least squares converges to on bun0 → bun4,
@@ -14,8 +15,10 @@
 #include <pcl/registration/correspondence_rejection_median_distance.h>
 #include <pcl/registration/correspondence_rejection_sample_consensus.h>
 #include <pcl/registration/icp.h>
+#include <pcl/registration/icp_kde.h>
 #include <pcl/registration/transformation_estimation_kde.h>
 
+#include <memory>
 #include <random>
 
 #include "pcl/pcl_test_utils.h"
@@ -58,9 +61,12 @@ TEST(PclIcpWithKde, ICP_translated) { translatedCase(5, 0); }
 TEST(PclIcpWithKde, ICP_translatedWith200Points) { translatedCase(200, 1); }
 
 Eigen::Matrix4f runBunnyIcp(const pcl::registration::TransformationEstimation<Point, Point>::Ptr& est,
-                            std::size_t* aligned_size) {
+                            std::size_t* aligned_size, bool two_phase = false) {
   const Cloud::Ptr source = loadBunny("bun0.pcd");
-  pcl::IterativeClosestPoint<Point, Point> reg;
+  const std::unique_ptr<pcl::IterativeClosestPoint<Point, Point>> icp =
+      two_phase ? std::make_unique<pcl::IterativeClosestPointKDE<Point, Point>>()
+                : std::make_unique<pcl::IterativeClosestPoint<Point, Point>>();
+  pcl::IterativeClosestPoint<Point, Point>& reg = *icp;
   if (est) reg.setTransformationEstimation(est);
   reg.setInputSource(source);
   reg.setInputTarget(loadBunny("bun4.pcd"));
@@ -94,9 +100,10 @@ TEST(PclIcpWithKde, IterativeClosestPointSvdReproducesPclReference) {
 // plugin's default Params::icp(): 0.94°, 0.5 mm; the earlier preset with the rule's bandwidth and
 // radius 4.03 gave 1.56°, 0.8 mm; the 400-point scans fix the pose only to about 0.8°: trimmed ICP
 // started at Stanford's pose drifts that far), and closer to it than PCL's reference (6.6°, 3.9 mm).
-TEST(PclIcpWithKde, IterativeClosestPoint) {
+void bunnyCase(bool two_phase) {
   std::size_t size = 0;
-  const Eigen::Isometry3d kde = toIsometry(runBunnyIcp(pcl::make_shared<KDE>(), &size));
+  const Eigen::Isometry3d kde =
+      toIsometry(runBunnyIcp(two_phase ? nullptr : pcl::make_shared<KDE>(), &size, two_phase));
   Eigen::Matrix4f pcl_ref;
   pcl_ref << 0.8806f, 0.036481287f, -0.4724f, 0.03453f, -0.02354f, 0.9992f, 0.03326f, -0.001519f,
       0.4732f, -0.01817f, 0.8808f, 0.04116f, 0, 0, 0, 1;
@@ -113,6 +120,9 @@ TEST(PclIcpWithKde, IterativeClosestPoint) {
   EXPECT_TRUE(kdereg::test::posesNear(kde, truth, 1.5 * M_PI / 180.0, 0.0024));
   EXPECT_LT(kdereg::rotationAngle(kde, truth), kdereg::rotationAngle(ref, truth));
 }
+TEST(PclIcpWithKde, IterativeClosestPoint) { bunnyCase(false); }
+// pcl::IterativeClosestPointKDE with its defaults (the same estimator, plus the refinement).
+TEST(PclIcpWithKde, IterativeClosestPointKdeSubclass) { bunnyCase(true); }
 
 // PCL: TEST(PCL, IterativeClosestPointWithRejectors): bun0 against itself moved by a random global
 // transform (angle < 2π, translation in [0, 10)³), source offset by a random translation in
@@ -128,9 +138,12 @@ Eigen::Affine3f sampleRandomTransform(std::mt19937& rng, float max_angle, float 
   return Eigen::Translation3f(translation) * Eigen::Affine3f(Eigen::AngleAxisf(angle, axis));
 }
 
-void rejectorCases(const kdereg::Params& params, unsigned seed) {
+void rejectorCases(const kdereg::Params& params, unsigned seed, bool two_phase = false) {
   const Cloud::Ptr bun0 = loadBunny("bun0.pcd");
-  pcl::IterativeClosestPoint<Point, Point> reg;
+  const std::unique_ptr<pcl::IterativeClosestPoint<Point, Point>> icp =
+      two_phase ? std::make_unique<pcl::IterativeClosestPointKDE<Point, Point>>()
+                : std::make_unique<pcl::IterativeClosestPoint<Point, Point>>();
+  pcl::IterativeClosestPoint<Point, Point>& reg = *icp;
   reg.setTransformationEstimation(pcl::make_shared<KDE>(params));
   reg.setMaximumIterations(50);
   reg.setTransformationEpsilon(1e-8);
@@ -160,5 +173,8 @@ void rejectorCases(const kdereg::Params& params, unsigned seed) {
 
 // With the plugin's default options.
 TEST(PclIcpWithKde, IterativeClosestPointWithRejectors) { rejectorCases(KDE().getParams(), 0); }
+TEST(PclIcpWithKde, IterativeClosestPointKdeSubclassWithRejectors) {
+  rejectorCases(KDE().getParams(), 0, true);
+}
 
 }  // namespace

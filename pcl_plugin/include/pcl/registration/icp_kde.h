@@ -10,6 +10,8 @@
 #include <pcl/registration/icp.h>
 #include <pcl/registration/transformation_estimation_kde.h>
 
+#include <limits>
+
 namespace pcl {
 
 /// \brief ICP that runs twice and keeps the better pose: first with the robust estimator
@@ -33,8 +35,9 @@ namespace pcl {
 ///
 /// Everything else is pcl::IterativeClosestPoint's: correspondence estimation, rejectors,
 /// convergence criteria, reciprocal correspondences. The maximum number of iterations bounds
-/// both phases together; getFinalNumIterations() returns their sum, hasConverged() the chosen
-/// phase's convergence. setTransformationEstimation() replaces the robust phase's estimator;
+/// both phases together; getFinalNumIterations() returns their sum, hasConverged() and
+/// getConvergeCriteria()->getConvergenceState() the chosen phase's convergence. The refinement
+/// runs under fresh convergence criteria with the user's settings (PCL's own keep the last MSE). setTransformationEstimation() replaces the robust phase's estimator;
 /// setRefinementEstimation() the refinement's, and setRefinement(false) runs the robust phase
 /// alone (then this is plain ICP with the KDE estimator). Each align() starts from a clean state:
 /// nothing is carried from one registration to the next.
@@ -63,15 +66,17 @@ class IterativeClosestPointKDE : public IterativeClosestPoint<PointSource, Point
   void setRefinementEstimation(const TransformationEstimationPtr& e);
   TransformationEstimationPtr getRefinementEstimation() const { return refinement_estimation_; }
   /// δ of the alignment score in the clouds' units; 0 (default) = the target's median
-  /// nearest-neighbour spacing, measured on up to 2000 evenly spaced target points per align().
+  /// nearest-neighbour spacing, measured on at most 2000 evenly spaced target points per align().
   /// Negative or non-finite values are an error (std::invalid_argument).
   void setScoreScale(double delta);
   double getScoreScale() const { return score_scale_; }
 
-  /// Phase whose pose the last align() returned (None before the first, or if it failed early).
+  /// Phase whose pose the last align() returned (None before the first). An align() that fails
+  /// before ICP starts (no source or target set) leaves the previous align()'s results.
   Phase getChosenPhase() const { return chosen_; }
-  /// Alignment scores of the last align()'s robust and refined poses (refined: NaN when the
-  /// refinement did not run), and the δ used.
+  /// Alignment scores of the last align()'s robust and refined poses and the δ used; all three
+  /// are NaN when the refinement did not run (turned off, no iterations left, no correspondences
+  /// in the robust phase, no spacing), as the scores are only computed to compare the two.
   double getRobustScore() const { return robust_score_; }
   double getRefinedScore() const { return refined_score_; }
   double getLastScoreScale() const { return last_delta_; }
@@ -81,16 +86,19 @@ class IterativeClosestPointKDE : public IterativeClosestPoint<PointSource, Point
   int getRobustIterations() const { return robust_iterations_; }
   int getRefinementIterations() const { return refinement_iterations_; }
 
-  /// The alignment score s(T) of `transformation` (source → target) against the current target,
-  /// with δ = `delta` (> 0). Needs the clouds set (initCompute()); returns NaN if they are not.
-  double alignmentScore(const Matrix4& transformation, double delta);
-  /// The target's median nearest-neighbour spacing (the default δ); NaN without a target.
-  double targetSpacing();
 
  protected:
   void computeTransformation(PointCloudSource& output, const Matrix4& guess) override;
 
+  // Inside computeTransformation() (the clouds and tree_ are set): s(T) of `transformation` with
+  // δ = `delta` > 0, distances in x, y, z; and the target's median nearest-neighbour spacing
+  // (NaN if every sampled point coincides with its neighbours).
+  double alignmentScore(const Matrix4& transformation, double delta) const;
+  double targetSpacing() const;
+
+  using Base::convergence_criteria_;
   using Base::converged_;
+  using Base::correspondences_;
   using Base::final_transformation_;
   using Base::indices_;
   using Base::input_;
@@ -98,6 +106,7 @@ class IterativeClosestPointKDE : public IterativeClosestPoint<PointSource, Point
   using Base::nr_iterations_;
   using Base::reg_name_;
   using Base::target_;
+  using Base::transformation_;
   using Base::transformation_estimation_;
   using Base::tree_;
 
@@ -107,7 +116,9 @@ class IterativeClosestPointKDE : public IterativeClosestPoint<PointSource, Point
   double score_scale_ = 0.0;
 
   Phase chosen_ = Phase::None;
-  double robust_score_ = 0.0, refined_score_ = 0.0, last_delta_ = 0.0;
+  double robust_score_ = std::numeric_limits<double>::quiet_NaN();
+  double refined_score_ = std::numeric_limits<double>::quiet_NaN();
+  double last_delta_ = std::numeric_limits<double>::quiet_NaN();
   int robust_iterations_ = 0, refinement_iterations_ = 0;
 };
 

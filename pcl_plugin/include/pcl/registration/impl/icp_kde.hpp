@@ -39,10 +39,10 @@ void IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::setScoreScale(d
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
-double IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::targetSpacing() {
+double IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::targetSpacing() const {
   if (!target_ || target_->empty() || !tree_) return std::numeric_limits<double>::quiet_NaN();
   const std::size_t n = target_->size();
-  const std::size_t step = std::max<std::size_t>(1, n / 2000);
+  const std::size_t step = (n + 1999) / 2000;  // at most 2000 queries
   std::vector<double> spacing;
   spacing.reserve(n / step + 1);
   pcl::Indices k(2);
@@ -51,10 +51,13 @@ double IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::targetSpacing
     const PointTarget& q = (*target_)[i];
     if (!std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z)) continue;
     const int found = tree_->nearestKSearch(q, 2, k, d2);
-    // The nearest other point: the first hit is the point itself when it is in the tree.
+    // The nearest other point: the first hit is the point itself when it is in the tree. Distances
+    // are taken in x, y, z (a point representation set on the tree may weigh other fields).
     for (int j = 0; j < found; ++j) {
-      if (d2[static_cast<std::size_t>(j)] > 0.f) {
-        spacing.push_back(std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(j)])));
+      const PointTarget& r = (*target_)[static_cast<std::size_t>(k[static_cast<std::size_t>(j)])];
+      const double d = (Eigen::Vector3d(r.x, r.y, r.z) - Eigen::Vector3d(q.x, q.y, q.z)).norm();
+      if (d > 0.0) {
+        spacing.push_back(d);
         break;
       }
     }
@@ -67,10 +70,7 @@ double IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::targetSpacing
 
 template <typename PointSource, typename PointTarget, typename Scalar>
 double IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::alignmentScore(
-    const Matrix4& transformation, double delta) {
-  if (!input_ || !indices_ || !target_ || !tree_ || !(delta > 0.0)) {
-    return std::numeric_limits<double>::quiet_NaN();
-  }
+    const Matrix4& transformation, double delta) const {
   const Eigen::Matrix3d R = transformation.template topLeftCorner<3, 3>().template cast<double>();
   const Eigen::Vector3d t = transformation.template topRightCorner<3, 1>().template cast<double>();
   const double inv = 1.0 / (2.0 * delta * delta);
@@ -85,14 +85,17 @@ double IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::alignmentScor
     PointTarget q;
     q.x = static_cast<float>(m.x()), q.y = static_cast<float>(m.y()), q.z = static_cast<float>(m.z());
     ++count;
-    if (tree_->nearestKSearch(q, 1, k, d2) == 1) sum += std::exp(-static_cast<double>(d2[0]) * inv);
+    if (tree_->nearestKSearch(q, 1, k, d2) != 1) continue;
+    const PointTarget& r = (*target_)[static_cast<std::size_t>(k[0])];
+    sum += std::exp(-(Eigen::Vector3d(r.x, r.y, r.z) - m).squaredNorm() * inv);
   }
-  return count ? sum / static_cast<double>(count) : std::numeric_limits<double>::quiet_NaN();
+  return count ? sum / static_cast<double>(count) : 0.0;
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
 void IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::computeTransformation(
     PointCloudSource& output, const Matrix4& guess) {
+  using Criteria = registration::DefaultConvergenceCriteria<Scalar>;
   const double nan = std::numeric_limits<double>::quiet_NaN();
   chosen_ = Phase::None;
   robust_score_ = refined_score_ = last_delta_ = nan;
@@ -105,25 +108,42 @@ void IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::computeTransfor
   const Matrix4 robust = final_transformation_;
   const bool robust_converged = converged_;
   const int budget = max_iterations_;
-  if (!refinement_ || budget - robust_iterations_ < 1) return;
+  if (!refinement_ || budget - robust_iterations_ < 1 ||
+      convergence_criteria_->getConvergenceState() == Criteria::CONVERGENCE_CRITERIA_NO_CORRESPONDENCES) {
+    return;
+  }
   const double delta = score_scale_ > 0.0 ? score_scale_ : targetSpacing();
   if (!(delta > 0.0)) return;  // no spacing to score with (a target of coincident points)
   last_delta_ = delta;
 
   // Phase 2: ICP with the refinement estimator, from the robust result, within the iterations
-  // the robust phase left. The estimator and the budget are restored even if it throws.
-  struct Restore {
-    IterativeClosestPointKDE& icp;
-    TransformationEstimationPtr estimation;
-    int budget;
-    ~Restore() {
-      icp.transformation_estimation_ = estimation;
-      icp.max_iterations_ = budget;
-    }
-  } restore{*this, transformation_estimation_, budget};
+  // the robust phase left, under fresh convergence criteria with the user's settings (PCL's keep
+  // the last phase's MSE). The estimator, the criteria and the budget are restored on every path;
+  // if the refinement throws, the robust result is restored too.
+  const typename Criteria::Ptr user_criteria = convergence_criteria_;
+  const auto fresh = pcl::make_shared<Criteria>(nr_iterations_, transformation_, *correspondences_);
+  fresh->setMaximumIterationsSimilarTransforms(user_criteria->getMaximumIterationsSimilarTransforms());
+  fresh->setFailureAfterMaximumIterations(user_criteria->getFailureAfterMaximumIterations());
+  fresh->setAbsoluteMSE(user_criteria->getAbsoluteMSE());
+  const TransformationEstimationPtr robust_estimation = transformation_estimation_;
+  const auto restore = [&] {
+    transformation_estimation_ = robust_estimation;
+    convergence_criteria_ = user_criteria;
+    max_iterations_ = budget;
+  };
   transformation_estimation_ = refinement_estimation_;
+  convergence_criteria_ = fresh;
   max_iterations_ = budget - robust_iterations_;
-  Base::computeTransformation(output, robust);
+  try {
+    Base::computeTransformation(output, robust);
+  } catch (...) {
+    restore();
+    final_transformation_ = robust;
+    converged_ = robust_converged;
+    nr_iterations_ = robust_iterations_;
+    throw;
+  }
+  restore();
   refinement_iterations_ = nr_iterations_;
   const Matrix4 refined = final_transformation_;
   const bool refined_converged = converged_;
@@ -132,8 +152,10 @@ void IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::computeTransfor
   refined_score_ = alignmentScore(refined, delta);
   nr_iterations_ = robust_iterations_ + refinement_iterations_;
   if (refined_score_ > robust_score_) {
+    // The kept phase's convergence state is the one getConvergeCriteria() reports.
     chosen_ = Phase::Refined;
     converged_ = refined_converged;
+    user_criteria->setConvergenceState(fresh->getConvergenceState());
   } else {
     // A tie keeps the robust pose; the output is rewritten with it.
     final_transformation_ = robust;
