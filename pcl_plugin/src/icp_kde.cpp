@@ -4,11 +4,5 @@
 
 // Scalar = float only, as PCL precompiles its own ICP; other scalars need PCL_NO_PRECOMPILE.
 #define KDEREG_INSTANTIATE(T) template class pcl::IterativeClosestPointKDE<T, T, float>;
-KDEREG_INSTANTIATE(pcl::PointXYZ)
-KDEREG_INSTANTIATE(pcl::PointXYZI)
-KDEREG_INSTANTIATE(pcl::PointXYZRGB)
-KDEREG_INSTANTIATE(pcl::PointXYZRGBA)
-KDEREG_INSTANTIATE(pcl::PointNormal)
-KDEREG_INSTANTIATE(pcl::PointXYZINormal)
-KDEREG_INSTANTIATE(pcl::PointXYZRGBNormal)
+KDEREG_PCL_POINT_TYPES(KDEREG_INSTANTIATE)
 #undef KDEREG_INSTANTIATE

@@ -5,11 +5,5 @@
 #define KDEREG_INSTANTIATE(T)                                                         \
   template class pcl::registration::TransformationEstimationKDE<T, T, float>;         \
   template class pcl::registration::TransformationEstimationKDE<T, T, double>;
-KDEREG_INSTANTIATE(pcl::PointXYZ)
-KDEREG_INSTANTIATE(pcl::PointXYZI)
-KDEREG_INSTANTIATE(pcl::PointXYZRGB)
-KDEREG_INSTANTIATE(pcl::PointXYZRGBA)
-KDEREG_INSTANTIATE(pcl::PointNormal)
-KDEREG_INSTANTIATE(pcl::PointXYZINormal)
-KDEREG_INSTANTIATE(pcl::PointXYZRGBNormal)
+KDEREG_PCL_POINT_TYPES(KDEREG_INSTANTIATE)
 #undef KDEREG_INSTANTIATE

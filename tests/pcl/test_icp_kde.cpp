@@ -74,6 +74,24 @@ void expectCoherentConvergence(IcpKde& icp) {
   EXPECT_EQ(icp.hasConverged(), converged_state) << "state " << static_cast<int>(state);
 }
 
+// One registration three ways from the same guess: plain ICP with the KDE estimator, plain ICP
+// with PCL's SVD, and the subclass (left in `icp` for its statistics).
+struct ThreeWay {
+  pcl::IterativeClosestPoint<Point, Point> kde, svd;
+  IcpKde icp;
+  Cloud kde_aligned, svd_aligned, icp_aligned;
+  ThreeWay(const Cloud::Ptr& src, const Cloud::Ptr& tgt, const Eigen::Isometry3d& guess,
+           double max_distance) {
+    kde.setTransformationEstimation(pcl::make_shared<KDE>());
+    configure(kde, src, tgt, max_distance);
+    configure(svd, src, tgt, max_distance);
+    configure(icp, src, tgt, max_distance);
+    kde.align(kde_aligned, guess.matrix().cast<float>());
+    svd.align(svd_aligned, guess.matrix().cast<float>());
+    icp.align(icp_aligned, guess.matrix().cast<float>());
+  }
+};
+
 bool near(const Eigen::Isometry3d& t, const Eigen::Isometry3d& truth, double diagonal) {
   return kdereg::rotationAngle(t, truth) * 180.0 / M_PI < 1.0 &&
          kdereg::test::translationError(t, truth) < 0.01 * diagonal;
@@ -94,21 +112,11 @@ TEST(IcpKde, RecoversTheCleanSparseStartsTheRobustEstimatorAloneLoses) {
     const double frac = (2.0 + u(rng)) / 3.0;
     const Eigen::Isometry3d guess = offsetOf(*cloud, 45.0 * frac, 0.1 * frac, rng);
     const Eigen::Isometry3d truth = Eigen::Isometry3d::Identity();
-    Cloud aligned;
-
-    pcl::IterativeClosestPoint<Point, Point> kde_icp, svd_icp;
-    kde_icp.setTransformationEstimation(pcl::make_shared<KDE>());
-    configure(kde_icp, cloud, cloud, 0.62 * diagonal);
-    kde_icp.align(aligned, guess.matrix().cast<float>());
-    configure(svd_icp, cloud, cloud, 0.62 * diagonal);
-    svd_icp.align(aligned, guess.matrix().cast<float>());
-    IcpKde icp;
-    configure(icp, cloud, cloud, 0.62 * diagonal);
-    icp.align(aligned, guess.matrix().cast<float>());
-
+    ThreeWay run(cloud, cloud, guess, 0.62 * diagonal);
+    IcpKde& icp = run.icp;
     const bool ok = near(toIsometry(icp.getFinalTransformation()), truth, diagonal);
-    kde_ok += near(toIsometry(kde_icp.getFinalTransformation()), truth, diagonal);
-    svd_ok += near(toIsometry(svd_icp.getFinalTransformation()), truth, diagonal);
+    kde_ok += near(toIsometry(run.kde.getFinalTransformation()), truth, diagonal);
+    svd_ok += near(toIsometry(run.svd.getFinalTransformation()), truth, diagonal);
     two_phase_ok += ok;
     refined += icp.getChosenPhase() == IcpKde::Phase::Refined;
     expectCoherentConvergence(icp);
@@ -141,18 +149,12 @@ TEST(IcpKde, KeepsTheRobustPoseAtPartialOverlap) {
   for (unsigned seed = 0; seed < 4; ++seed) {
     std::mt19937 rng(seed);
     const Eigen::Isometry3d guess = offsetOf(*src, 10.0, 0.03, rng);
-    Cloud aligned;
-    pcl::IterativeClosestPoint<Point, Point> kde_icp, svd_icp;
-    kde_icp.setTransformationEstimation(pcl::make_shared<KDE>());
-    configure(kde_icp, src, tgt, 0.62 * diagonal);
-    kde_icp.align(aligned, guess.matrix().cast<float>());
-    configure(svd_icp, src, tgt, 0.62 * diagonal);
-    svd_icp.align(aligned, guess.matrix().cast<float>());
-    Cloud kde_aligned;
-    kde_icp.align(kde_aligned, guess.matrix().cast<float>());
-    IcpKde icp;
-    configure(icp, src, tgt, 0.62 * diagonal);
-    icp.align(aligned, guess.matrix().cast<float>());
+    ThreeWay run(src, tgt, guess, 0.62 * diagonal);
+    IcpKde& icp = run.icp;
+    auto& kde_icp = run.kde;
+    auto& svd_icp = run.svd;
+    const Cloud& aligned = run.icp_aligned;
+    const Cloud& kde_aligned = run.kde_aligned;
     const Eigen::Isometry3d truth = Eigen::Isometry3d::Identity();
     const double err_icp = kdereg::rotationAngle(toIsometry(icp.getFinalTransformation()), truth);
     const double err_svd = kdereg::rotationAngle(toIsometry(svd_icp.getFinalTransformation()), truth);

@@ -127,15 +127,9 @@ class IterativeClosestPointKDE : public IterativeClosestPoint<PointSource, Point
 #ifdef PCL_NO_PRECOMPILE
 #include <pcl/registration/impl/icp_kde.hpp>
 #else
-// Precompiled for these point types with Scalar = float, as PCL precompiles its own ICP; other
+// Precompiled for KDEREG_PCL_POINT_TYPES with Scalar = float, as PCL precompiles its own ICP; other
 // types and scalars need PCL_NO_PRECOMPILE.
 #define KDEREG_EXTERN_ICP(T) extern template class pcl::IterativeClosestPointKDE<T, T, float>;
-KDEREG_EXTERN_ICP(pcl::PointXYZ)
-KDEREG_EXTERN_ICP(pcl::PointXYZI)
-KDEREG_EXTERN_ICP(pcl::PointXYZRGB)
-KDEREG_EXTERN_ICP(pcl::PointXYZRGBA)
-KDEREG_EXTERN_ICP(pcl::PointNormal)
-KDEREG_EXTERN_ICP(pcl::PointXYZINormal)
-KDEREG_EXTERN_ICP(pcl::PointXYZRGBNormal)
+KDEREG_PCL_POINT_TYPES(KDEREG_EXTERN_ICP)
 #undef KDEREG_EXTERN_ICP
 #endif

@@ -138,18 +138,17 @@ class TransformationEstimationKDE
 }  // namespace registration
 }  // namespace pcl
 
+/// The point types kdereg::pcl precompiles, each as both source and target: M(type) per type.
+#define KDEREG_PCL_POINT_TYPES(M)                                                            \
+  M(pcl::PointXYZ) M(pcl::PointXYZI) M(pcl::PointXYZRGB) M(pcl::PointXYZRGBA) M(pcl::PointNormal) \
+  M(pcl::PointXYZINormal) M(pcl::PointXYZRGBNormal)
+
 #ifdef PCL_NO_PRECOMPILE
 #include <pcl/registration/impl/transformation_estimation_kde.hpp>
 #else
 #define KDEREG_EXTERN_TEMPLATE(T)                                                          \
   extern template class pcl::registration::TransformationEstimationKDE<T, T, float>;       \
   extern template class pcl::registration::TransformationEstimationKDE<T, T, double>;
-KDEREG_EXTERN_TEMPLATE(pcl::PointXYZ)
-KDEREG_EXTERN_TEMPLATE(pcl::PointXYZI)
-KDEREG_EXTERN_TEMPLATE(pcl::PointXYZRGB)
-KDEREG_EXTERN_TEMPLATE(pcl::PointXYZRGBA)
-KDEREG_EXTERN_TEMPLATE(pcl::PointNormal)
-KDEREG_EXTERN_TEMPLATE(pcl::PointXYZINormal)
-KDEREG_EXTERN_TEMPLATE(pcl::PointXYZRGBNormal)
+KDEREG_PCL_POINT_TYPES(KDEREG_EXTERN_TEMPLATE)
 #undef KDEREG_EXTERN_TEMPLATE
 #endif
