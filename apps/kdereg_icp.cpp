@@ -48,6 +48,10 @@ class CountedKde : public Kde {
   }
   mutable std::size_t calls = 0;
 };
+
+const char* keptPhase(const IcpKde& icp) {
+  return icp.getChosenPhase() == IcpKde::Phase::Refined ? "refined" : "robust";
+}
 using Criteria = pcl::registration::DefaultConvergenceCriteria<float>;
 
 constexpr const char* kTool = "kdereg_icp";
@@ -292,10 +296,8 @@ int run(int argc, char** argv) {
             entry.bandwidth = r.bandwidths.back();
           }
           last_weights = r.weights;
-          last_sources = si;
-        } else if (!kde) {
-          last_sources = si;
         }
+        if (!entry.refinement) last_sources = si;
         entry.ms = iteration_clock.ms();
         iteration_clock.reset();
         log.push_back(entry);
@@ -372,9 +374,8 @@ int run(int argc, char** argv) {
                                {"reciprocal", s.reciprocal}};
     doc["settings"] = settings;
     if (two_phase) {
-      const bool refined = two_phase->getChosenPhase() == IcpKde::Phase::Refined;
       const auto number = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); };
-      doc["two_phase"] = {{"kept", refined ? "refined" : "robust"},
+      doc["two_phase"] = {{"kept", keptPhase(*two_phase)},
                           {"robust_iterations", two_phase->getRobustIterations()},
                           {"refinement_iterations", two_phase->getRefinementIterations()},
                           {"robust_score", number(two_phase->getRobustScore())},
@@ -406,8 +407,7 @@ int run(int argc, char** argv) {
               << two_phase->getRefinementIterations() << " refinement iterations, alignment score "
               << two_phase->getRobustScore() << " robust / " << two_phase->getRefinedScore()
               << " refined (scale " << two_phase->getLastScoreScale() << "); kept the "
-              << (two_phase->getChosenPhase() == IcpKde::Phase::Refined ? "refined" : "robust")
-              << " pose\n";
+              << keptPhase(*two_phase) << " pose\n";
   }
   std::cerr << kTool << ": " << est.name() << ": " << (icp.hasConverged() ? "converged" : "did not converge")
             << " (" << stateName(state) << ") after " << log.size() << " iterations, fitness score "

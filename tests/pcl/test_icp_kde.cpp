@@ -92,6 +92,13 @@ struct ThreeWay {
   }
 };
 
+// bun0 → bun4 with PCL's bunny-test distance (0.05): set the clouds and align from identity.
+void alignBun0ToBun4(IcpKde& icp, Cloud& aligned) {
+  configure(icp, kdereg::test::loadTestCloud<Point>("bun0.pcd"),
+            kdereg::test::loadTestCloud<Point>("bun4.pcd"), 0.05);
+  icp.align(aligned);
+}
+
 bool near(const Eigen::Isometry3d& t, const Eigen::Isometry3d& truth, double diagonal) {
   return kdereg::rotationAngle(t, truth) * 180.0 / M_PI < 1.0 &&
          kdereg::test::translationError(t, truth) < 0.01 * diagonal;
@@ -205,12 +212,9 @@ TEST(IcpKde, WithoutRefinementIsPlainIcpWithTheKdeEstimator) {
 }
 
 TEST(IcpKde, BothPhasesShareTheIterationBudget) {
-  const Cloud::Ptr bun0 = kdereg::test::loadTestCloud<Point>("bun0.pcd");
-  const Cloud::Ptr bun4 = kdereg::test::loadTestCloud<Point>("bun4.pcd");
   IcpKde icp;
-  configure(icp, bun0, bun4, 0.05);
   Cloud aligned;
-  icp.align(aligned);
+  alignBun0ToBun4(icp, aligned);
   const int robust = icp.getRobustIterations();
   ASSERT_GT(robust, 0);
   EXPECT_GT(icp.getRefinementIterations(), 0);
@@ -231,22 +235,19 @@ TEST(IcpKde, EachAlignStartsFromACleanState) {
   const Cloud::Ptr bun0 = kdereg::test::loadTestCloud<Point>("bun0.pcd");
   const Cloud::Ptr bun4 = kdereg::test::loadTestCloud<Point>("bun4.pcd");
   IcpKde icp;
-  configure(icp, bun0, bun4, 0.05);
   Cloud aligned;
-  icp.align(aligned);
+  alignBun0ToBun4(icp, aligned);
   const Eigen::Matrix4f first = icp.getFinalTransformation();
   const int iterations = icp.getFinalNumIterations();
   configure(icp, bun4, bun0, 0.05);
   icp.align(aligned);
-  configure(icp, bun0, bun4, 0.05);
-  icp.align(aligned);
+  alignBun0ToBun4(icp, aligned);
   EXPECT_EQ(icp.getFinalTransformation(), first);
   EXPECT_EQ(icp.getFinalNumIterations(), iterations);
   // A refinement with a different estimator changes the refined pose but not the robust phase.
   IcpKde other;
   other.setRefinementEstimation(pcl::make_shared<KDE>(kdereg::Params::paper()));
-  configure(other, bun0, bun4, 0.05);
-  other.align(aligned);
+  alignBun0ToBun4(other, aligned);
   EXPECT_EQ(other.getRobustIterations(), icp.getRobustIterations());
   EXPECT_EQ(other.getRobustScore(), icp.getRobustScore());
 }
@@ -291,17 +292,13 @@ class ThrowingEstimation : public pcl::registration::TransformationEstimation<Po
 };
 
 TEST(IcpKde, AThrowingRefinementLeavesTheRobustResult) {
-  const Cloud::Ptr bun0 = kdereg::test::loadTestCloud<Point>("bun0.pcd");
-  const Cloud::Ptr bun4 = kdereg::test::loadTestCloud<Point>("bun4.pcd");
   Cloud aligned;
   IcpKde reference;
   reference.setRefinement(false);
-  configure(reference, bun0, bun4, 0.05);
-  reference.align(aligned);
+  alignBun0ToBun4(reference, aligned);
   IcpKde icp;
   icp.setRefinementEstimation(pcl::make_shared<ThrowingEstimation>());
-  configure(icp, bun0, bun4, 0.05);
-  EXPECT_THROW(icp.align(aligned), std::runtime_error);
+  EXPECT_THROW(alignBun0ToBun4(icp, aligned), std::runtime_error);
   EXPECT_EQ(icp.getFinalTransformation(), reference.getFinalTransformation());
   EXPECT_EQ(icp.getFinalNumIterations(), reference.getFinalNumIterations());
   EXPECT_EQ(icp.getMaximumIterations(), 50);

@@ -5,7 +5,6 @@
 /// user code under PCL_NO_PRECOMPILE for custom point types.
 
 #include <pcl/registration/icp_kde.h>
-#include <pcl/registration/impl/transformation_estimation_kde.hpp>
 
 #include <algorithm>
 #include <cmath>
