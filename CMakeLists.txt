@@ -9,6 +9,10 @@ option(KDEREG_BUILD_APPS "Build the command-line tools" ON)
 option(KDEREG_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(KDEREG_BUILD_BENCH "Build the benchmarks" OFF)
 option(KDEREG_BUILD_FUZZ "Build the libFuzzer targets (clang)" OFF)
+# The hand-eye solvers (src/handeye.cpp, src/handeye_target.cpp: the two largest units to compile).
+# OFF only for builds that need the estimator alone (scripts/sanitize.sh's ThreadSanitizer and
+# libFuzzer builds); the tools, the Python module and an installed package need them.
+option(KDEREG_BUILD_HANDEYE "Build the hand-eye solvers into kdereg::core" ON)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -32,9 +36,10 @@ add_library(kdereg_core
   src/robust_start.cpp
   src/icp_probe.cpp
   src/table_reader.cpp
-  src/pose.cpp
-  src/handeye.cpp
-  src/handeye_target.cpp)
+  src/pose.cpp)
+if(KDEREG_BUILD_HANDEYE)
+  target_sources(kdereg_core PRIVATE src/handeye.cpp src/handeye_target.cpp)
+endif()
 add_library(kdereg::core ALIAS kdereg_core)
 set_target_properties(kdereg_core PROPERTIES OUTPUT_NAME kdereg_core EXPORT_NAME core
                       POSITION_INDEPENDENT_CODE ON)
@@ -107,6 +112,10 @@ endif()
 
 # ---------------------------------------------------------------- Python module (python/)
 include(KderegPython)
+if(NOT KDEREG_BUILD_HANDEYE AND (KDEREG_BUILD_APPS OR KDEREG_BUILD_BENCH OR KDEREG_BUILD_PYTHON))
+  message(FATAL_ERROR "KDEREG_BUILD_HANDEYE=OFF builds the estimator alone: turn off "
+                      "KDEREG_BUILD_APPS, KDEREG_BUILD_BENCH and KDEREG_BUILD_PYTHON with it")
+endif()
 
 # ---------------------------------------------------------------- install + package
 install(DIRECTORY include/kdereg DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

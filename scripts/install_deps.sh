@@ -3,7 +3,7 @@
 # Installs kdereg's Debian 12 build dependencies (and any packages named as arguments) with apt,
 # only those that are missing.
 set -euo pipefail
-packages=(cmake make g++ pkg-config libpcl-dev libeigen3-dev libflann-dev libboost-program-options-dev
+packages=(cmake ninja-build make g++ pkg-config libpcl-dev libeigen3-dev libflann-dev libboost-program-options-dev
           nlohmann-json3-dev libyaml-cpp-dev gnuplot-nox googletest libgtest-dev libbenchmark-dev
           clang libclang-rt-14-dev
           python3-dev python3-pybind11 pybind11-dev python3-numpy python3-pytest python3-yaml)

@@ -6,6 +6,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install_deps.sh
+# Ninja for a new build tree (an existing one keeps its generator): it compiles a target's objects
+# while the libraries it links are still building, where Make waits for them.
+export CMAKE_GENERATOR="${CMAKE_GENERATOR:-Ninja}"
 source scripts/stage_time.sh
 root="${KDEREG_SAN_ROOT:-.}"
 mkdir -p "$root"
@@ -35,8 +38,10 @@ ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0 UBSAN_OPTI
 stage_end
 
 stage_begin "TSan: concurrency test (OpenMP off: libgomp is not instrumented)"
-# Only the concurrency test and what it links (the core and the plugin) are built.
+# Only the concurrency test and what it links (the core without the hand-eye solvers, and the
+# plugin) are built.
 cmake -S . -B "$root/build-tsan" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DKDEREG_BUILD_APPS=OFF -DKDEREG_BUILD_PYTHON=OFF \
+  -DKDEREG_BUILD_HANDEYE=OFF \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$san_opt" \
   -DKDEREG_USE_OPENMP=OFF -DCMAKE_CXX_FLAGS="-fsanitize=thread -fno-omit-frame-pointer" \
   -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" >/dev/null
@@ -48,8 +53,9 @@ unset TSAN_OPTIONS
 stage_end
 
 stage_begin "libFuzzer: ${fuzz_seconds}s per target, ${jobs} at a time"
-# PCL on for fuzz_pcd (the tools' .pcd reader); only the fuzz targets are built, not the plugin.
-CC=clang CXX=clang++ cmake -S . -B "$root/build-fuzz" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+# PCL on for fuzz_pcd (the tools' .pcd reader); only the fuzz targets are built, not the plugin,
+# and the core without the hand-eye solvers (no target calls them).
+CC=clang CXX=clang++ cmake -S . -B "$root/build-fuzz" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DKDEREG_BUILD_HANDEYE=OFF \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -gline-tables-only -DNDEBUG" \
   -DKDEREG_BUILD_PCL=ON -DKDEREG_BUILD_APPS=OFF -DKDEREG_BUILD_TESTS=OFF -DKDEREG_BUILD_FUZZ=ON -DKDEREG_BUILD_PYTHON=OFF \
   -DKDEREG_USE_OPENMP=OFF -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link,address,undefined" >/dev/null

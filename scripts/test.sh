@@ -6,6 +6,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/stage_time.sh
+# Ninja for a new build tree (an existing one keeps its generator): it compiles a target's objects
+# while the libraries it links are still building, where Make waits for them.
+export CMAKE_GENERATOR="${CMAKE_GENERATOR:-Ninja}"
 build_dir="${KDEREG_BUILD_DIR:-build}"
 
 # The figures the README and docs/ copy from generated tables, against those tables.
