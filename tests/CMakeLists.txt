@@ -16,12 +16,15 @@ endfunction()
 # Where the tests find the bundled sample data.
 set(KDEREG_TEST_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
 
-add_executable(kdereg_test_core core/test_rigid_fit.cpp core/test_density.cpp core/test_estimator.cpp
-  core/test_table_reader.cpp core/test_fast_density.cpp core/test_robust_start.cpp
-  core/test_stress.cpp core/test_icp_probe.cpp)
-if(KDEREG_BUILD_HANDEYE)
-  target_sources(kdereg_test_core PRIVATE core/test_handeye.cpp core/test_handeye_target.cpp)
+# In this order: the unity batches keep the two hand-eye files (which share helper names) apart.
+set(_core_tests core/test_rigid_fit.cpp core/test_density.cpp core/test_estimator.cpp
+  core/test_table_reader.cpp core/test_handeye.cpp core/test_fast_density.cpp
+  core/test_robust_start.cpp core/test_stress.cpp core/test_handeye_target.cpp
+  core/test_icp_probe.cpp)
+if(NOT KDEREG_BUILD_HANDEYE)
+  list(REMOVE_ITEM _core_tests core/test_handeye.cpp core/test_handeye_target.cpp)
 endif()
+add_executable(kdereg_test_core ${_core_tests})
 target_include_directories(kdereg_test_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(kdereg_test_core PRIVATE kdereg::core GTest::gtest_main)
 if(TARGET OpenMP::OpenMP_CXX)
