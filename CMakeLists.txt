@@ -33,6 +33,7 @@ add_library(kdereg_core
   src/gaussian_kernel.cpp
   src/estimator.cpp
   src/pair_estimator.cpp
+  src/pair_view.cpp
   src/robust_start.cpp
   src/icp_probe.cpp
   src/table_reader.cpp

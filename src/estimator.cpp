@@ -144,9 +144,6 @@ const char* toString(Termination t) {
 Result estimate(const Points& source, const Points& target, const Params& params,
                 const Eigen::VectorXd& prior) {
   detail::validateParams(params);
-  if (target.cols() != source.cols() || (prior.size() != 0 && prior.size() != source.cols())) {
-    return detail::estimatePoints(source, target, params, prior);  // reports the mismatch
-  }
   return estimate(PairView::of(source, target, prior), params);
 }
 

@@ -11,6 +11,10 @@ namespace kdereg::detail {
 // InvalidInput for out-of-range Params fields.
 void validateParams(const Params& p);
 
+// InvalidInput for a view whose fields would read outside the memory they describe
+// (pair_view.h); the indices themselves are checked by the pass that reads them.
+void validateView(const PairView& v);
+
 // Whether a reweighting round that moved the transform from `t` to `next` is below the tolerance
 // (rotation < tolerance rad, translation ≤ tolerance × the target spread).
 bool roundIsSmall(const Eigen::Isometry3d& next, const Eigen::Isometry3d& t, const Params& p,

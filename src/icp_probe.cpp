@@ -9,6 +9,7 @@
 #include <utility>
 #include <vector>
 
+#include "estimator_detail.h"
 #include "kdereg/errors.h"
 #include "kdereg/rigid_fit.h"
 
@@ -24,6 +25,14 @@ void forFinitePairsTyped(const PairView& v, F&& f) {
     const auto kk = static_cast<std::ptrdiff_t>(k);
     const std::ptrdiff_t i = v.source_index ? v.source_index[kk * v.source_index_stride] : kk;
     const std::ptrdiff_t j = v.target_index ? v.target_index[kk * v.target_index_stride] : kk;
+    if (i < 0 || static_cast<std::size_t>(i) >= v.source_points || j < 0 ||
+        static_cast<std::size_t>(j) >= v.target_points) {
+      std::ostringstream msg;
+      msg << "kdereg::IcpProbe::step: pair " << k << " indexes point " << i << " -> " << j
+          << ", outside the " << v.source_points << " source and " << v.target_points
+          << " target points";
+      throw InvalidInput(msg.str());
+    }
     const S* a = src + i * v.source_stride;
     const S* b = tgt + j * v.target_stride;
     const Eigen::Vector3d s(a[0], a[1], a[2]), d(b[0], b[1], b[2]);
@@ -120,6 +129,8 @@ void IcpProbe::reset() {
 
 Eigen::Isometry3d IcpProbe::step(const PairView& pairs, std::size_t source_points,
                                  const Params& params, Result& result) {
+  // The probe reads the pairs itself (scores, spreads) before estimate() would check them.
+  detail::validateView(pairs);
   const double points = static_cast<double>(std::max<std::size_t>(1, source_points));
   const auto score = [&](const std::vector<double>& r) {
     const double inv = 1.0 / (2.0 * delta_ * delta_);

@@ -42,21 +42,6 @@
 
 namespace kdereg {
 
-PairView PairView::of(const Eigen::Matrix3Xd& source, const Eigen::Matrix3Xd& target,
-                      const Eigen::VectorXd& prior) {
-  PairView v;
-  v.type = Type::Double;
-  v.size = static_cast<std::size_t>(source.cols());
-  v.source = source.data();
-  v.target = target.data();
-  v.source_stride = 3;
-  v.target_stride = 3;
-  v.source_points = static_cast<std::size_t>(source.cols());
-  v.target_points = static_cast<std::size_t>(target.cols());
-  if (prior.size() != 0) v.prior = prior.data();
-  return v;
-}
-
 namespace {
 
 using Index = std::ptrdiff_t;
@@ -1205,24 +1190,6 @@ bool streamable(const Params& p) {
          !(p.acceptance.enabled && p.acceptance.adaptive_loss);
 }
 
-void validateView(const PairView& v) {
-  std::ostringstream msg;
-  if (v.size > 0 && (v.source == nullptr || v.target == nullptr)) {
-    msg << "kdereg::estimate: the pair view has " << v.size << " pairs but no coordinates";
-  } else if (v.source_stride < 3 || v.target_stride < 3) {
-    msg << "kdereg::estimate: point strides " << v.source_stride << " and " << v.target_stride
-        << " must be at least 3 (x, y, z)";
-  } else if ((v.source_index && v.source_index_stride < 1) ||
-             (v.target_index && v.target_index_stride < 1) || (v.prior && v.prior_stride < 1)) {
-    msg << "kdereg::estimate: index and prior strides must be at least 1";
-  } else if (v.size > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()) * 4) {
-    msg << "kdereg::estimate: " << v.size << " pairs are too many";
-  } else {
-    return;
-  }
-  throw InvalidInput(msg.str());
-}
-
 // The general path on a copy of the view's pairs (out-of-range indices are errors).
 template <typename S>
 Result generalPath(const PairView& view, const Params& params) {
@@ -1426,7 +1393,7 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
 
 void estimate(const PairView& pairs, const Params& params, Result& result) {
   detail::validateParams(params);
-  validateView(pairs);
+  detail::validateView(pairs);
   if (pairs.type == PairView::Type::Float) {
     streamPath<float>(pairs, params, result);
   } else {

@@ -386,5 +386,52 @@ TEST(PairViewEstimate, RejectsBadViews) {
   EXPECT_THROW(estimate(p.source, p.target, bad), InvalidInput);
 }
 
+// A view describes the memory it reads: PairView::of() checks its three arguments, and estimate()
+// rejects a view whose size exceeds the points it reads without an index list, or whose fields
+// reach beyond what they describe, before reading a coordinate.
+TEST(PairViewEstimate, MismatchedViewSizesThrowInvalidInput) {
+  const Problem p = makeProblem(36, 3000, 0.5);
+  const Points shorter = p.target.leftCols(2999);
+  EXPECT_THROW(estimate(PairView::of(p.source, shorter)), InvalidInput);
+  EXPECT_THROW(estimate(p.source, shorter, Params::icp()), InvalidInput);
+  EXPECT_THROW(PairView::of(p.source, p.target, Eigen::VectorXd::Ones(2999)), InvalidInput);
+  EXPECT_THROW(estimate(p.source, p.target, Params{}, Eigen::VectorXd::Ones(3001)), InvalidInput);
+  for (const Params& params : {Params::icp(), Params{}, Params::leastSquares()}) {
+    PairView v = PairView::of(p.source, p.target);
+    v.size = 3001;  // one pair more than either cloud holds
+    EXPECT_THROW(estimate(v, params), InvalidInput);
+    v = PairView::of(p.source, p.target);
+    v.target_points = 2000;
+    EXPECT_THROW(estimate(v, params), InvalidInput);
+    v = PairView::of(p.source, p.target);
+    v.source_points = 0;  // 0 is no point, not "unknown"
+    EXPECT_THROW(estimate(v, params), InvalidInput);
+  }
+  // With index lists the size is the lists', bounded by the indices: 3000 pairs into 100 points.
+  std::vector<std::int32_t> idx(3000);
+  for (std::size_t k = 0; k < idx.size(); ++k) idx[k] = static_cast<std::int32_t>(k % 100);
+  PairView v = PairView::of(p.source, p.target);
+  v.source_points = 100;
+  v.source_index = idx.data();
+  EXPECT_NO_THROW(estimate(v, Params::leastSquares()));
+  v.source_points = 99;  // index 99 is now outside
+  EXPECT_THROW(estimate(v, Params::leastSquares()), InvalidInput);
+  // Fields that reach beyond the address space or the cap, rejected before any read.
+  v = PairView::of(p.source, p.target);
+  v.size = PairView::kMaxPairs + 1;
+  v.source_points = v.target_points = v.size;
+  EXPECT_THROW(estimate(v), InvalidInput);
+  v = PairView::of(p.source, p.target);
+  v.source_points = static_cast<std::size_t>(std::numeric_limits<std::ptrdiff_t>::max() / 3) + 1;
+  EXPECT_THROW(estimate(v), InvalidInput);
+  Eigen::VectorXd prior = Eigen::VectorXd::Ones(3000);
+  v = PairView::of(p.source, p.target, prior);
+  v.prior_stride = 0;
+  EXPECT_THROW(estimate(v), InvalidInput);
+  v = PairView::of(p.source, p.target);
+  v.type = static_cast<PairView::Type>(7);
+  EXPECT_THROW(estimate(v), InvalidInput);
+}
+
 }  // namespace
 }  // namespace kdereg

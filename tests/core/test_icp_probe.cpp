@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <random>
+#include <vector>
 
 #include "kdereg/errors.h"
 #include "kdereg/icp_probe.h"
@@ -138,6 +140,26 @@ TEST(IcpProbe, DoesNotStartWhileTheRobustStepStillMoves) {
   ls.step(kdereg::PairView::of(at_truth.source, at_truth.target), 400,
           kdereg::Params::leastSquares(), result);
   EXPECT_EQ(ls.lastStep(), ProbeStep::Robust);
+}
+
+// While probing, step() scores the pairs itself before any estimate: a view that would read
+// outside its clouds is InvalidInput there too, and the probe's state is unchanged.
+TEST(IcpProbe, RejectsViewsOutsideTheirCloudsWhileProbing) {
+  const ProbePairs at_truth = makeProbePairs(400, 60, 0.5, 1);
+  IcpProbe probe;
+  kdereg::Result result;
+  probe.step(kdereg::PairView::of(at_truth.source, at_truth.target), 400, kdereg::Params::icp(),
+             result);
+  ASSERT_EQ(probe.phase(), ProbePhase::Probing);
+  kdereg::PairView v = kdereg::PairView::of(at_truth.source, at_truth.target);
+  v.target_points = 399;  // pair 399 would read one point past the end
+  EXPECT_THROW(probe.step(v, 400, kdereg::Params::icp(), result), kdereg::InvalidInput);
+  std::vector<std::int32_t> idx(400, 0);
+  idx[399] = 400;
+  v = kdereg::PairView::of(at_truth.source, at_truth.target);
+  v.target_index = idx.data();
+  EXPECT_THROW(probe.step(v, 400, kdereg::Params::icp(), result), kdereg::InvalidInput);
+  EXPECT_EQ(probe.phase(), ProbePhase::Probing);
 }
 
 TEST(IcpProbe, RejectsOptionsOutsideTheirRanges) {
