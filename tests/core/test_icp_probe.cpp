@@ -155,7 +155,7 @@ TEST(IcpProbe, RejectsViewsOutsideTheirCloudsWhileProbing) {
   v.target_points = 399;  // pair 399 would read one point past the end
   EXPECT_THROW(probe.step(v, 400, kdereg::Params::icp(), result), kdereg::InvalidInput);
   std::vector<std::int32_t> idx(400, 0);
-  idx[399] = 400;
+  idx[399] = 1 << 30;  // far outside: a read there faults
   v = kdereg::PairView::of(at_truth.source, at_truth.target);
   v.target_index = idx.data();
   EXPECT_THROW(probe.step(v, 400, kdereg::Params::icp(), result), kdereg::InvalidInput);
