@@ -21,6 +21,7 @@ constexpr double kChi3MedianRoot = 1.5381722544550;  // sqrt of the median of χ
 constexpr double kChi3Mean = 1.5957691216057;        // E‖z‖ for z ~ N(0, I₃) = 2 sqrt(2/π)
 
 double median(std::vector<double>& v) {
+  if (v.empty()) throw InvalidInput("kdereg: the median of no residuals");
   const std::size_t mid = v.size() / 2;
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid), v.end());
   const double upper = v[mid];

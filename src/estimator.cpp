@@ -255,10 +255,25 @@ KDEREG_OMP(omp parallel for schedule(static) reduction(+ : m))
         }
       }
     }
-    Points e;
+    // The bandwidth rule takes the residuals of the pairs with a positive prior (as the large-n
+    // passes' subsample): pairs that count for nothing do not set the kernel's width.
+    std::vector<Eigen::Index> counted;
+    if (p0.size() != 0 && !(p0.array() > 0.0).all()) {
+      for (Eigen::Index k = 0; k < m; ++k) {
+        if (p0(k) > 0.0) counted.push_back(k);
+      }
+    }
+    Points e, e_counted;
     for (int it = 0; it < params.max_iterations; ++it) {
       residualVectors(t, s, d, e);
-      const Eigen::Vector3d h = selectBandwidth(e, density, scale_floor);
+      if (!counted.empty()) {
+        e_counted.resize(3, static_cast<Eigen::Index>(counted.size()));
+        for (std::size_t j = 0; j < counted.size(); ++j) {
+          e_counted.col(static_cast<Eigen::Index>(j)) = e.col(counted[j]);
+        }
+      }
+      const Eigen::Vector3d h =
+          selectBandwidth(counted.empty() ? e : e_counted, density, scale_floor);
       Eigen::VectorXd f = evaluateDensity(e, h, params.density);
       if (p0.size() != 0) f.array() *= p0.array();
       const double fmax = f.maxCoeff();

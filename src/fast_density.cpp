@@ -44,6 +44,7 @@ double normaliser(Eigen::Index n, const Eigen::Vector3d& h, bool leave_one_out) 
 }
 
 double median(std::vector<double>& v) {
+  if (v.empty()) throw InvalidInput("kdereg::densityWeightsBinned: the median of no residuals");
   const std::size_t mid = v.size() / 2;
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid), v.end());
   return v[mid];

@@ -53,8 +53,12 @@ constexpr Index kStreamMinPairs = kBinnedDensityMinResiduals;
 // of the threads' shares, small enough that the smallest sets the passes take are split over
 // two threads (10⁴ pairs: 5 blocks).
 constexpr Index kStreamBlock = 2048;
+// State bits of a pair: usable (finite, index in range, valid prior: in every fit), accepted by
+// the rule, sampled (usable with a positive prior: the pairs the bandwidth and the grid's box are
+// taken from).
 constexpr std::uint8_t kUsable = 1;
 constexpr std::uint8_t kAccepted = 2;
+constexpr std::uint8_t kSampled = 4;
 // Grid: nodes per bandwidth, kernel cut-off in bandwidths, bulk box in robust σ, box growth
 // quantile, node budget per pair (as BinnedDensityOptions' defaults).
 constexpr double kCellsPerBandwidth = 1.5;
@@ -176,6 +180,7 @@ struct Scatter {
 struct Validity {
   Fit fit;
   double count = 0.0;            // usable pairs
+  double sampled = 0.0;          // usable pairs with a positive prior
   double sq[3] = {0, 0, 0};      // Σ q over usable pairs (target spread)
   double sqq = 0.0;              // Σ ‖q‖²
   double max_prior = 0.0;
@@ -184,6 +189,7 @@ struct Validity {
   void add(const Validity& o) {
     fit.add(o.fit);
     count += o.count;
+    sampled += o.sampled;
     for (int k = 0; k < 3; ++k) sq[k] += o.sq[k];
     sqq += o.sqq;
     max_prior = std::max(max_prior, o.max_prior);
@@ -202,11 +208,13 @@ struct Grid {
 };
 
 double median(std::vector<double>& v) {
+  if (v.empty()) throw InvalidInput("kdereg::estimate: the median of no residuals");
   const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
   std::nth_element(v.begin(), mid, v.end());
   return *mid;
 }
 double quantile(std::vector<double>& v, double q) {
+  if (v.empty()) throw InvalidInput("kdereg::estimate: a quantile of no residuals");
   const auto at = v.begin() + static_cast<std::ptrdiff_t>(
                                   std::floor(q * static_cast<double>(v.size() - 1)));
   std::nth_element(v.begin(), at, v.end());
@@ -752,7 +760,7 @@ KDEREG_TARGET_CLONES
 void storeAccepted(const double* __restrict now, int len, std::uint8_t* __restrict st) {
 #pragma omp simd
   for (int i = 0; i < len; ++i) {
-    st[i] = static_cast<std::uint8_t>((st[i] & kUsable) | (now[i] != 0.0 ? kAccepted : 0));
+    st[i] = static_cast<std::uint8_t>((st[i] & ~kAccepted) | (now[i] != 0.0 ? kAccepted : 0));
   }
 }
 
@@ -804,7 +812,7 @@ class Passes {
         Chunk c;
         for (Index k0 = b; k0 < e; k0 += kChunk) {
           const int len = static_cast<int>(std::min<Index>(kChunk, e - k0));
-          std::fill(state_.begin() + k0, state_.begin() + k0 + len, kUsable);
+          std::fill(state_.begin() + k0, state_.begin() + k0 + len, kUsable | kSampled);
           loadChunk(k0, len, c);
           const double bad = nonFinite(c);
           if (bad > 0.0) {
@@ -822,6 +830,7 @@ class Passes {
         }
         const double* f = out.fit.v;
         out.count = f[0];
+        out.sampled = f[0];
         out.sq[0] = f[4], out.sq[1] = f[5], out.sq[2] = f[6];
         out.sqq = f[13] + f[16] + f[18];
         out.max_prior = out.count > 0.0 ? 1.0 : 0.0;
@@ -849,9 +858,10 @@ class Passes {
             if (out.bad_prior < 0) out.bad_prior = k;
             continue;
           }
-          state_[static_cast<std::size_t>(k)] = kUsable;
+          state_[static_cast<std::size_t>(k)] = w > 0.0 ? kUsable | kSampled : kUsable;
           for (int a = 0; a < 3; ++a) c.p[a][i] = s[a] - p0_[a], c.q[a][i] = d[a] - q0_[a];
           out.count += 1.0;
+          out.sampled += w > 0.0 ? 1.0 : 0.0;
           for (int a = 0; a < 3; ++a) out.sq[a] += c.q[a][i];
           out.sqq += c.q[0][i] * c.q[0][i] + c.q[1][i] * c.q[1][i] + c.q[2][i] * c.q[2][i];
           out.max_prior = std::max(out.max_prior, w);
@@ -863,25 +873,12 @@ class Passes {
     });
   }
 
-  // Residuals of a deterministic subsample (one per window of n / kStreamSample pairs, at a
-  // pseudo-random offset: sampling.h) under t; all of them below 2 · kStreamSample pairs.
-  Points sampleResiduals(const Eigen::Isometry3d& t, Index m) const {
+  // Residuals under t of a deterministic subsample of the `sampled` pairs with a positive prior
+  // (sampling.h: one per window of sampled / kStreamSample of them, all below 2 · kStreamSample).
+  Points sampleResiduals(const Eigen::Isometry3d& t, Index sampled) const {
     const Pose x(t);
-    std::vector<Index> picks;
-    if (m >= 2 * kStreamSample) {
-      const Index stride = n_ / kStreamSample;
-      const Index count = (n_ + stride - 1) / stride;
-      picks.reserve(static_cast<std::size_t>(count));
-      for (Index j = 0; j < count; ++j) {
-        const Index k = detail::jitteredIndex(j, stride, n_);
-        if (state_[static_cast<std::size_t>(k)] & kUsable) picks.push_back(k);
-      }
-    } else {
-      picks.reserve(static_cast<std::size_t>(m));
-      for (Index k = 0; k < n_; ++k) {
-        if (state_[static_cast<std::size_t>(k)] & kUsable) picks.push_back(k);
-      }
-    }
+    const std::vector<Index> picks =
+        detail::sampleFlagged(state_.data(), n_, kSampled, sampled, kStreamSample);
     Points e(3, static_cast<Index>(picks.size()));
     for (std::size_t j = 0; j < picks.size(); ++j) {
       double s[3], d[3];
@@ -1230,6 +1227,8 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
     return;
   }
   const Index m = static_cast<Index>(valid.count);
+  // The pairs with a positive prior: the bandwidth rule's n and the subsample's population.
+  const Index sampled = static_cast<Index>(valid.sampled);
   // Every field is set below; the per-pair vectors keep their storage when their size matches
   // (every entry is written).
   {
@@ -1275,8 +1274,9 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
   bool have_round = false;
   if (rounds) {
     for (int it = 0; it < params.max_iterations; ++it) {
-      const Points sample = passes.sampleResiduals(t, m);
-      const Eigen::Vector3d h = detail::bandwidthOfSample(sample, m, params.density, scale_floor);
+      const Points sample = passes.sampleResiduals(t, sampled);
+      const Eigen::Vector3d h =
+          detail::bandwidthOfSample(sample, sampled, params.density, scale_floor);
       const bool final_round = it + 1 == params.max_iterations;
       typename Passes<S>::Round round = passes.densityRound(
           t, sample, h, m, valid.max_prior, cut, accept ? nullptr : scratch.data(),

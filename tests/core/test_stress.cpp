@@ -158,6 +158,83 @@ TEST(Stress, MillionPairsWithOneNaN) {
   EXPECT_TRUE(posesNear(r.T_target_source, d.truth, 1e-4, 1e-4));
 }
 
+// 10⁶ pairs of which 99 % have a NaN coordinate; of the 10⁴ finite ones 20 % are displaced by a
+// common 100 σ (least squares follows them) and 5 % carry a zero prior and lie 1000 σ off. The
+// subsample of the bandwidth rule and of the grid is drawn from the finite pairs with a positive
+// prior, so it has its full size: the estimate is that of the 10⁴ finite pairs alone, the first
+// bandwidth that of the positive-prior pairs alone, and the transform is as close to the truth as
+// least squares on the inliers, where least squares on all finite pairs is 100× off. With a
+// sample drawn over all 10⁶ pairs it would hold about 40 residuals (bandwidths off by percent), or
+// none (InvalidInput).
+TEST(Stress, MillionPairsMostlyNonFiniteStillEstimate) {
+  constexpr Eigen::Index kPairs = 1000000, kFinite = 10000;
+  const double sigma = 1e-3;
+  std::mt19937 rng(11);
+  const Eigen::Isometry3d truth = test::randomTransform(rng, 1.0);
+  const Points fs = test::randomPoints(rng, kFinite);
+  Points ft = test::addNoise(rng, test::transformPoints(truth, fs), sigma);
+  Eigen::VectorXd fprior = Eigen::VectorXd::Ones(kFinite);
+  std::vector<Eigen::Index> inliers;
+  for (Eigen::Index j = 0; j < kFinite; ++j) {
+    if (j % 20 == 7) {
+      ft.col(j) += Eigen::Vector3d(0.0, 1.0, 0.0);
+      fprior(j) = 0.0;
+    } else if (j % 5 == 1) {
+      ft.col(j) += Eigen::Vector3d(0.1, 0.0, 0.0);
+    } else {
+      inliers.push_back(j);
+    }
+  }
+  // Finite pair j at position 100 j + (37 j mod 100), every other coordinate NaN.
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  Points s = Points::Constant(3, kPairs, nan), t = Points::Constant(3, kPairs, nan);
+  Eigen::VectorXd prior = Eigen::VectorXd::Ones(kPairs);
+  for (Eigen::Index j = 0; j < kFinite; ++j) {
+    const Eigen::Index k = 100 * j + (37 * j) % 100;
+    s.col(k) = fs.col(j);
+    t.col(k) = ft.col(j);
+    prior(k) = fprior(j);
+  }
+  Points is(3, static_cast<Eigen::Index>(inliers.size())), it = is;
+  for (std::size_t j = 0; j < inliers.size(); ++j) {
+    is.col(static_cast<Eigen::Index>(j)) = fs.col(inliers[j]);
+    it.col(static_cast<Eigen::Index>(j)) = ft.col(inliers[j]);
+  }
+  const Eigen::Isometry3d oracle = fitRigid(is, it);
+  const Eigen::Isometry3d ls = fitRigid(fs, ft, fprior);
+  const double oracle_t = test::translationError(oracle, truth);
+  ASSERT_GT(test::translationError(ls, truth), 100.0 * oracle_t);
+  // The positive-prior pairs alone, for the first round's bandwidth.
+  Points ps(3, (fprior.array() > 0.0).count()), pt(3, ps.cols());
+  for (Eigen::Index j = 0, c = 0; j < kFinite; ++j) {
+    if (fprior(j) == 0.0) continue;
+    ps.col(c) = fs.col(j);
+    pt.col(c++) = ft.col(j);
+  }
+  for (double fixed : {0.0, 2.0 * sigma}) {
+    Params p = Params::icp();
+    p.density.bandwidth = fixed;
+    const Result r = estimate(s, t, p, prior);
+    EXPECT_EQ(r.skipped_nonfinite, static_cast<std::size_t>(kPairs - kFinite));
+    EXPECT_EQ(r.used_pairs, static_cast<std::size_t>(kFinite));
+    const Result alone = estimate(fs, ft, p, fprior);
+    ASSERT_EQ(r.bandwidths.size(), alone.bandwidths.size());
+    for (std::size_t k = 0; k < r.bandwidths.size(); ++k) {
+      EXPECT_LT((r.bandwidths[k] - alone.bandwidths[k]).norm(), 1e-9 * alone.bandwidths[k].norm())
+          << "round " << k << ", bandwidth " << fixed;
+    }
+    EXPECT_TRUE(posesNear(r.T_target_source, alone.T_target_source, 1e-9, 1e-9)) << fixed;
+    if (fixed == 0.0) {
+      const Result positive = estimate(ps, pt, p);
+      EXPECT_LT((r.bandwidths[0] - positive.bandwidths[0]).norm(),
+                1e-9 * positive.bandwidths[0].norm());
+    }
+    EXPECT_LT(test::translationError(r.T_target_source, truth), 3.0 * oracle_t) << fixed;
+    EXPECT_LT(rotationAngle(r.T_target_source, truth), 3.0 * rotationAngle(oracle, truth))
+        << fixed;
+  }
+}
+
 // The order of the pairs does not matter beyond round-off: a random permutation gives the same
 // transform (the consensus start draws by index, so it may visit other samples, but it must end
 // at the same accepted set) and the same per-pair decisions.
