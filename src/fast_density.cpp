@@ -16,6 +16,7 @@
 #include "gaussian_kernel.h"
 #include "kdereg/errors.h"
 #include "parallel.h"
+#include "fixed_point.h"
 #include "sampling.h"
 #include "target_clones.h"
 
@@ -318,9 +319,7 @@ void bin(const Grid& g, const Scaled& u, Eigen::Index n, const std::vector<std::
   const Eigen::Index nx = g.n[0], nxy = g.n[0] * g.n[1];
   const auto nodes = static_cast<std::size_t>(g.size());
   // Each deposit is at most 1, so a node sums to at most n · 2^shift < 4·10¹⁸ < 2⁶³.
-  int shift = 52;
-  while (shift > 8 && static_cast<double>(n) * std::ldexp(1.0, shift) >= 4e18) --shift;
-  const double unit = std::ldexp(1.0, shift);
+  const double unit = std::ldexp(1.0, detail::fixedPointShift(static_cast<std::uint64_t>(n), 52));
   int threads = 1;
 #ifdef _OPENMP
   if (static_cast<std::size_t>(n) >= 2 * nodes) threads = omp_get_max_threads();

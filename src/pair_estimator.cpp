@@ -32,6 +32,7 @@
 #include "acceptance_rule.h"
 #include "bandwidth.h"
 #include "estimator_detail.h"
+#include "fixed_point.h"
 #include "kdereg/errors.h"
 #include "kdereg/estimator.h"
 #include "kdereg/fast_density.h"
@@ -75,7 +76,9 @@ constexpr Index kStreamSample = 4096;
 // quantiles need no more, and the selections cost the same as one median of the full sample.
 constexpr Index kGridSample = 1024;
 constexpr double kMadToSigma = 1.482602218505602;
-constexpr double kFixedPoint = 4294967296.0;  // 2³²: grid deposits in fixed point
+// Grid deposits in fixed point: 2³² parts per unit of mass up to 9.3·10⁸ pairs, fewer above
+// (fixed_point.h), so that no node count can overflow at any size the view check accepts.
+constexpr int kFixedPointShift = 32;
 
 // The pairs of a view as typed pointers.
 template <typename S>
@@ -702,26 +705,26 @@ double nonFinite(const Chunk& c) {
   return bad;
 }
 
-// The fixed-point linear-binning masses of a chunk's residuals at the 8 corners of their cells
-// (corner j = dx + 2 dy + 4 dz), in a loop that vectorises.
+// The fixed-point linear-binning masses (in units of 1 / unit) of a chunk's residuals at the 8
+// corners of their cells (corner j = dx + 2 dy + 4 dz), in a loop that vectorises.
 struct Masses {
   alignas(64) std::int64_t q[8][kChunk];
 };
 KDEREG_TARGET_CLONES
-void chunkMasses(const Cells& cells, int len, Masses& m) {
+void chunkMasses(const Cells& cells, int len, double unit, Masses& m) {
 #pragma omp simd
   for (int i = 0; i < len; ++i) {
     const double fx = cells.f[0][i], fy = cells.f[1][i], fz = cells.f[2][i];
     const double gx = 1.0 - fx, gy = 1.0 - fy, gz = 1.0 - fz;
     const double yz0 = gy * gz, yz1 = fy * gz, yz2 = gy * fz, yz3 = fy * fz;
-    m.q[0][i] = static_cast<std::int64_t>(gx * yz0 * kFixedPoint + 0.5);
-    m.q[1][i] = static_cast<std::int64_t>(fx * yz0 * kFixedPoint + 0.5);
-    m.q[2][i] = static_cast<std::int64_t>(gx * yz1 * kFixedPoint + 0.5);
-    m.q[3][i] = static_cast<std::int64_t>(fx * yz1 * kFixedPoint + 0.5);
-    m.q[4][i] = static_cast<std::int64_t>(gx * yz2 * kFixedPoint + 0.5);
-    m.q[5][i] = static_cast<std::int64_t>(fx * yz2 * kFixedPoint + 0.5);
-    m.q[6][i] = static_cast<std::int64_t>(gx * yz3 * kFixedPoint + 0.5);
-    m.q[7][i] = static_cast<std::int64_t>(fx * yz3 * kFixedPoint + 0.5);
+    m.q[0][i] = static_cast<std::int64_t>(gx * yz0 * unit + 0.5);
+    m.q[1][i] = static_cast<std::int64_t>(fx * yz0 * unit + 0.5);
+    m.q[2][i] = static_cast<std::int64_t>(gx * yz1 * unit + 0.5);
+    m.q[3][i] = static_cast<std::int64_t>(fx * yz1 * unit + 0.5);
+    m.q[4][i] = static_cast<std::int64_t>(gx * yz2 * unit + 0.5);
+    m.q[5][i] = static_cast<std::int64_t>(fx * yz2 * unit + 0.5);
+    m.q[6][i] = static_cast<std::int64_t>(gx * yz3 * unit + 0.5);
+    m.q[7][i] = static_cast<std::int64_t>(fx * yz3 * unit + 0.5);
   }
 }
 
@@ -908,6 +911,8 @@ class Passes {
 #ifdef _OPENMP
     threads = blocks_ > 1 ? omp_get_max_threads() : 1;
 #endif
+    const double unit =
+        std::ldexp(1.0, detail::fixedPointShift(static_cast<std::uint64_t>(n_), kFixedPointShift));
     counts_.resize(static_cast<std::size_t>(threads));
     for (auto& cn : counts_) cn.assign(static_cast<std::size_t>(nodes), 0);
     const std::int32_t n0 = static_cast<std::int32_t>(g.n[0]);
@@ -923,7 +928,7 @@ class Passes {
         loadChunk(k0, std::min<Index>(kChunk, e - k0), c);
         chunkResiduals(c, r, c0);
         chunkCells(c, g.lo, g.inv, top, n0, n01, cells);
-        chunkMasses(cells, c.len, masses);
+        chunkMasses(cells, c.len, unit, masses);
         for (int i = 0; i < c.len; ++i) {
           if (cells.cell[i] < 0) continue;
           std::int64_t* at = cnt + cells.cell[i];
@@ -949,7 +954,7 @@ KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
       for (Index j = 0; j < nodes; ++j) {
         std::int64_t sum = total[j];
         for (int cc = 1; cc < nt; ++cc) sum += cs[static_cast<std::size_t>(cc)][static_cast<std::size_t>(j)];
-        values[j] = static_cast<double>(sum) / kFixedPoint;
+        values[j] = static_cast<double>(sum) / unit;
       }
     }
     const Taps taps = tapsFor(g, h);

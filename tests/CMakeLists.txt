@@ -25,7 +25,9 @@ if(NOT KDEREG_BUILD_HANDEYE)
   list(REMOVE_ITEM _core_tests core/test_handeye.cpp core/test_handeye_target.cpp)
 endif()
 add_executable(kdereg_test_core ${_core_tests})
-target_include_directories(kdereg_test_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+# src/ for the unit tests of private helpers (fixed_point.h, pass_workspace.h).
+target_include_directories(kdereg_test_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
+                           ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(kdereg_test_core PRIVATE kdereg::core GTest::gtest_main)
 if(TARGET OpenMP::OpenMP_CXX)
   # The determinism test sets the thread count.

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <random>
 #include <string>
 
@@ -14,6 +16,7 @@
 #include "kdereg/density.h"
 #include "kdereg/errors.h"
 #include "kdereg/estimator.h"
+#include "fixed_point.h"
 #include "kdereg/fast_density.h"
 #include "test_utils.h"
 
@@ -284,6 +287,32 @@ TEST(FastDensity, RejectsBadArguments) {
     o.grow_nodes_per_residual = budget;
     EXPECT_THROW(densityWeightsBinned(e, Eigen::Vector3d::Ones(), true, o), InvalidInput);
   }
+}
+
+// The grids' fixed-point node counts: n deposits of at most 2^shift each stay below 2⁶³ for every
+// size the estimator accepts, with the most precision that allows; the large-n passes keep 2³²
+// parts per unit up to 9.3·10⁸ pairs and the general evaluator 2⁴¹ at 10⁶, as their values were
+// computed.
+TEST(FastDensity, FixedPointCountsCannotOverflow) {
+  const std::uint64_t sizes[] = {1,           2000,        1000000,     930000000,
+                                 931322574,   std::uint64_t(1) << 31,  PairView::kMaxPairs,
+                                 std::uint64_t(1) << 40};
+  for (const int max_shift : {32, 52}) {
+    for (const std::uint64_t n : sizes) {
+      const int shift = detail::fixedPointShift(n, max_shift);
+      ASSERT_GE(shift, 0);
+      ASSERT_LE(shift, max_shift);
+      // The largest possible node count, n full deposits n · 2^shift, fits an int64.
+      const auto int64_max = static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
+      EXPECT_LE(n, int64_max >> shift) << n << " pairs, shift " << shift;
+      if (shift < max_shift) {  // one bit more would pass the bound
+        EXPECT_GE(static_cast<double>(n) * std::ldexp(1.0, shift + 1), 4e18) << n;
+      }
+    }
+  }
+  EXPECT_EQ(detail::fixedPointShift(930000000, 32), 32);
+  EXPECT_EQ(detail::fixedPointShift(1000000, 52), 41);
+  EXPECT_LT(detail::fixedPointShift(PairView::kMaxPairs, 32), 32);
 }
 
 #ifdef _OPENMP
