@@ -1359,21 +1359,23 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
                            ap) + reg;
       t = next;
     }
-    result.accepted.assign(static_cast<std::size_t>(n), false);
-    // Blocks of kPassBlock (a multiple of 64) write disjoint words of the bit vector.
     const double wmax_found = detail::blockSum(
         0, n,
         [&](Index b, Index e) {
           double mx = 0.0;
           for (Index k = b; k < e; ++k) {
             const bool acc = (state[static_cast<std::size_t>(k)] & kAccepted) != 0;
-            result.accepted[static_cast<std::size_t>(k)] = acc;
             result.weights(k) = acc ? passes.prior(k) : 0.0;
             mx = std::max(mx, result.weights(k));
           }
           return mx;
         },
         [](double& x, double y) { x = std::max(x, y); });
+    // The public bit vector from the state bytes, serially (threads never share its words).
+    result.accepted.assign(static_cast<std::size_t>(n), false);
+    for (std::size_t k = 0; k < static_cast<std::size_t>(n); ++k) {
+      result.accepted[k] = (state[k] & kAccepted) != 0;
+    }
     double wmax = wmax_found;
     if (!(wmax > 0.0)) {  // the rule accepted nothing with a positive prior
       for (Index k = 0; k < n; ++k) {

@@ -19,10 +19,9 @@ namespace detail {
 
 // Pairs per block of the passes over all pairs (moment sums, acceptance rule, residuals): below
 // one block a pass is a plain serial loop (the hand-eye scale), from there on the blocks are
-// split over the threads. A multiple of 64, so that blocks write disjoint words of a
-// std::vector<bool>.
+// split over the threads. Parallel blocks write per-pair flags as bytes (std::vector<std::uint8_t>),
+// never into a std::vector<bool>, whose bits share words.
 inline constexpr Eigen::Index kPassBlock = 16384;
-static_assert(kPassBlock % 64 == 0, "blocks must cover whole words of std::vector<bool>");
 
 // pass(lo, hi) over the blocks [begin + b·kPassBlock, …) of [begin, end), on all threads from two
 // blocks up, the block results combined by add(sum, part) in block order starting from the first

@@ -4,6 +4,7 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <random>
 #include <sstream>
@@ -24,6 +25,16 @@ using detail::chi3Cdf;
 using detail::chi5Cdf;
 using detail::settledChanges;
 using detail::shrink;
+
+// Per-pair decisions as one byte each (1 accepted, 0 not): the parallel blocks write whole bytes,
+// never bits of a shared word; the public std::vector<bool> fields are filled from them serially.
+using Flags = std::vector<std::uint8_t>;
+
+std::vector<bool> boolsOf(const Flags& flags) {
+  std::vector<bool> b(flags.size());
+  for (std::size_t i = 0; i < flags.size(); ++i) b[i] = flags[i] != 0;
+  return b;
+}
 
 void checkPairs(const Points& source, const Points& target, const Eigen::VectorXd& v,
                 const char* what, const char* fn) {
@@ -126,24 +137,19 @@ void insideRule(const Eigen::Matrix3d& l_inv, const Eigen::Isometry3d& t, const 
   }
 }
 
-// Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i, and returns the count (blocks of
-// detail::blockSum() write disjoint words of `accepted`).
+// Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i, and returns the count (each block of
+// detail::blockSum() writes its own bytes of `accepted`).
 std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points& d,
-                      const Eigen::Matrix3d& cov, double c, std::vector<bool>& accepted) {
+                      const Eigen::Matrix3d& cov, double c, Flags& accepted) {
   const Eigen::Matrix3d l_inv = whitening(cov);
   const double c2 = c * c;
   const Eigen::Index n = s.cols();
-  accepted.assign(static_cast<std::size_t>(n), false);
+  accepted.assign(static_cast<std::size_t>(n), 0);
   const auto pass = [&](Eigen::Index begin, Eigen::Index end) {
-    std::vector<unsigned char> inside(static_cast<std::size_t>(end - begin));
-    insideRule(l_inv, t, s, d, c2, begin, end, inside.data());
+    unsigned char* inside = accepted.data() + begin;
+    insideRule(l_inv, t, s, d, c2, begin, end, inside);
     std::size_t count = 0;
-    for (Eigen::Index i = begin; i < end; ++i) {
-      if (inside[static_cast<std::size_t>(i - begin)]) {
-        accepted[static_cast<std::size_t>(i)] = true;
-        ++count;
-      }
-    }
+    for (Eigen::Index i = 0; i < end - begin; ++i) count += inside[i];
     return count;
   };
   return detail::blockSum(0, n, pass, [](std::size_t& a, std::size_t b) { a += b; });
@@ -152,7 +158,7 @@ std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points&
 // Σ_{accepted} e_i e_iᵀ with e_i = t s_i − d_i, in index order within each block, blocks added in
 // order (detail::blockSum()).
 Eigen::Matrix3d acceptedScatter(const Eigen::Isometry3d& t, const Points& s, const Points& d,
-                                const std::vector<bool>& accepted) {
+                                const Flags& accepted) {
   const Eigen::Matrix3d r = t.linear();
   const Eigen::Vector3d v = t.translation();
   const Eigen::Index n = s.cols();
@@ -170,8 +176,7 @@ Eigen::Matrix3d acceptedScatter(const Eigen::Isometry3d& t, const Points& s, con
 }
 
 // w_i = prior_i (1 without a prior) for accepted pairs, 0 for rejected ones.
-void acceptedWeights(const std::vector<bool>& accepted, const Eigen::VectorXd& prior,
-                     Eigen::VectorXd& w) {
+void acceptedWeights(const Flags& accepted, const Eigen::VectorXd& prior, Eigen::VectorXd& w) {
   w.resize(static_cast<Eigen::Index>(accepted.size()));
   const auto fill = [&](Eigen::Index i) {
     w(i) = accepted[static_cast<std::size_t>(i)] ? (prior.size() ? prior(i) : 1.0) : 0.0;
@@ -185,10 +190,12 @@ KDEREG_OMP(omp parallel for schedule(static, detail::kPassBlock))
   for (Eigen::Index i = 0; i < w.size(); ++i) fill(i);
 }
 
-// Accept by the rule with Σ = cov0, refit on the accepted pairs, re-estimate Σ; repeat.
+// Accept by the rule with Σ = cov0, refit on the accepted pairs, re-estimate Σ; repeat. The
+// decisions end in `accepted` (the result's `accepted` is left empty).
 AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& start,
                                 Eigen::Matrix3d cov, const Eigen::VectorXd& prior,
-                                const AcceptanceParams& p, double floor, double degeneracy_ratio) {
+                                const AcceptanceParams& p, double floor, double degeneracy_ratio,
+                                Flags& accepted) {
   const Eigen::Index n = s.cols();
   const double c = p.threshold;
   const double kappa = chi5Cdf(c * c) / chi3Cdf(c * c);
@@ -196,32 +203,32 @@ AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::I
   AcceptanceResult out;
   out.T_target_source = start;
   out.covariance = cov + reg;
-  out.accepted_count = applyRule(start, s, d, out.covariance, c, out.accepted);
-  std::vector<bool> prev = out.accepted;
+  out.accepted_count = applyRule(start, s, d, out.covariance, c, accepted);
+  Flags prev = accepted;
   Eigen::VectorXd w(n);  // the fit's weights, reused by every round
   for (int round = 0; round < p.max_rounds; ++round) {
     if (out.accepted_count < 3) break;
-    acceptedWeights(out.accepted, prior, w);
+    acceptedWeights(accepted, prior, w);
     Eigen::Isometry3d next;
     try {
       next = fitRigid(s, d, w, degeneracy_ratio);
     } catch (const DegenerateInput&) {
       break;
     }
-    const Eigen::Matrix3d sum = acceptedScatter(next, s, d, out.accepted);
+    const Eigen::Matrix3d sum = acceptedScatter(next, s, d, accepted);
     const auto m = static_cast<double>(out.accepted_count);
     cov = shrink(sum / (m * kappa), out.accepted_count, p) + reg;
     out.T_target_source = next;
     out.covariance = cov;
     out.rounds = round + 1;
-    out.accepted_count = applyRule(next, s, d, cov, c, out.accepted);
+    out.accepted_count = applyRule(next, s, d, cov, c, accepted);
     std::size_t changed = 0;
-    for (std::size_t i = 0; i < prev.size(); ++i) changed += prev[i] != out.accepted[i] ? 1 : 0;
+    for (std::size_t i = 0; i < prev.size(); ++i) changed += prev[i] != accepted[i] ? 1 : 0;
     if (changed <= settledChanges(p, out.accepted_count)) {
       out.converged = true;
       break;
     }
-    prev = out.accepted;
+    prev = accepted;
   }
   return out;
 }
@@ -257,7 +264,7 @@ constexpr Loss kLossCandidates[] = {{false, 1.345}, {false, 2.0}, {false, 3.0}, 
 // the estimate's covariance is ∝ (E ψ² / 3) / (E (2 ψ/u + ψ′) / 3)²; least squares gives E u² / 3.
 // `out.weights` holds the accepted pairs' least-squares weights on entry.
 void adaptiveLossFit(const Points& s, const Points& d, double floor, double degeneracy_ratio,
-                     AcceptanceResult& out) {
+                     const Flags& accepted, AcceptanceResult& out) {
   const Eigen::Index n = s.cols();
   const Eigen::Matrix3d l_inv = whitening(out.covariance);
   const auto distances = [&](const Eigen::Isometry3d& t, std::vector<double>& dist) {
@@ -265,7 +272,7 @@ void adaptiveLossFit(const Points& s, const Points& d, double floor, double dege
     const Eigen::Vector3d v = t.translation();
     dist.assign(static_cast<std::size_t>(n), 0.0);
     for (Eigen::Index i = 0; i < n; ++i) {
-      if (out.accepted[static_cast<std::size_t>(i)]) {
+      if (accepted[static_cast<std::size_t>(i)]) {
         dist[static_cast<std::size_t>(i)] = (l_inv * (r * s.col(i) + v - d.col(i))).norm();
       }
     }
@@ -275,7 +282,7 @@ void adaptiveLossFit(const Points& s, const Points& d, double floor, double dege
   std::vector<double> acc;
   acc.reserve(out.accepted_count);
   for (Eigen::Index i = 0; i < n; ++i) {
-    if (out.accepted[static_cast<std::size_t>(i)]) acc.push_back(dist[static_cast<std::size_t>(i)]);
+    if (accepted[static_cast<std::size_t>(i)]) acc.push_back(dist[static_cast<std::size_t>(i)]);
   }
   const auto mid = acc.begin() + static_cast<std::ptrdiff_t>(acc.size() / 2);
   std::nth_element(acc.begin(), mid, acc.end());
@@ -377,23 +384,25 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
   Eigen::Matrix3d cov0 = shrink(start_covariance, start_covariance_pairs, params);
   if (!start_covariance.allFinite() || !(start_covariance.trace() > 0.0)) {
     const double cut = weights.maxCoeff() * std::exp(-0.5 * params.threshold * params.threshold);
-    std::vector<bool> selected(static_cast<std::size_t>(source.cols()));
+    Flags selected(static_cast<std::size_t>(source.cols()));
     std::size_t count = 0;
     for (Eigen::Index i = 0; i < source.cols(); ++i) {
-      selected[static_cast<std::size_t>(i)] = weights(i) >= cut;
-      count += selected[static_cast<std::size_t>(i)] ? 1 : 0;
+      selected[static_cast<std::size_t>(i)] = weights(i) >= cut ? 1 : 0;
+      count += selected[static_cast<std::size_t>(i)];
     }
     const double c2 = params.threshold * params.threshold;
     cov0 = shrink(acceptedScatter(start, source, target, selected) /
                       (static_cast<double>(count) * chi5Cdf(c2) / chi3Cdf(c2)),
                   count, params);
   }
-  AcceptanceResult out =
-      acceptanceLoop(source, target, start, cov0, prior, params, scale_floor, degeneracy_ratio);
-  acceptedWeights(out.accepted, prior, out.weights);
+  Flags accepted;
+  AcceptanceResult out = acceptanceLoop(source, target, start, cov0, prior, params, scale_floor,
+                                        degeneracy_ratio, accepted);
+  acceptedWeights(accepted, prior, out.weights);
   if (params.adaptive_loss && out.rounds > 0 && out.accepted_count >= 6) {
-    adaptiveLossFit(source, target, scale_floor, degeneracy_ratio, out);
+    adaptiveLossFit(source, target, scale_floor, degeneracy_ratio, accepted, out);
   }
+  out.accepted = boolsOf(accepted);
   return out;
 }
 
@@ -446,11 +455,12 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
   const auto refine = [&] {
     const Eigen::Matrix3d cov0 =
         Eigen::Matrix3d::Identity() * (best_radius / lo.threshold) * (best_radius / lo.threshold);
+    Flags accepted;
     const AcceptanceResult loop = acceptanceLoop(source, target, best_raw, cov0, prior, lo,
-                                                 scale_floor, degeneracy_ratio);
+                                                 scale_floor, degeneracy_ratio, accepted);
     best.T_target_source = loop.T_target_source;
     best.accepted = loop.accepted_count;
-    best.accepted_pairs = loop.accepted;
+    best.accepted_pairs = boolsOf(accepted);
     best.covariance = loop.covariance;
     const double frac =
         std::min(1.0, static_cast<double>(loop.accepted_count) / static_cast<double>(n));

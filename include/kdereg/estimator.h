@@ -113,7 +113,9 @@ struct Result {
   /// Pairs that took part (input pairs minus skipped).
   std::size_t used_pairs = 0;
   /// Outlier decision of Params::acceptance, per input pair (false for skipped pairs); empty when
-  /// the refit did not run. The rule: accepted iff e_iᵀ Σ⁻¹ e_i ≤ threshold², Σ below.
+  /// the refit did not run. The rule: accepted iff e_iᵀ Σ⁻¹ e_i ≤ threshold², Σ below. The
+  /// estimator keeps its decisions as one byte per pair (the parallel passes write whole bytes)
+  /// and fills this bit vector from them serially at the end (about 1 ms at 10⁶ pairs).
   std::vector<bool> accepted;
   /// Pairs accepted (0 when the refit did not run).
   std::size_t accepted_count = 0;
