@@ -34,6 +34,7 @@ add_library(kdereg_core
   src/estimator.cpp
   src/pair_estimator.cpp
   src/pair_view.cpp
+  src/pass_workspace.cpp
   src/robust_start.cpp
   src/icp_probe.cpp
   src/table_reader.cpp

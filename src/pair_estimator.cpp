@@ -37,6 +37,7 @@
 #include "kdereg/estimator.h"
 #include "kdereg/fast_density.h"
 #include "parallel.h"
+#include "pass_workspace.h"
 #include "rigid_moments.h"
 #include "sampling.h"
 #include "target_clones.h"
@@ -442,22 +443,6 @@ KDEREG_OMP(omp for schedule(static))
   values.swap(other);
 }
 
-// Buffers kept across the estimates of one calling thread, so that a registration calling the
-// estimator once per iteration does not fault in fresh pages each time (page faults cost 1–14 µs
-// each on the hosts measured, docs/BENCHMARKS.md). They only grow; what one call leaves is what
-// the next reuses.
-struct Workspace {
-  std::vector<std::uint8_t> state;
-  std::vector<std::vector<std::int64_t>> counts;  // binned counts, one grid per thread
-  std::vector<double> values;                     // the convolved grid
-  std::vector<double> other;                      // the convolution's intermediate axis
-  std::vector<std::uint8_t> rows;                 // the convolution's non-zero rows
-};
-Workspace& workspace() {
-  static thread_local Workspace w;
-  return w;
-}
-
 // Pairs of one block are handled in chunks of kChunk: loaded (relative to the reference pair) into
 // arrays, then residuals, weights and moment sums as loops over the arrays that vectorise (the
 // moment sums in vector lanes; their order is fixed by the chunk, so the thread count changes no
@@ -773,7 +758,7 @@ class Passes {
  public:
   Passes(const PairView& view, const Params& params)
       : v_(view), params_(params), n_(static_cast<Index>(view.size)),
-        ws_(workspace()), state_(ws_.state), counts_(ws_.counts) {
+        ws_(detail::passWorkspace()), state_(ws_.state), counts_(ws_.counts) {
     state_.assign(view.size, 0);
     blocks_ = (n_ + kStreamBlock - 1) / kStreamBlock;
   }
@@ -915,6 +900,7 @@ class Passes {
         std::ldexp(1.0, detail::fixedPointShift(static_cast<std::uint64_t>(n_), kFixedPointShift));
     counts_.resize(static_cast<std::size_t>(threads));
     for (auto& cn : counts_) cn.assign(static_cast<std::size_t>(nodes), 0);
+    ws_.largest_grid = std::max(ws_.largest_grid, static_cast<std::size_t>(nodes));
     const std::int32_t n0 = static_cast<std::int32_t>(g.n[0]);
     const std::int32_t n01 = static_cast<std::int32_t>(g.n[0] * g.n[1]);
     const double top[3] = {static_cast<double>(g.n[0] - 1), static_cast<double>(g.n[1] - 1),
@@ -1178,7 +1164,7 @@ KDEREG_OMP(omp parallel for schedule(static, 1))
   const Params& params_;
   Index n_;
   Index blocks_ = 0;
-  Workspace& ws_;
+  detail::PassWorkspace& ws_;
   std::vector<std::uint8_t>& state_;
   std::vector<std::vector<std::int64_t>>& counts_;
   double p0_[3] = {0, 0, 0}, q0_[3] = {0, 0, 0};
@@ -1222,6 +1208,9 @@ Result generalPath(const PairView& view, const Params& params) {
 
 template <typename S>
 void streamPath(const PairView& view, const Params& params, Result& result) {
+  detail::PassWorkspace& ws = detail::passWorkspace();
+  ws.largest_grid = 0;
+  const detail::TrimOnExit trim{ws};  // after `passes`, which uses the workspace
   Passes<S> passes(view, params);
   const Validity valid = passes.validate(view);
   const Index n = static_cast<Index>(view.size);

@@ -13,6 +13,7 @@
 
 #include "kdereg/errors.h"
 #include "kdereg/estimator.h"
+#include "pass_workspace.h"
 #include "test_utils.h"
 
 namespace kdereg {
@@ -233,6 +234,28 @@ TEST(Stress, MillionPairsMostlyNonFiniteStillEstimate) {
     EXPECT_LT(rotationAngle(r.T_target_source, truth), 3.0 * rotationAngle(oracle, truth))
         << fixed;
   }
+}
+
+// The large-n passes keep their buffers across the calls of one thread, but a call whose density
+// grid outgrew the keep limit frees it on return: what a thread holds afterwards is bounded as
+// src/pass_workspace.h states. A small fixed bandwidth makes the grid above 2^20 nodes.
+TEST(Stress, PassWorkspaceIsBoundedAfterALargeGrid) {
+  constexpr Eigen::Index kPairs = 1500000;
+  const double sigma = 1e-3;
+  std::mt19937 rng(5);
+  const Eigen::Isometry3d truth = test::randomTransform(rng, 1.0);
+  const Points s = test::randomPoints(rng, kPairs);
+  const Points t = test::addNoise(rng, test::transformPoints(truth, s), sigma);
+  Params p = Params::icp();
+  p.density.bandwidth = sigma / 10.0;
+  const Result r = estimate(s, t, p);
+  EXPECT_LT(test::translationError(r.T_target_source, truth), 10.0 * sigma);
+  const detail::PassWorkspace& ws = detail::passWorkspace();
+  ASSERT_GT(ws.largest_grid, detail::kKeptGridNodes) << "the test no longer makes a large grid";
+  const std::size_t bound = detail::kKeptStateBytes +
+                            (ws.counts.size() + 2) * sizeof(double) * detail::kKeptGridNodes +
+                            detail::kKeptGridNodes;
+  EXPECT_LE(ws.bytes(), bound);
 }
 
 // The order of the pairs does not matter beyond round-off: a random permutation gives the same
