@@ -3,9 +3,12 @@
 # further targets (e.g. a Google Benchmark speed suite) can be added alongside.
 
 # ---------------------------------------------------------------- icp_basin: ICP convergence study
-# Success rate of pcl::IterativeClosestPoint vs the initial offset, per estimator; see docs/ICP.md.
+# Success rate of PCL's point-to-point and point-to-plane ICP vs the initial offset, per estimator;
+# see docs/ICP.md.
 if(KDEREG_BUILD_PCL)
-  add_executable(icp_basin icp_basin/icp_basin.cpp)
+  add_executable(icp_basin icp_basin/icp_basin.cpp icp_basin/problems.cpp
+                           icp_basin/point_to_point.cpp icp_basin/point_to_plane.cpp
+                           icp_basin/problem_export.cpp)
   # tests/ for pcl/stanford_bunny.h, the bun4 reference pose shared with the ICP tests.
   target_include_directories(icp_basin PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/icp_basin
                              ${PROJECT_SOURCE_DIR}/tests)

@@ -21,6 +21,15 @@ A row named `NAME:it=N` ran with an ICP budget of N iterations and is compared w
 and translation error over all starts and, where both succeed, beside SVD's.
 The `oracle` row (ground-truth outlier mask) is a reference and has no target. Plotting needs
 matplotlib (python3-matplotlib); the tables do not.
+
+Point-to-plane (when the run has `lls` or Open3D rows `o3d:...`, from open3d_peer.py): the
+pseudo-row `o3d:best` is, per data/condition/rejector cell, the Open3D setting (kernel and k, or
+plain) with the most successes over all bins of that cell, chosen in hindsight (it favours the
+peer; a tie goes to the setting first in the file); it joins every table. A section "Point-to-plane"
+follows the tables above: success per bin of `lls`, `symmetric` and `o3d:best`, the bins where
+`lls` succeeds in < 90 % of the starts, every Open3D setting's success per cell, each setting
+used for every cell against `o3d:best`, and per cell every row's b/c and verdict against `lls`
+and against `o3d:best` (b = starts where the reference succeeds and the row fails).
 """
 import csv
 import gzip
@@ -150,6 +159,146 @@ def check(key, rows, est, nbins, budget=DEFAULT_BUDGET):
     return missed, vs_svd, vs_welsch
 
 
+LLS = "lls"
+O3D_BEST = "o3d:best"
+
+
+def is_o3d_setting(est):
+    return est.startswith("o3d:") and est != O3D_BEST
+
+
+def successes(per):
+    return sum(v[0] for b in per for v in per[b].values())
+
+
+def add_o3d_best(cells):
+    """Adds the pseudo-row `o3d:best` to every cell with Open3D rows; {cell key: setting chosen}."""
+    chosen = {}
+    for key, rows in cells.items():
+        settings = [e for e in rows if is_o3d_setting(e)]
+        if settings:
+            best = max(settings, key=lambda e: successes(rows[e]))  # first of the most
+            rows[O3D_BEST] = rows[best]
+            chosen[key] = best
+    return chosen
+
+
+def per_bin_rates(per, nbins):
+    return " / ".join("%d" % round(100 * rate(per[b])) for b in range(nbins))
+
+
+def point_to_plane_section(cells, nbins, budget, chosen):
+    """The point-to-plane tables: the peers per cell, Open3D's settings, verdicts against
+    `lls` and `o3d:best`."""
+    settings = list(OrderedDict.fromkeys(e for rows in cells.values() for e in rows
+                                         if is_o3d_setting(e)))
+    print("\n## Point-to-plane\n")
+    print("`o3d:best`: per cell the Open3D setting with the most successes over the cell's bins, "
+          "chosen in hindsight. Success %% per offset bin (%s).\n" %
+          ", ".join(bin_label(b, nbins) for b in range(nbins)))
+    print("### The peers per cell\n")
+    print("| cell | lls | symmetric | o3d:plain | o3d:best | best setting | bins where lls < 90 % |")
+    print("|---|---|---|---|---|---|---|")
+    for key, rows in cells.items():
+        line = [cell_name(key)]
+        for e in (LLS, "symmetric", "o3d:plain", O3D_BEST):
+            line.append(per_bin_rates(rows[e], nbins) if e in rows else "")
+        line.append(chosen.get(key, ""))
+        low = [b for b in range(nbins) if LLS in rows and rate(rows[LLS][b]) < 0.9]
+        line.append(", ".join(map(str, low)) if LLS in rows else "")
+        print("| " + " | ".join(line) + " |")
+
+    if settings:
+        print("\n### Open3D's settings per cell\n")
+        print("Success % over all starts of the cell (all bins); the cell's best in bold.\n")
+        print("| cell | " + " | ".join(e[4:] for e in settings) + " |")
+        print("|---|" + "---|" * len(settings))
+        for key, rows in cells.items():
+            if key not in chosen:
+                continue
+            line = [cell_name(key)]
+            for e in settings:
+                if e not in rows:
+                    line.append("")
+                    continue
+                n = sum(len(rows[e][b]) for b in rows[e])
+                v = "%d" % round(100 * successes(rows[e]) / max(1, n))
+                line.append("**%s**" % v if e == chosen[key] else v)
+            print("| " + " | ".join(line) + " |")
+
+        print("\n### One Open3D setting for every cell\n")
+        print("Each setting in every cell, start by start against that cell's `o3d:best` and "
+              "against `lls`: bins significantly better / tie / significantly worse; the cells "
+              "where it is the best; its successes over all starts.\n")
+        print("| setting | successes | cells where best | vs o3d:best | vs lls |")
+        print("|---|---|---|---|---|")
+        for e in settings:
+            tally = {O3D_BEST: defaultdict(int), LLS: defaultdict(int)}
+            total = best_cells = 0
+            for key, rows in cells.items():
+                if e not in rows:
+                    continue
+                total += successes(rows[e])
+                best_cells += chosen.get(key) == e
+                for ref in tally:
+                    if ref in rows:
+                        for b in range(nbins):
+                            tally[ref][mcnemar(rows[ref][b], rows[e][b])[2]] += 1
+            print("| %s | %d | %d | %s | %s |" % (e, total, best_cells, *(
+                "%d / %d / %d" % (t["better"], t["tie"], t["worse"]) for t in tally.values())))
+
+    names = list(OrderedDict.fromkeys(e for rows in cells.values() for e in rows))
+    print("\n### Every row against lls and o3d:best\n")
+    print("All cells and bins: significantly better / tie / significantly worse.\n")
+    print("| row | vs lls | vs o3d:best | vs lls where lls < 90 % |")
+    print("|---|---|---|---|")
+    for e in names:
+        tally = {LLS: defaultdict(int), O3D_BEST: defaultdict(int), "low": defaultdict(int)}
+        for rows in cells.values():
+            if e not in rows:
+                continue
+            for ref in (LLS, O3D_BEST):
+                if ref in rows:
+                    for b in range(nbins):
+                        v = mcnemar(rows[ref][b], rows[e][b])[2]
+                        tally[ref][v] += 1
+                        if ref == LLS and rate(rows[LLS][b]) < 0.9:
+                            tally["low"][v] += 1
+        print("| %s | %s |" % (e, " | ".join(
+            "—" if e == ref or (ref == "low" and e == LLS) else
+            "%d / %d / %d" % (t["better"], t["tie"], t["worse"]) for ref, t in tally.items())))
+
+    for key, rows in cells.items():
+        print("\n#### %s, point-to-plane\n" % cell_name(key))
+        print("Success %% per bin · b/c verdict against `lls`; b/c verdict against `o3d:best` (%s) "
+              "per bin; median final rotation error (°) and translation error (%% of the diagonal) "
+              "over all starts; median ICP iterations over all starts, a failed start counted at "
+              "the budget.\n" % chosen.get(key, "none"))
+        head = ["row"] + [bin_label(b, nbins) for b in range(nbins)]
+        head += ["vs o3d:best, bin %d" % b for b in range(nbins)]
+        head += ["rotation °", "translation %", "iterations, all starts"]
+        print("| " + " | ".join(head) + " |")
+        print("|" + "---|" * len(head))
+        for est, per in rows.items():
+            line = [est]
+            for b in range(nbins):
+                cell = "%d" % round(100 * rate(per[b]))
+                if LLS in rows and est != LLS:
+                    v = mcnemar(rows[LLS][b], per[b])
+                    cell += " · %d/%d %s" % (v[0], v[1], MARK[v[2]])
+                line.append(cell)
+            for b in range(nbins):
+                if O3D_BEST in rows and est != O3D_BEST:
+                    v = mcnemar(rows[O3D_BEST][b], per[b])
+                    line.append("%d/%d %s" % (v[0], v[1], MARK[v[2]]))
+                else:
+                    line.append("")
+            errors = all_starts_errors(per)
+            line += ["%.3g" % errors[0], "%.3g" % errors[1]] if errors else ["", ""]
+            line.append("%g" % all_starts_iterations(per, budget_of(est, budget)))
+            print("| " + " | ".join(line) + " |")
+
+
 def cell_name(key):
     ds, cond, rej = key
     return "%s %s%s" % (ds, cond, ", rejectors" if rej else "")
@@ -174,6 +323,7 @@ def main():
         budget = int(args[i + 1])
         del args[i:i + 2]
     cells, nbins = load(args[0])
+    chosen = add_o3d_best(cells)
     kde_rows = sorted({e for rows in cells.values() for e in rows if is_kde_row(e)})
     n_starts = max(len(v) for rows in cells.values() for per in rows.values() for v in per.values())
 
@@ -286,6 +436,9 @@ def main():
                     continue
                 print("| %s | %d | %.3g / %.3g | %.3g / %.3g | %g / %g |" % (
                     est, len(pairs), ms[0], me[0], ms[1], me[1], ms[2], me[2]))
+
+    if any(LLS in rows or chosen.get(key) for key, rows in cells.items()):
+        point_to_plane_section(cells, nbins, budget, chosen)
 
     if plots:
         import matplotlib

@@ -1,0 +1,35 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#pragma once
+/// \file point_to_plane.h
+/// \brief The ICP basin study's point-to-plane rows: pcl::IterativeClosestPointWithNormals with
+/// PCL's TransformationEstimationPointToPlaneLLS (`lls`) or its symmetric objective
+/// (`symmetric`, TransformationEstimationSymmetricPointToPlaneLLS), on clouds whose normals
+/// pcl::NormalEstimation computes from each cloud itself.
+
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+#include <string>
+
+#include "problems.h"
+#include "study_options.h"
+
+namespace kdereg_bench {
+namespace study {
+
+using NormalPoint = pcl::PointNormal;
+using NormalCloud = pcl::PointCloud<NormalPoint>;
+
+/// `c` with the normals pcl::NormalEstimation fits to each point's `k` nearest neighbours (the
+/// point itself among them), oriented towards PCL's default viewpoint, the origin.
+NormalCloud::Ptr withNormals(const Cloud& c, int k);
+
+/// Whether `row` (with its optional ":it=N") names a point-to-plane row: lls or symmetric.
+bool isPointToPlaneRow(const std::string& row);
+
+/// Runs ICP once for the point-to-plane row `row` on the trial: the source's normals from the
+/// source cloud, the target's from the target cloud, k = o.normals_k.
+Outcome runPointToPlane(const Trial& t, const std::string& row, bool rejectors, const Options& o);
+
+}  // namespace study
+}  // namespace kdereg_bench
