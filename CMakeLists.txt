@@ -84,7 +84,9 @@ kdereg_set_warnings(kdereg_core)
 if(KDEREG_BUILD_PCL)
   include(KderegFindPCL)
   add_library(kdereg_pcl pcl_plugin/src/transformation_estimation_kde.cpp
-                         pcl_plugin/src/icp_kde.cpp)
+                         pcl_plugin/src/icp_kde.cpp
+                         pcl_plugin/src/correspondence_rejection_kde.cpp
+                         pcl_plugin/src/icp_normals.cpp)
   add_library(kdereg::pcl ALIAS kdereg_pcl)
   set_target_properties(kdereg_pcl PROPERTIES OUTPUT_NAME kdereg_pcl EXPORT_NAME pcl
                         POSITION_INDEPENDENT_CODE ON)

@@ -2,10 +2,8 @@
 // The ICP basin study's point-to-plane rows (point_to_plane.h).
 #include "point_to_plane.h"
 
-#include <pcl/common/io.h>
-#include <pcl/features/normal_3d.h>
 #include <pcl/registration/icp.h>
-#include <pcl/search/kdtree.h>
+#include <pcl/registration/icp_normals.h>
 
 #include <stdexcept>
 
@@ -22,16 +20,7 @@ class CountingIcpWithNormals : public pcl::IterativeClosestPointWithNormals<Norm
 }  // namespace
 
 NormalCloud::Ptr withNormals(const Cloud& c, int k) {
-  const Cloud::Ptr input(new Cloud(c));
-  pcl::NormalEstimation<Point, pcl::Normal> estimation;
-  estimation.setInputCloud(input);
-  estimation.setSearchMethod(pcl::make_shared<pcl::search::KdTree<Point>>());
-  estimation.setKSearch(k);
-  pcl::PointCloud<pcl::Normal> normals;
-  estimation.compute(normals);
-  NormalCloud::Ptr out(new NormalCloud);
-  pcl::concatenateFields(c, normals, *out);
-  return out;
+  return pcl::registration::estimateNormalsForIcp(c, {k, 0.0});
 }
 
 bool isPointToPlaneRow(const std::string& row) {

@@ -21,7 +21,8 @@ using NormalPoint = pcl::PointNormal;
 using NormalCloud = pcl::PointCloud<NormalPoint>;
 
 /// `c` with the normals pcl::NormalEstimation fits to each point's `k` nearest neighbours (the
-/// point itself among them), oriented towards PCL's default viewpoint, the origin.
+/// point itself among them), oriented towards PCL's default viewpoint, the origin: the plugin's
+/// estimateNormalsForIcp (icp_normals.h), which kdereg_icp's point-to-plane metrics use too.
 NormalCloud::Ptr withNormals(const Cloud& c, int k);
 
 /// Whether `row` (with its optional ":it=N") names a point-to-plane row: lls or symmetric.

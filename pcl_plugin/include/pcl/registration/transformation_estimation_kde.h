@@ -9,6 +9,7 @@
 #include <pcl/pcl_macros.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
+#include <pcl/registration/kde_point_types.h>
 #include <pcl/registration/transformation_estimation.h>
 
 #include <Eigen/Core>
@@ -188,11 +189,6 @@ class TransformationEstimationKDE
 
 }  // namespace registration
 }  // namespace pcl
-
-/// The point types kdereg::pcl precompiles, each as both source and target: M(type) per type.
-#define KDEREG_PCL_POINT_TYPES(M)                                                            \
-  M(pcl::PointXYZ) M(pcl::PointXYZI) M(pcl::PointXYZRGB) M(pcl::PointXYZRGBA) M(pcl::PointNormal) \
-  M(pcl::PointXYZINormal) M(pcl::PointXYZRGBNormal)
 
 #ifdef PCL_NO_PRECOMPILE
 #include <pcl/registration/impl/transformation_estimation_kde.hpp>
