@@ -24,6 +24,8 @@ if(KDEREG_BUILD_PCL)
     kdereg_set_warnings(${tool})
     install(TARGETS ${tool} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
   endforeach()
+  # kdereg_icp's ICP runs (every metric) and its clouds with normals.
+  target_sources(kdereg_icp PRIVATE kdereg_icp_align.cpp kdereg_icp_clouds.cpp)
 endif()
 
 # ---------------------------------------------------------------- hand-eye calibration

@@ -83,7 +83,8 @@ endif()
 # kdereg_icp / kdereg_estimate run as built, on data/pcl and on broken files.
 if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   find_package(nlohmann_json 3 REQUIRED)
-  add_executable(kdereg_test_registration_tools apps/test_registration_tools.cpp)
+  add_executable(kdereg_test_registration_tools apps/test_registration_tools.cpp
+                 apps/test_icp_metrics.cpp)
   target_include_directories(kdereg_test_registration_tools PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(kdereg_test_registration_tools PRIVATE
     KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}"

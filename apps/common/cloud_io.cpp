@@ -372,6 +372,17 @@ std::string nonFiniteNote(const LoadedCloud& cloud) {
          std::to_string(cloud.size()) + " points with a NaN or infinite coordinate";
 }
 
+bool fileNormals(const LoadedCloud& cloud, Points& normals) {
+  Field normal[3];
+  if (!vectorFields(cloud.blob, kNormal, normal)) return false;
+  normals.resize(3, static_cast<Eigen::Index>(cloud.size()));
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const std::uint8_t* p = cloud.blob.data.data() + i * cloud.blob.point_step;
+    for (int k = 0; k < 3; ++k) normals(k, static_cast<Eigen::Index>(i)) = readScalar(p, normal[k]);
+  }
+  return true;
+}
+
 pcl::PointCloud<pcl::PointXYZ>::Ptr finitePoints(const LoadedCloud& cloud,
                                                  std::vector<std::size_t>* indices) {
   auto out = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();

@@ -49,6 +49,10 @@ std::string nonFiniteNote(const LoadedCloud& cloud);
 ///         PCD file, has no x y z fields (or non-floating-point ones), or has no finite point
 LoadedCloud loadCloud(const std::string& path);
 
+/// The normal_x normal_y normal_z of every point of `cloud` in file order (3×N, as stored: NaN
+/// kept, not normalised), if the file has all three as floating-point fields; false otherwise.
+bool fileNormals(const LoadedCloud& cloud, Points& normals);
+
 /// The finite points of `cloud` as a pcl::PointXYZ cloud (unorganized); `indices`, if given,
 /// receives the file index of each point.
 pcl::PointCloud<pcl::PointXYZ>::Ptr finitePoints(const LoadedCloud& cloud,

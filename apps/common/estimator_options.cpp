@@ -172,8 +172,16 @@ void EstimatorOptions::finish(const po::variables_map& vm) {
   const auto given = [&vm](const char* name) {
     return vm.count(name) != 0 && !vm[name].defaulted();
   };
+  kind_given_ = given("estimator");
+  settings_given_ = false;
+  for (const char* name : {"preset", "kde-iterations", "bandwidth", "bandwidth-rule",
+                           "leave-one-out", "bandwidth-scale", "density-evaluator", "weight-cap",
+                           "consensus", "acceptance", "acceptance-threshold", "adaptive-loss"}) {
+    settings_given_ = settings_given_ || given(name);
+  }
   preset_ = parsePreset(preset_name_);
-  if (kind_ == EstimatorKind::Svd && given("preset")) {
+  const bool used_elsewhere = settings_used_elsewhere && settings_used_elsewhere();
+  if (kind_ == EstimatorKind::Svd && given("preset") && !used_elsewhere) {
     throw UsageError("--preset " + preset_name_ + " selects settings of --estimator kde; "
                      "--estimator svd has none (for least squares inside kdereg use --preset "
                      "least-squares without --estimator svd)");
@@ -225,21 +233,25 @@ void EstimatorOptions::finish(const po::variables_map& vm) {
 
 nlohmann::json EstimatorOptions::json() const {
   nlohmann::json j = {{"name", name()}};
-  if (kind_ == EstimatorKind::Kde) {
-    j["preset"] = presetName(preset_);
-    j["kde_iterations"] = params_.max_iterations;
-    j["bandwidth"] = params_.density.bandwidth;
-    j["bandwidth_rule"] = ruleName(params_.density.rule);
-    j["leave_one_out"] = params_.density.leave_one_out;
-    j["bandwidth_scale"] = params_.density.bandwidth_scale;
-    j["density_evaluator"] = evaluatorName(params_.density.evaluator);
-    j["weight_cap"] = params_.weight_cap;
-    j["consensus"] = params_.consensus.enabled;
-    j["consensus_min_samples"] = params_.consensus.min_samples;
-    j["acceptance"] = params_.acceptance.enabled;
-    j["acceptance_threshold"] = params_.acceptance.threshold;
-    j["adaptive_loss"] = params_.acceptance.adaptive_loss;
-  }
+  if (kind_ == EstimatorKind::Kde) j.update(settingsJson());
+  return j;
+}
+
+nlohmann::json EstimatorOptions::settingsJson() const {
+  nlohmann::json j;
+  j["preset"] = presetName(preset_);
+  j["kde_iterations"] = params_.max_iterations;
+  j["bandwidth"] = params_.density.bandwidth;
+  j["bandwidth_rule"] = ruleName(params_.density.rule);
+  j["leave_one_out"] = params_.density.leave_one_out;
+  j["bandwidth_scale"] = params_.density.bandwidth_scale;
+  j["density_evaluator"] = evaluatorName(params_.density.evaluator);
+  j["weight_cap"] = params_.weight_cap;
+  j["consensus"] = params_.consensus.enabled;
+  j["consensus_min_samples"] = params_.consensus.min_samples;
+  j["acceptance"] = params_.acceptance.enabled;
+  j["acceptance_threshold"] = params_.acceptance.threshold;
+  j["adaptive_loss"] = params_.acceptance.adaptive_loss;
   return j;
 }
 
@@ -266,7 +278,7 @@ void OutputOptions::checkWritable() const {
 }
 
 bool RegistrationCommandLine::parse(int argc, char** argv, const std::string& usage,
-                                    const po::options_description& tool) {
+                                    const po::options_description& tool, po::variables_map* vm_out) {
   po::options_description est_opts("Estimator");
   estimator.declare(est_opts);
   po::options_description out_opts("Output");
@@ -282,6 +294,7 @@ bool RegistrationCommandLine::parse(int argc, char** argv, const std::string& us
   if (!parseCommandLine(argc, argv, usage, visible, hidden, positional, vm)) return false;
   estimator.finish(vm);
   output.checkWritable();
+  if (vm_out != nullptr) *vm_out = vm;
   return true;
 }
 

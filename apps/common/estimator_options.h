@@ -3,6 +3,7 @@
 // The estimator and output options that kdereg_icp and kdereg_estimate share, with one place that
 // declares them for --help, validates them and describes them in the JSON output.
 
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -62,12 +63,22 @@ class EstimatorOptions {
   /// Converts and validates the parsed values; throws UsageError.
   void finish(const po::variables_map& vm);
 
+  /// Set by a tool in which another part also takes the KDE settings (kdereg_icp's --reject kde)
+  /// before parsing; when it returns true, finish() allows --preset with --estimator svd.
+  std::function<bool()> settings_used_elsewhere;
+
   EstimatorKind kind() const { return kind_; }
+  /// Whether --estimator was on the command line (after finish()).
+  bool kindGiven() const { return kind_given_; }
+  /// Whether any KDE setting (--preset, --kde-iterations, ...) was on the command line.
+  bool settingsGiven() const { return settings_given_; }
   const char* name() const { return kind_ == EstimatorKind::Kde ? "kde" : "svd"; }
   /// The KDE options after finish() (meaningless for Svd).
   const kdereg::Params& params() const { return params_; }
   /// {"name": ..., and for kde the preset and the KDE settings}.
   nlohmann::json json() const;
+  /// The preset and the KDE settings alone (what a KDE rejector uses).
+  nlohmann::json settingsJson() const;
 
  private:
   Preset tool_default_;
@@ -76,6 +87,8 @@ class EstimatorOptions {
   kdereg::Params params_;  // the preset with the given values applied
   std::string preset_name_;
   EstimatorKind kind_ = EstimatorKind::Kde;
+  bool kind_given_ = false;
+  bool settings_given_ = false;
   std::string kind_name_ = "kde";
   std::string rule_name_;
   bool leave_one_out_ = true;
@@ -107,7 +120,9 @@ struct RegistrationCommandLine {
 
   /// Parses, validates the estimator options and checks the outputs can be written. Returns false
   /// after printing --help. Throws UsageError or kdereg::InvalidInput.
-  bool parse(int argc, char** argv, const std::string& usage, const po::options_description& tool);
+  /// `vm`, if given, receives the parsed values (the tool's own options' "given or defaulted").
+  bool parse(int argc, char** argv, const std::string& usage, const po::options_description& tool,
+             po::variables_map* vm = nullptr);
 
   std::string source, target;
   EstimatorOptions estimator;

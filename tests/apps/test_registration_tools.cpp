@@ -31,6 +31,7 @@
 #include <string>
 #include <vector>
 
+#include "apps/registration_tool_helpers.h"
 #include "apps/tool_runner.h"
 #include "cloud_io.h"
 #include "kdereg/errors.h"
@@ -41,63 +42,9 @@ namespace kdereg {
 namespace {
 
 using test::ToolRun;
-using Cloud = pcl::PointCloud<pcl::PointXYZ>;
+using namespace test::registration;
 
-const std::string kIcp = KDEREG_ICP_EXE;
-const std::string kEstimate = KDEREG_ESTIMATE_EXE;
-const std::string kData = std::string(KDEREG_TEST_DATA_DIR) + "/pcl/";
-const std::string kBun0 = kData + "bun0.pcd";
-const std::string kBun4 = kData + "bun4.pcd";
 const std::string kFuzz = std::string(KDEREG_SOURCE_DIR) + "/fuzz/";
-
-// The last four lines of stdout as a 4×4.
-Eigen::Matrix4d lastMatrix(const std::string& out) {
-  std::vector<std::string> lines;
-  std::istringstream in(out);
-  for (std::string l; std::getline(in, l);) lines.push_back(l);
-  Eigen::Matrix4d m = Eigen::Matrix4d::Constant(std::nan(""));
-  if (lines.size() < 4) {
-    ADD_FAILURE() << "stdout has fewer than 4 lines:\n" << out;
-    return m;
-  }
-  for (int r = 0; r < 4; ++r) {
-    std::istringstream row(lines[lines.size() - 4 + static_cast<std::size_t>(r)]);
-    for (int c = 0; c < 4; ++c) row >> m(r, c);
-    EXPECT_FALSE(row.fail()) << "row " << r << " of:\n" << out;
-  }
-  return m;
-}
-
-Eigen::Isometry3d isometry(const Eigen::Matrix4d& m) {
-  Eigen::Isometry3d t;
-  t.matrix() = m;
-  return t;
-}
-
-Cloud::Ptr loadXyz(const std::string& path) {
-  auto c = pcl::make_shared<Cloud>();
-  EXPECT_EQ(pcl::io::loadPCDFile(path, *c), 0) << path;
-  return c;
-}
-
-nlohmann::json loadJson(const std::string& path) {
-  return nlohmann::json::parse(test::readWholeFile(path));
-}
-
-// Known perturbation: ~3° about a random axis and 1% of the diagonal, seeded.
-Eigen::Isometry3d perturbation(std::mt19937& rng, double diagonal) {
-  std::normal_distribution<double> g(0.0, 1.0);
-  const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
-  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
-  t.linear() = Eigen::AngleAxisd(3.0 * M_PI / 180.0, axis).toRotationMatrix();
-  t.translation() = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized() * 0.01 * diagonal;
-  return t;
-}
-
-// Rotation error in degrees plus translation error in percent of the diagonal.
-double poseError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, double diagonal) {
-  return rotationAngle(a, b) * 180.0 / M_PI + test::translationError(a, b) / diagonal * 100.0;
-}
 
 // PCL's own ICP with its SVD estimator: 50 iterations, epsilon 1e-8, max distance 0.05.
 Eigen::Matrix4d pclIcp(const Cloud::Ptr& src, const Cloud::Ptr& tgt,
