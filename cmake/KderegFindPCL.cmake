@@ -8,4 +8,5 @@ if(NOT "C" IN_LIST _kdereg_langs)
   enable_language(C)
 endif()
 find_package(MPI QUIET COMPONENTS C)
-find_package(PCL 1.13 REQUIRED COMPONENTS common registration io kdtree search sample_consensus)
+find_package(PCL 1.13 REQUIRED COMPONENTS common registration io kdtree search sample_consensus
+             features)
