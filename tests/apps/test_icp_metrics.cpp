@@ -15,6 +15,7 @@
 
 #include "apps/registration_tool_helpers.h"
 #include "apps/tool_runner.h"
+#include "pcl/stanford_bunny.h"
 
 namespace kdereg {
 namespace {
@@ -181,6 +182,28 @@ TEST_F(IcpMetrics, RejectKdeImprovesEveryMetricOnAClutteredTarget) {
       EXPECT_EQ(j.at("log").at(0).at("correspondences"), first.at("kept"));
     }
     EXPECT_LT(sum_with, 0.5 * sum_without) << run_case.name;
+  }
+}
+
+// The real scans at partial overlap (bun4 sees part of bun0): --reject kde brings each metric near
+// the Stanford registration, which each misses by degrees without it.
+TEST_F(IcpMetrics, RejectKdeBringsEveryMetricNearTheStanfordPoseOfBun4) {
+  const Eigen::Isometry3d truth = test::stanfordBun4FromBun0();
+  for (const char* metric : {"point-to-point --estimator svd", "point-to-plane", "symmetric"}) {
+    const std::string base = kBun0 + " " + kBun4 + " --max-correspondence-distance 0.05 --metric " +
+                             metric;
+    const ToolRun with = run(kIcp, base + " --reject kde");
+    const ToolRun without = run(kIcp, base);
+    ASSERT_EQ(with.code, 0) << with.err;
+    ASSERT_EQ(without.code, 0) << without.err;
+    const auto degrees = [&](const ToolRun& r) {
+      return rotationAngle(isometry(lastMatrix(r.out)), truth) * 180.0 / M_PI;
+    };
+    std::printf("[ measured ] kdereg_icp --metric %s bun0 -> bun4: rotation error to the Stanford "
+                "registration %.2f deg with --reject kde, %.2f without\n", metric, degrees(with),
+                degrees(without));
+    EXPECT_LT(degrees(with), 1.5) << metric;
+    EXPECT_GT(degrees(without), 2.0 * degrees(with)) << metric;
   }
 }
 
