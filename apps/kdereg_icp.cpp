@@ -38,8 +38,11 @@ const char* const kPointToPlaneNote = "a KDE point-to-plane estimator is not ava
 // The option combinations --metric, --normals*, --estimator, --two-phase and the KDE settings
 // allow. \throws UsageError
 void checkCombinations(const IcpSettings& s, const NormalOptions& normals,
-                       const po::variables_map& vm, const EstimatorOptions& est, bool kde_rejector) {
-  const auto given = [&vm](const char* name) { return vm.count(name) != 0 && !vm[name].defaulted(); };
+                       const po::variables_map& vm, const EstimatorOptions& est,
+                       bool kde_rejector) {
+  const auto given = [&vm](const char* name) {
+    return vm.count(name) != 0 && !vm[name].defaulted();
+  };
   const bool planes = s.metric != Metric::PointToPoint;
   const std::string metric = std::string("--metric ") + metricName(s.metric);
   for (const char* name : {"normals", "normals-k", "normals-radius"}) {
@@ -59,22 +62,25 @@ void checkCombinations(const IcpSettings& s, const NormalOptions& normals,
     throw UsageError("--normals-radius must be >= 0 (0 = use --normals-k)");
   }
   if (planes && normals.mode == "file" && (given("normals-k") || given("normals-radius"))) {
-    throw UsageError("--normals-k and --normals-radius set estimated normals; --normals file reads them");
+    throw UsageError("--normals-k and --normals-radius set estimated normals; --normals file "
+                     "reads them");
   }
   if (planes && est.kindGiven()) {
+    const char* lls = s.metric == Metric::Symmetric
+                          ? "TransformationEstimationSymmetricPointToPlaneLLS"
+                          : "TransformationEstimationPointToPlaneLLS";
     throw UsageError("--estimator " + std::string(est.name()) + " is point-to-point only; " +
-                     metric + " runs PCL's " +
-                     (s.metric == Metric::Symmetric ? "TransformationEstimationSymmetricPointToPlaneLLS"
-                                                    : "TransformationEstimationPointToPlaneLLS") +
-                     " (" + kPointToPlaneNote + "; add --reject kde to drop gross correspondences)");
+                     metric + " runs PCL's " + lls + " (" + kPointToPlaneNote +
+                     "; add --reject kde to drop gross correspondences)");
   }
   if (planes && s.two_phase) {
     throw UsageError("--two-phase needs the KDE estimator, which is point-to-point only (" +
                      std::string(kPointToPlaneNote) + ")");
   }
   if (planes && !kde_rejector && est.settingsGiven()) {
-    throw UsageError("the KDE settings (--preset, --kde-iterations, ...) configure the KDE estimator "
-                     "and --reject kde; with " + metric + " and no --reject kde nothing uses them");
+    throw UsageError("the KDE settings (--preset, --kde-iterations, ...) configure the KDE "
+                     "estimator and --reject kde; with " + metric +
+                     " and no --reject kde nothing uses them");
   }
 }
 
@@ -199,7 +205,9 @@ int run(int argc, char** argv) {
   step.reset();
   const std::string matrix_text = formatMatrix(T_target_source.matrix());
   if (!out.output.empty()) saveTransformedCloud(out.output, source, T_target_source);
-  if (!out.weights_pcd.empty()) saveIntensityCloud(out.weights_pcd, *src, T_target_source, r.weights);
+  if (!out.weights_pcd.empty()) {
+    saveIntensityCloud(out.weights_pcd, *src, T_target_source, r.weights);
+  }
   if (!out.matrix.empty()) writeFileAtomically(out.matrix, matrix_text);
   const std::string estimator_name =
       !planes ? est.name() : s.metric == Metric::Symmetric ? "symmetric_lls" : "lls";

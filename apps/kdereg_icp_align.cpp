@@ -52,7 +52,8 @@ const char* stateName(Criteria::ConvergenceState s) {
     case Criteria::CONVERGENCE_CRITERIA_ABS_MSE: return "absolute_mse";
     case Criteria::CONVERGENCE_CRITERIA_REL_MSE: return "euclidean_fitness_epsilon";
     case Criteria::CONVERGENCE_CRITERIA_NO_CORRESPONDENCES: return "no_correspondences";
-    case Criteria::CONVERGENCE_CRITERIA_FAILURE_AFTER_MAX_ITERATIONS: return "failure_after_max_iterations";
+    case Criteria::CONVERGENCE_CRITERIA_FAILURE_AFTER_MAX_ITERATIONS:
+      return "failure_after_max_iterations";
   }
   return "unknown";
 }
@@ -80,8 +81,9 @@ pcl::registration::CorrespondenceRejector::Ptr makeRejector(const std::string& s
     if (has_arg) throw UsageError("--reject " + name + " takes no value");
     if (name == "kde") {
       if (!params.acceptance.enabled || params.max_iterations < 1) {
-        throw UsageError("--reject kde keeps the pairs the acceptance rule accepts: it needs "
-                         "--acceptance on and --kde-iterations >= 1");
+        throw UsageError(
+            "--reject kde keeps the pairs the acceptance rule accepts: it needs "
+            "--acceptance on and --kde-iterations >= 1");
       }
       return pcl::make_shared<RejectorKde>(params);
     }
@@ -121,7 +123,8 @@ double meanSquaredDistance(const pcl::PointCloud<P>& src, const pcl::Indices& si
 // Runs `icp` (configured here with the settings and rejectors) and logs every iteration. `kde` is
 // its KDE estimator if it has one, `two_phase` the object itself if it is IterativeClosestPointKDE.
 template <typename P>
-IcpOutcome runIcp(pcl::IterativeClosestPoint<P, P>& icp, const typename pcl::PointCloud<P>::Ptr& src,
+IcpOutcome runIcp(pcl::IterativeClosestPoint<P, P>& icp,
+                  const typename pcl::PointCloud<P>::Ptr& src,
                   const typename pcl::PointCloud<P>::Ptr& tgt, const IcpSettings& s,
                   const Rejectors& rejectors, const Eigen::Matrix4d& guess, const Progress& say,
                   const CountedKde<P>* kde, const pcl::IterativeClosestPointKDE<P, P>* two_phase) {
@@ -200,10 +203,12 @@ IcpOutcome runIcp(pcl::IterativeClosestPoint<P, P>& icp, const typename pcl::Poi
         }
         if (entry.refinement) {
           say("iteration %zu (least-squares refinement): %zu correspondences, fitness %.6g "
-              "(%.1f ms)", out.log.size(), entry.correspondences, entry.fitness, entry.ms);
+              "(%.1f ms)",
+              out.log.size(), entry.correspondences, entry.fitness, entry.ms);
         } else if (entry.has_kde) {
           say("iteration %zu: %zu correspondences%s, fitness %.6g, bandwidth %.4g, %d KDE rounds "
-              "(%.1f ms)", out.log.size(), entry.correspondences, rejected.c_str(), entry.fitness,
+              "(%.1f ms)",
+              out.log.size(), entry.correspondences, rejected.c_str(), entry.fitness,
               entry.bandwidth.maxCoeff(), entry.kde_rounds, entry.ms);
         } else {
           say("iteration %zu: %zu correspondences%s, fitness %.6g (%.1f ms)", out.log.size(),
@@ -243,10 +248,13 @@ IcpOutcome runIcp(pcl::IterativeClosestPoint<P, P>& icp, const typename pcl::Poi
     out.weights[static_cast<std::size_t>(last_sources[k])] = w;
   }
   if (two_phase) {
-    const char* kept = two_phase->getChosenPhase() == pcl::IterativeClosestPointKDE<P, P>::Phase::Refined
-                           ? "refined"
-                           : "robust";
-    const auto number = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); };
+    const char* kept =
+        two_phase->getChosenPhase() == pcl::IterativeClosestPointKDE<P, P>::Phase::Refined
+            ? "refined"
+            : "robust";
+    const auto number = [](double v) {
+      return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
+    };
     out.two_phase = {{"kept", kept},
                      {"robust_iterations", two_phase->getRobustIterations()},
                      {"refinement_iterations", two_phase->getRefinementIterations()},
@@ -301,7 +309,8 @@ IcpOutcome alignPointToPoint(const Cloud::Ptr& src, const Cloud::Ptr& tgt, const
                              const Eigen::Matrix4d& guess, const Progress& say) {
   using IcpKde = pcl::IterativeClosestPointKDE<Point, Point>;
   const std::unique_ptr<pcl::IterativeClosestPoint<Point, Point>> icp =
-      s.two_phase ? std::make_unique<IcpKde>() : std::make_unique<pcl::IterativeClosestPoint<Point, Point>>();
+      s.two_phase ? std::make_unique<IcpKde>()
+                  : std::make_unique<pcl::IterativeClosestPoint<Point, Point>>();
   pcl::shared_ptr<CountedKde<Point>> kde;
   if (est.kind() == EstimatorKind::Kde) {
     kde = pcl::make_shared<CountedKde<Point>>(est.params());

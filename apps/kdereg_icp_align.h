@@ -1,9 +1,9 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // kdereg_icp's ICP runs: point-to-point (pcl::IterativeClosestPoint or IterativeClosestPointKDE
-// with the KDE or SVD estimator) and point-to-plane / symmetric (pcl::IterativeClosestPointWithNormals
-// with PCL's linear least-squares estimators), with the correspondence rejectors of --reject and a
-// log of every iteration. See docs/TOOLS.md.
+// with the KDE or SVD estimator) and point-to-plane / symmetric
+// (pcl::IterativeClosestPointWithNormals with PCL's linear least-squares estimators), with the
+// correspondence rejectors of --reject and a log of every iteration. See docs/TOOLS.md.
 
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -28,7 +28,7 @@ using NormalCloud = pcl::PointCloud<NormalPoint>;
 enum class Metric {
   PointToPoint,  ///< Σ ‖T s − d‖² (or its KDE-weighted form): --estimator kde | svd
   PointToPlane,  ///< Σ (n_d · (T s − d))²: TransformationEstimationPointToPlaneLLS
-  Symmetric,     ///< Σ ((n_s + n_d) · (T s − d))²: TransformationEstimationSymmetricPointToPlaneLLS
+  Symmetric,  ///< Σ ((n_s + n_d) · (T s − d))²: TransformationEstimationSymmetricPointToPlaneLLS
 };
 /// "point-to-point", "point-to-plane" or "symmetric".
 const char* metricName(Metric metric);
@@ -91,16 +91,16 @@ std::vector<pcl::registration::CorrespondenceRejector::Ptr> makeRejectors(
 /// Point-to-point ICP of `src` to `tgt` with the estimator of `est` (and --two-phase).
 /// \throws kdereg::InvalidInput when an iteration finds too few correspondences or a KDE estimate
 ///         fails
-IcpOutcome alignPointToPoint(const Cloud::Ptr& src, const Cloud::Ptr& tgt, const IcpSettings& s,
-                             const EstimatorOptions& est,
-                             const std::vector<pcl::registration::CorrespondenceRejector::Ptr>& rejectors,
-                             const Eigen::Matrix4d& guess, const Progress& say);
+IcpOutcome alignPointToPoint(
+    const Cloud::Ptr& src, const Cloud::Ptr& tgt, const IcpSettings& s, const EstimatorOptions& est,
+    const std::vector<pcl::registration::CorrespondenceRejector::Ptr>& rejectors,
+    const Eigen::Matrix4d& guess, const Progress& say);
 
 /// Point-to-plane or symmetric ICP (s.metric) of `src` to `tgt`, whose normals must be finite.
 /// \throws kdereg::InvalidInput when an iteration finds too few correspondences
-IcpOutcome alignWithNormals(const NormalCloud::Ptr& src, const NormalCloud::Ptr& tgt,
-                            const IcpSettings& s,
-                            const std::vector<pcl::registration::CorrespondenceRejector::Ptr>& rejectors,
-                            const Eigen::Matrix4d& guess, const Progress& say);
+IcpOutcome alignWithNormals(
+    const NormalCloud::Ptr& src, const NormalCloud::Ptr& tgt, const IcpSettings& s,
+    const std::vector<pcl::registration::CorrespondenceRejector::Ptr>& rejectors,
+    const Eigen::Matrix4d& guess, const Progress& say);
 
 }  // namespace kdereg::apps

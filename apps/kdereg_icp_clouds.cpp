@@ -50,15 +50,19 @@ nlohmann::json NormalsReport::json() const {
   return j;
 }
 
-Cloud::Ptr downsample(const Cloud::Ptr& cloud, double leaf) { return voxelGrid<Point>(cloud, leaf); }
+Cloud::Ptr downsample(const Cloud::Ptr& cloud, double leaf) {
+  return voxelGrid<Point>(cloud, leaf);
+}
 
 NormalCloud::Ptr cloudWithNormals(const LoadedCloud& cloud, double leaf,
                                   const NormalOptions& options, NormalsReport& report) {
   Points normals;
   const bool in_file = options.mode != "estimate" && fileNormals(cloud, normals);
   if (options.mode == "file" && !in_file) {
-    throw InvalidInput(cloud.path + ": no floating-point normal_x normal_y normal_z fields for "
-                       "--normals file (the file has: " + cloudJson(cloud)["fields"].get<std::string>() +
+    throw InvalidInput(cloud.path +
+                       ": no floating-point normal_x normal_y normal_z fields for "
+                       "--normals file (the file has: " +
+                       cloudJson(cloud)["fields"].get<std::string>() +
                        "); --normals estimate computes them");
   }
   report = NormalsReport{};

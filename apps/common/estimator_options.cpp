@@ -278,7 +278,8 @@ void OutputOptions::checkWritable() const {
 }
 
 bool RegistrationCommandLine::parse(int argc, char** argv, const std::string& usage,
-                                    const po::options_description& tool, po::variables_map* vm_out) {
+                                    const po::options_description& tool,
+                                    po::variables_map* vm_out) {
   po::options_description est_opts("Estimator");
   estimator.declare(est_opts);
   po::options_description out_opts("Output");

@@ -13,10 +13,10 @@
 
 #include "kdereg/errors.h"
 
-#define KDEREG_INSTANTIATE(T)                                                                     \
-  template void pcl::registration::CorrespondenceRejectorKDE::setInputSource<T>(                 \
-      const pcl::PointCloud<T>::ConstPtr&);                                                        \
-  template void pcl::registration::CorrespondenceRejectorKDE::setInputTarget<T>(                 \
+#define KDEREG_INSTANTIATE(T)                                                    \
+  template void pcl::registration::CorrespondenceRejectorKDE::setInputSource<T>( \
+      const pcl::PointCloud<T>::ConstPtr&);                                      \
+  template void pcl::registration::CorrespondenceRejectorKDE::setInputTarget<T>( \
       const pcl::PointCloud<T>::ConstPtr&);
 KDEREG_PCL_POINT_TYPES(KDEREG_INSTANTIATE)
 #undef KDEREG_INSTANTIATE
@@ -95,17 +95,16 @@ void CorrespondenceRejectorKDE::passThrough(const pcl::Correspondences& original
   message_ = std::move(message);
 }
 
-void CorrespondenceRejectorKDE::getRemainingCorrespondences(
-    const pcl::Correspondences& original, pcl::Correspondences& remaining) {
+void CorrespondenceRejectorKDE::getRemainingCorrespondences(const pcl::Correspondences& original,
+                                                            pcl::Correspondences& remaining) {
   const std::string where = std::string(kWhere) + "getRemainingCorrespondences] ";
   for (const auto* p : {&source_, &target_}) {
     if (!p->cloud) {
       const bool src = p == &source_;
-      throw kdereg::InvalidInput(
-          where + "no " + (src ? "source" : "target") + " points: call " +
-          (src ? "setInputSource<PointT>(cloud) or setSourcePoints(blob)"
-               : "setInputTarget<PointT>(cloud) or setTargetPoints(blob)") +
-          " first (pcl::IterativeClosestPoint sets both itself)");
+      throw kdereg::InvalidInput(where + "no " + (src ? "source" : "target") + " points: call " +
+                                 (src ? "setInputSource<PointT>(cloud) or setSourcePoints(blob)"
+                                      : "setInputTarget<PointT>(cloud) or setTargetPoints(blob)") +
+                                 " first (pcl::IterativeClosestPoint sets both itself)");
     }
   }
   std::vector<float> src_copy, tgt_copy;
@@ -125,8 +124,7 @@ void CorrespondenceRejectorKDE::getRemainingCorrespondences(
       throw kdereg::InvalidInput(msg.str());
     }
   }
-  const std::size_t minimum =
-      static_cast<std::size_t>(std::max(3, params_.min_pairs_for_density));
+  const std::size_t minimum = static_cast<std::size_t>(std::max(3, params_.min_pairs_for_density));
   if (original.size() < minimum) {
     std::ostringstream msg;
     msg << original.size() << " correspondences, fewer than min_pairs_for_density (" << minimum
@@ -138,7 +136,8 @@ void CorrespondenceRejectorKDE::getRemainingCorrespondences(
   // The pairs read in place, as TransformationEstimationKDE's correspondence overload reads them.
   static_assert(sizeof(pcl::Correspondence) % sizeof(std::int32_t) == 0,
                 "pcl::Correspondence must be a whole number of 4-byte words");
-  const auto words = static_cast<std::ptrdiff_t>(sizeof(pcl::Correspondence) / sizeof(std::int32_t));
+  const auto words =
+      static_cast<std::ptrdiff_t>(sizeof(pcl::Correspondence) / sizeof(std::int32_t));
   kdereg::PairView view;
   view.type = kdereg::PairView::Type::Float;
   view.size = original.size();
@@ -157,8 +156,8 @@ void CorrespondenceRejectorKDE::getRemainingCorrespondences(
   } catch (const kdereg::Error& e) {
     PCL_WARN("%s%s; the %zu correspondences pass through unchanged\n", where.c_str(), e.what(),
              original.size());
-    passThrough(original, remaining, std::string("the estimate failed: ") + e.what() +
-                                         ": passed through unchanged");
+    passThrough(original, remaining,
+                std::string("the estimate failed: ") + e.what() + ": passed through unchanged");
     return;
   }
   if (last_.accepted.size() != original.size()) {

@@ -19,8 +19,10 @@ pcl::PointCloud<pcl::PointNormal>::Ptr estimateNormalsForIcp(
                                 std::to_string(search.radius));
   }
   if (search.radius == 0.0 && search.k < 3) {
-    throw std::invalid_argument("estimateNormalsForIcp: k must be >= 3 (a plane needs 3 points), "
-                                "not " + std::to_string(search.k));
+    throw std::invalid_argument(
+        "estimateNormalsForIcp: k must be >= 3 (a plane needs 3 points), "
+        "not " +
+        std::to_string(search.k));
   }
   const auto input = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>(cloud);
   pcl::NormalEstimation<pcl::PointXYZ, pcl::Normal> estimation;

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// kdereg_icp's --metric (point-to-point, point-to-plane, symmetric), its normals (read from the .pcd
-// or estimated), --reject kde on a cluttered target, and the option combinations it refuses.
+// kdereg_icp's --metric (point-to-point, point-to-plane, symmetric), its normals (read from the
+// .pcd or estimated), --reject kde on a cluttered target, and the option combinations it refuses.
 #include <pcl/common/common.h>
 #include <pcl/common/io.h>
 #include <pcl/common/transforms.h>
@@ -53,8 +53,8 @@ class IcpMetrics : public test::ToolTest {
     const auto replaced = static_cast<std::size_t>(clutter * static_cast<double>(moved.size()));
     for (std::size_t k = 0; k < replaced; ++k) {
       pcl::PointNormal& p = moved[order[k]];
-      p.getVector3fMap() =
-          m.truth.cast<float>() * (base + Eigen::Vector3f(u(rng), u(rng), u(rng)).cwiseProduct(span));
+      p.getVector3fMap() = m.truth.cast<float>() *
+                           (base + Eigen::Vector3f(u(rng), u(rng), u(rng)).cwiseProduct(span));
       p.getNormalVector3fMap() = Eigen::Vector3f(u(rng), u(rng), u(rng)).normalized();
     }
     m.path = path(name);
@@ -78,13 +78,15 @@ TEST_F(IcpMetrics, EachMetricRecoversAKnownMoveOfBun0) {
   const Moved m = movedBun0(0, true, 0.0, "moved.pcd");
   for (const char* metric : {"point-to-point", "point-to-plane", "symmetric"}) {
     const std::string json = path(std::string(metric) + ".json");
-    const ToolRun r = run(kIcp, kBun0 + " " + m.path + distance(m.diagonal) + " --metric " + metric +
-                                    " --json " + json);
+    const ToolRun r = run(kIcp, kBun0 + " " + m.path + distance(m.diagonal) + " --metric " +
+                                    metric + " --json " + json);
     ASSERT_EQ(r.code, 0) << metric << ": " << r.err;
     const double e = poseError(isometry(lastMatrix(r.out)), m.truth, m.diagonal);
     const nlohmann::json j = loadJson(json);
-    std::printf("[ measured ] kdereg_icp --metric %s, bun0 moved by 3° / 1 %%: error (deg + %% of "
-                "diagonal) %.3g after %zu iterations\n", metric, e, j.at("log").size());
+    std::printf(
+        "[ measured ] kdereg_icp --metric %s, bun0 moved by 3° / 1 %%: error (deg + %% of "
+        "diagonal) %.3g after %zu iterations\n",
+        metric, e, j.at("log").size());
     EXPECT_LT(e, 0.05) << metric;
     EXPECT_EQ(j.at("metric"), metric);
     if (std::string(metric) == "point-to-point") {
@@ -126,23 +128,28 @@ TEST_F(IcpMetrics, NormalsAreReadWhereTheFileHasThemAndEstimatedElsewhere) {
     EXPECT_EQ(j.at("normals").at("target").at("from"), "estimated") << c.options;
     EXPECT_EQ(j.at("normals").at("target").at("k"), c.target_k) << c.options;
     EXPECT_EQ(j.at("normals").at("target").at("radius"), c.target_radius) << c.options;
-    EXPECT_NE(r.err.find("xyz.pcd: normals estimated with pcl::NormalEstimation"), std::string::npos)
+    EXPECT_NE(r.err.find("xyz.pcd: normals estimated with pcl::NormalEstimation"),
+              std::string::npos)
         << r.err;
     const double e = poseError(isometry(lastMatrix(r.out)), m.truth, m.diagonal);
-    std::printf("[ measured ] kdereg_icp --metric point-to-plane, bun0 -> its moved copy without "
-                "normals%s: error (deg + %% of diagonal) %.3g\n", c.options.c_str(), e);
+    std::printf(
+        "[ measured ] kdereg_icp --metric point-to-plane, bun0 -> its moved copy without "
+        "normals%s: error (deg + %% of diagonal) %.3g\n",
+        c.options.c_str(), e);
     EXPECT_LT(e, 0.05) << c.options;
   }
   // Within 0.01 some points have fewer than 3 neighbours: they are left out, and counted.
   const std::string json = path("small.json");
-  const ToolRun small = run(kIcp, kBun0 + " " + m.path + " --metric point-to-plane" +
-                                      distance(m.diagonal) + " --normals-radius 0.01 --json " + json);
+  const ToolRun small =
+      run(kIcp, kBun0 + " " + m.path + " --metric point-to-plane" + distance(m.diagonal) +
+                    " --normals-radius 0.01 --json " + json);
   ASSERT_EQ(small.code, 0) << small.err;
   EXPECT_GT(loadJson(json).at("normals").at("target").at("dropped").get<int>(), 0);
   EXPECT_NE(small.err.find("points without a usable normal"), std::string::npos) << small.err;
   const ToolRun file = run(kIcp, kBun0 + " " + m.path + " --metric point-to-plane --normals file");
   EXPECT_EQ(file.code, 1);
-  EXPECT_NE(file.err.find("xyz.pcd: no floating-point normal_x normal_y normal_z"), std::string::npos)
+  EXPECT_NE(file.err.find("xyz.pcd: no floating-point normal_x normal_y normal_z"),
+            std::string::npos)
       << file.err;
 }
 
@@ -168,9 +175,10 @@ TEST_F(IcpMetrics, RejectKdeImprovesEveryMetricOnAClutteredTarget) {
       ASSERT_EQ(without.code, 0) << without.err;
       const double e_with = poseError(isometry(lastMatrix(with.out)), m.truth, m.diagonal);
       const double e_without = poseError(isometry(lastMatrix(without.out)), m.truth, m.diagonal);
-      std::printf("[ measured ] kdereg_icp %s, bun0 with 30%% clutter, seed %u: error (deg + %% of "
-                  "diagonal) %.4g with --reject kde, %.4g without\n", run_case.name, seed, e_with,
-                  e_without);
+      std::printf(
+          "[ measured ] kdereg_icp %s, bun0 with 30%% clutter, seed %u: error (deg + %% of "
+          "diagonal) %.4g with --reject kde, %.4g without\n",
+          run_case.name, seed, e_with, e_without);
       EXPECT_LT(e_with, e_without) << run_case.name << ", seed " << seed;
       sum_with += e_with;
       sum_without += e_without;
@@ -190,8 +198,8 @@ TEST_F(IcpMetrics, RejectKdeImprovesEveryMetricOnAClutteredTarget) {
 TEST_F(IcpMetrics, RejectKdeBringsEveryMetricNearTheStanfordPoseOfBun4) {
   const Eigen::Isometry3d truth = test::stanfordBun4FromBun0();
   for (const char* metric : {"point-to-point --estimator svd", "point-to-plane", "symmetric"}) {
-    const std::string base = kBun0 + " " + kBun4 + " --max-correspondence-distance 0.05 --metric " +
-                             metric;
+    const std::string base =
+        kBun0 + " " + kBun4 + " --max-correspondence-distance 0.05 --metric " + metric;
     const ToolRun with = run(kIcp, base + " --reject kde");
     const ToolRun without = run(kIcp, base);
     ASSERT_EQ(with.code, 0) << with.err;
@@ -199,9 +207,10 @@ TEST_F(IcpMetrics, RejectKdeBringsEveryMetricNearTheStanfordPoseOfBun4) {
     const auto degrees = [&](const ToolRun& r) {
       return rotationAngle(isometry(lastMatrix(r.out)), truth) * 180.0 / M_PI;
     };
-    std::printf("[ measured ] kdereg_icp --metric %s bun0 -> bun4: rotation error to the Stanford "
-                "registration %.2f deg with --reject kde, %.2f without\n", metric, degrees(with),
-                degrees(without));
+    std::printf(
+        "[ measured ] kdereg_icp --metric %s bun0 -> bun4: rotation error to the Stanford "
+        "registration %.2f deg with --reject kde, %.2f without\n",
+        metric, degrees(with), degrees(without));
     EXPECT_LT(degrees(with), 1.5) << metric;
     EXPECT_GT(degrees(without), 2.0 * degrees(with)) << metric;
   }
@@ -216,10 +225,10 @@ TEST_F(IcpMetrics, HelpNamesTheMetricsTheNormalOptionsAndTheMissingKdePointToPla
     const bool blank = c == ' ' || c == '\n';
     if (!blank || (!text.empty() && text.back() != ' ')) text += blank ? ' ' : c;
   }
-  for (const char* part : {"--metric arg (=point-to-point)", "--normals arg (=auto)",
-                           "--normals-k arg (=20)", "--normals-radius arg (=0)",
-                           "a KDE point-to-plane estimator is not available yet",
-                           "| kde (drops the pairs whose residuals the KDE estimate's acceptance"}) {
+  for (const char* part :
+       {"--metric arg (=point-to-point)", "--normals arg (=auto)", "--normals-k arg (=20)",
+        "--normals-radius arg (=0)", "a KDE point-to-plane estimator is not available yet",
+        "| kde (drops the pairs whose residuals the KDE estimate's acceptance"}) {
     EXPECT_NE(text.find(part), std::string::npos) << part << " missing from:\n" << help.out;
   }
 }
@@ -264,7 +273,8 @@ const BadCombination kBadCombinations[] = {
      "--normals must be auto, file or estimate"},
     {"KSetWithNormalsFromTheFile", "--metric point-to-plane --normals file --normals-k 8", 2,
      "--normals file reads them"},
-    {"UnknownMetric", "--metric plane", 2, "--metric must be point-to-point, point-to-plane or symmetric"},
+    {"UnknownMetric", "--metric plane", 2,
+     "--metric must be point-to-point, point-to-plane or symmetric"},
     {"KdeRejectorTwice", "--reject kde --reject kde", 2, "--reject kde is given twice"},
     {"KdeRejectorWithAValue", "--reject kde:3", 2, "--reject kde takes no value"},
     {"KdeRejectorWithoutAcceptance", "--reject kde --acceptance off", 2,
@@ -281,8 +291,10 @@ INSTANTIATE_TEST_SUITE_P(Tools, IcpMetricCombinations, ::testing::ValuesIn(kBadC
 // With --estimator svd the KDE settings still reach --reject kde, so --preset is allowed there.
 TEST_F(IcpMetrics, PresetConfiguresTheKdeRejectorUnderTheSvdEstimator) {
   const std::string json = path("svd.json");
-  const ToolRun r = run(kIcp, kBun0 + " " + kBun4 + " --max-correspondence-distance 0.05 "
-                                  "--estimator svd --reject kde --preset default --json " + json);
+  const ToolRun r = run(kIcp, kBun0 + " " + kBun4 +
+                                  " --max-correspondence-distance 0.05 "
+                                  "--estimator svd --reject kde --preset default --json " +
+                                  json);
   ASSERT_EQ(r.code, 0) << r.err;
   const nlohmann::json j = loadJson(json);
   EXPECT_EQ(j.at("estimator").at("name"), "svd");

@@ -69,7 +69,8 @@ GrossPairs grossPairs(unsigned seed) {
   g.target = pcl::make_shared<Cloud>();
   pcl::transformPointCloud(*g.source, *g.target, truth.matrix().cast<float>());
   std::normal_distribution<float> noise(0.f, static_cast<float>(1e-3 * diagonal));
-  for (auto& p : *g.target) p.getVector3fMap() += Eigen::Vector3f(noise(rng), noise(rng), noise(rng));
+  for (auto& p : *g.target)
+    p.getVector3fMap() += Eigen::Vector3f(noise(rng), noise(rng), noise(rng));
   const int n = static_cast<int>(g.source->size());
   for (int i = 0; i < n; ++i) g.pairs.emplace_back(i, i, 0.f);
   g.gross.assign(static_cast<std::size_t>(n), false);
@@ -123,7 +124,8 @@ TEST(CorrespondenceRejectorKde, KeepsTheTruePairsAndDropsTheGrossOnesWhereTheMed
     EXPECT_GT(kde.getLastBandwidth().minCoeff(), 0.0);
     const Kept k = classify(g, kept);
 
-    // PCL's rule on raw distances: squared distance <= F x the median, F = 3 (kdereg_icp's default).
+    // PCL's rule on raw distances: squared distance <= F x the median, F = 3 (kdereg_icp's
+    // default).
     pcl::registration::CorrespondenceRejectorMedianDistance median;
     median.setInputSource<Point>(g.source);
     median.setInputTarget<Point>(g.target);
@@ -131,14 +133,14 @@ TEST(CorrespondenceRejectorKde, KeepsTheTruePairsAndDropsTheGrossOnesWhereTheMed
     pcl::Correspondences kept_median;
     median.getRemainingCorrespondences(g.pairs, kept_median);
     const Kept m = classify(g, kept_median);
-    std::printf("[ measured ] seed %u, 30%% gross pairs: KDE rejector keeps %.1f%% of the true pairs, "
-                "drops %.1f%% of the gross; median (F = 3) %.1f%% / %.1f%%; no rejector 100%% / 0%%\n",
-                seed, 100 * k.true_kept, 100 * k.gross_dropped, 100 * m.true_kept,
-                100 * m.gross_dropped);
+    std::printf(
+        "[ measured ] seed %u, 30%% gross pairs: KDE rejector keeps %.1f%% of the true pairs, "
+        "drops %.1f%% of the gross; median (F = 3) %.1f%% / %.1f%%; no rejector 100%% / 0%%\n",
+        seed, 100 * k.true_kept, 100 * k.gross_dropped, 100 * m.true_kept, 100 * m.gross_dropped);
     EXPECT_GE(k.true_kept, 0.95) << "seed " << seed;
     EXPECT_GE(k.gross_dropped, 0.95) << "seed " << seed;
-    EXPECT_LT(std::min(m.true_kept, m.gross_dropped),
-              std::min(k.true_kept, k.gross_dropped) - 0.1) << "seed " << seed;
+    EXPECT_LT(std::min(m.true_kept, m.gross_dropped), std::min(k.true_kept, k.gross_dropped) - 0.1)
+        << "seed " << seed;
   }
 }
 
@@ -178,12 +180,15 @@ TEST(CorrespondenceRejectorKde, InsidePclIcpWithSvdBeatsPlainSvdOnAClutteredTarg
       if (with_rejector) icp.addCorrespondenceRejector(rejector);
       Cloud aligned;
       icp.align(aligned);
-      if (with_rejector) EXPECT_TRUE(rejector->lastRejectionApplied()) << rejector->getLastMessage();
+      if (with_rejector)
+        EXPECT_TRUE(rejector->lastRejectionApplied()) << rejector->getLastMessage();
       errors[with_rejector] =
           poseError(kdereg::test::toIsometry(icp.getFinalTransformation()), truth, diagonal);
     }
-    std::printf("[ measured ] ICP (SVD) on bun0 with 30%% clutter, seed %u: error (deg + %% of "
-                "diagonal) with the KDE rejector %.4g, plain %.4g\n", seed, errors[1], errors[0]);
+    std::printf(
+        "[ measured ] ICP (SVD) on bun0 with 30%% clutter, seed %u: error (deg + %% of "
+        "diagonal) with the KDE rejector %.4g, plain %.4g\n",
+        seed, errors[1], errors[0]);
     EXPECT_LT(errors[1], errors[0]) << "seed " << seed;
     sum_kde += errors[1];
     sum_svd += errors[0];

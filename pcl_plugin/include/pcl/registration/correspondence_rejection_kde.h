@@ -26,13 +26,14 @@ namespace registration {
 /// is kept iff its residual e = T s − d under the robust fit has eᵀ Σ⁻¹ e ≤ c², Σ the residual
 /// covariance of the kept pairs (Params::acceptance; c = 3.5 in the default kdereg::Params::icp()).
 /// The decision is made under the pose the pairs themselves support, not on raw distances, so a
-/// pair far apart only because the current pose is off is kept, and a wrong match that happens to be
-/// near is dropped once it disagrees with the others' motion.
+/// pair far apart only because the current pose is off is kept, and a wrong match that happens to
+/// be near is dropped once it disagrees with the others' motion.
 ///
-/// Use it as any PCL rejector: `icp.addCorrespondenceRejector(rejector)` (pcl::IterativeClosestPoint
-/// hands it the moved source and the target as blobs every iteration), or standalone with
-/// setInputSource<PointT>() / setInputTarget<PointT>() and getRemainingCorrespondences(). Works with
-/// any transformation estimator (PCL's SVD, point-to-plane, TransformationEstimationKDE).
+/// Use it as any PCL rejector: `icp.addCorrespondenceRejector(rejector)`
+/// (pcl::IterativeClosestPoint hands it the moved source and the target as blobs every iteration),
+/// or standalone with setInputSource<PointT>() / setInputTarget<PointT>() and
+/// getRemainingCorrespondences(). Works with any transformation estimator (PCL's SVD,
+/// point-to-plane, TransformationEstimationKDE).
 ///
 /// - Without source or target points, getRemainingCorrespondences() throws kdereg::InvalidInput
 ///   naming what is missing; a correspondence index outside its cloud throws too.
@@ -129,10 +130,10 @@ class CorrespondenceRejectorKDE : public CorrespondenceRejector {
 #ifdef PCL_NO_PRECOMPILE
 #include <pcl/registration/impl/correspondence_rejection_kde.hpp>
 #else
-#define KDEREG_EXTERN_TEMPLATE(T)                                                          \
-  extern template void pcl::registration::CorrespondenceRejectorKDE::setInputSource<T>(    \
-      const pcl::PointCloud<T>::ConstPtr&);                                                 \
-  extern template void pcl::registration::CorrespondenceRejectorKDE::setInputTarget<T>(    \
+#define KDEREG_EXTERN_TEMPLATE(T)                                                       \
+  extern template void pcl::registration::CorrespondenceRejectorKDE::setInputSource<T>( \
+      const pcl::PointCloud<T>::ConstPtr&);                                             \
+  extern template void pcl::registration::CorrespondenceRejectorKDE::setInputTarget<T>( \
       const pcl::PointCloud<T>::ConstPtr&);
 KDEREG_PCL_POINT_TYPES(KDEREG_EXTERN_TEMPLATE)
 #undef KDEREG_EXTERN_TEMPLATE

@@ -18,9 +18,9 @@ struct NormalSearch {
   double radius = 0.0;
 };
 
-/// \brief `cloud` with the normals (and curvature) pcl::NormalEstimation fits by PCA to each point's
-/// neighbours, oriented towards PCL's default viewpoint, the origin. A point with fewer than 3
-/// neighbours gets a NaN normal (PCL's convention); the caller decides what to do with it.
+/// \brief `cloud` with the normals (and curvature) pcl::NormalEstimation fits by PCA to each
+/// point's neighbours, oriented towards PCL's default viewpoint, the origin. A point with fewer
+/// than 3 neighbours gets a NaN normal (PCL's convention); the caller decides what to do with it.
 /// \throws std::invalid_argument for k < 3 with radius 0, or a negative or non-finite radius
 pcl::PointCloud<pcl::PointNormal>::Ptr estimateNormalsForIcp(
     const pcl::PointCloud<pcl::PointXYZ>& cloud, const NormalSearch& search = NormalSearch{});
