@@ -9,12 +9,12 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
-#include <random>
 #include <sstream>
 
 #include "kdereg/density.h"
 #include "kdereg/errors.h"
 #include "bootstrap_spread.h"
+#include "random.h"
 #include "rotation_util.h"
 #include "kdereg/rigid_fit.h"
 
@@ -588,8 +588,8 @@ CrossValidation crossValidate(const HandEyeData& data, int k, std::uint32_t seed
   }
   std::vector<std::size_t> order(groups.size());
   std::iota(order.begin(), order.end(), 0);
-  std::mt19937 rng(seed);
-  std::shuffle(order.begin(), order.end(), rng);
+  detail::Xoshiro256 rng(seed);
+  detail::shuffle(order.begin(), order.size(), rng);
   CrossValidation cv;
   cv.folds = k;
   Eigen::VectorXd all = Eigen::VectorXd::Constant(static_cast<Eigen::Index>(data.size()), kNaN);
@@ -619,15 +619,14 @@ Uncertainty bootstrap(const HandEyeData& data, const Params& params,
                        " replicates; at least 2 are needed");
   }
   const auto groups = groupsOf(data);
-  std::mt19937 rng(seed);
-  std::uniform_int_distribution<std::size_t> pick(0, groups.size() - 1);
+  detail::Xoshiro256 rng(seed);
   Uncertainty u;
   detail::TransformSpread spread(estimate.transform);
   std::map<int, Eigen::Vector3d> offset_sq;
   for (int b = 0; b < replicates; ++b) {
     std::vector<std::size_t> samples;
     for (std::size_t g = 0; g < groups.size(); ++g) {
-      const auto& chosen = groups[pick(rng)];
+      const auto& chosen = groups[rng.index(groups.size())];
       samples.insert(samples.end(), chosen.begin(), chosen.end());
     }
     HandEyeResult r;

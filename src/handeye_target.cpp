@@ -8,11 +8,11 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
-#include <random>
 #include <sstream>
 
 #include "kdereg/errors.h"
 #include "bootstrap_spread.h"
+#include "random.h"
 #include "rotation_util.h"
 
 namespace kdereg {
@@ -239,8 +239,7 @@ Consensus consensusTargetPoses(const TargetPoseData& data, const Problem& p,
                                const ConsensusParams& params, const TargetSolverOptions& options) {
   Consensus best;
   double best_score = -1.0;
-  std::mt19937 rng(params.seed);
-  std::uniform_int_distribution<std::size_t> pick(0, p.n - 1);
+  detail::Xoshiro256 rng(params.seed);
   const double floor = 1e-9 * p.scale;
   std::size_t best_m = 0;
   std::vector<double> r(p.n);
@@ -253,7 +252,7 @@ Consensus consensusTargetPoses(const TargetPoseData& data, const Problem& p,
       if (static_cast<double>(draw) >= need) break;
     }
     ++best.samples;
-    std::size_t i = pick(rng), j = pick(rng), k = pick(rng);
+    std::size_t i = rng.index(p.n), j = rng.index(p.n), k = rng.index(p.n);
     if (i == j || j == k || i == k) continue;
     Eigen::Isometry3d X, Y;
     try {
@@ -658,8 +657,8 @@ TargetCrossValidation crossValidateTargetPoses(const TargetPoseData& data, int k
   }
   std::vector<std::size_t> order(n);
   std::iota(order.begin(), order.end(), 0);
-  std::mt19937 rng(seed);
-  std::shuffle(order.begin(), order.end(), rng);
+  detail::Xoshiro256 rng(seed);
+  detail::shuffle(order.begin(), order.size(), rng);
   TargetCrossValidation cv;
   cv.folds = k;
   cv.errors.rotation_deg = Eigen::VectorXd::Constant(static_cast<Eigen::Index>(n), kNaN);
@@ -701,13 +700,12 @@ Uncertainty bootstrapTargetPoses(const TargetPoseData& data, const Params& param
                        " replicates; at least 2 are needed");
   }
   if (data.size() == 0) throw InvalidInput("kdereg::bootstrapTargetPoses: no samples");
-  std::mt19937 rng(seed);
-  std::uniform_int_distribution<std::size_t> pick(0, data.size() - 1);
+  detail::Xoshiro256 rng(seed);
   Uncertainty u;
   detail::TransformSpread spread(estimate);
   for (int b = 0; b < replicates; ++b) {
     std::vector<std::size_t> samples(data.size());
-    for (auto& s : samples) s = pick(rng);
+    for (auto& s : samples) s = rng.index(data.size());
     TargetPoseResult r;
     try {
       r = calibrateTargetPoses(data.subset(samples), params, options);

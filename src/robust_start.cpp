@@ -6,12 +6,12 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
-#include <random>
 #include <sstream>
 
 #include "acceptance_rule.h"
 #include "kdereg/errors.h"
 #include "parallel.h"
+#include "random.h"
 #include "target_clones.h"
 
 namespace kdereg {
@@ -423,8 +423,7 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
         << ") in (0, 1) and scale_floor (" << scale_floor << ") > 0";
     throw InvalidInput(msg.str());
   }
-  std::mt19937 rng(params.seed);
-  std::uniform_int_distribution<Eigen::Index> pick(0, n - 1);
+  detail::Xoshiro256 rng(params.seed);
   // The refinement's rule: the 99.9% radius without the small-sample correction. A wider rule lets
   // the accepted set of a wrong hypothesis grow over uniformly spread outliers to all pairs
   // (measured: 70% uniform outliers, n = 150, radius 4.59 with shrinkage — a wrong start), the more
@@ -479,7 +478,7 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
     if (!refined && drawn >= params.min_samples) refine();
     if (drawn >= needed) break;
     ++drawn;
-    Eigen::Index a = pick(rng), b = pick(rng), c = pick(rng);
+    Eigen::Index a = rng.index(n), b = rng.index(n), c = rng.index(n);
     if (a == b || a == c || b == c) continue;
     s3 << source.col(a), source.col(b), source.col(c);
     d3 << target.col(a), target.col(b), target.col(c);

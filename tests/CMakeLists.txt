@@ -20,12 +20,12 @@ set(KDEREG_TEST_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
 set(_core_tests core/test_rigid_fit.cpp core/test_density.cpp core/test_estimator.cpp
   core/test_table_reader.cpp core/test_handeye.cpp core/test_fast_density.cpp
   core/test_robust_start.cpp core/test_stress.cpp core/test_handeye_target.cpp
-  core/test_icp_probe.cpp)
+  core/test_icp_probe.cpp core/test_random.cpp)
 if(NOT KDEREG_BUILD_HANDEYE)
   list(REMOVE_ITEM _core_tests core/test_handeye.cpp core/test_handeye_target.cpp)
 endif()
 add_executable(kdereg_test_core ${_core_tests})
-# src/ for the unit tests of private helpers (fixed_point.h, pass_workspace.h).
+# src/ for the unit tests of private helpers (fixed_point.h, pass_workspace.h, random.h).
 target_include_directories(kdereg_test_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
                            ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(kdereg_test_core PRIVATE kdereg::core GTest::gtest_main)

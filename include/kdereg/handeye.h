@@ -174,7 +174,9 @@ double outlierThreshold(const Eigen::VectorXd& residuals);
 const char* outlierRule();
 
 /// \brief K-fold cross-validated reconstruction error: folds of whole groups (pairs, or poses),
-/// shuffled by a seeded std::mt19937; each fold is predicted by the calibration of the others.
+/// shuffled from the seed (xoshiro256** and a Fisher–Yates shuffle written out in the library, so
+/// a seed gives the same folds with any standard library); each fold is predicted by the
+/// calibration of the others.
 struct CrossValidation {
   int folds = 0;
   ErrorStats errors;        ///< over all held-out samples

@@ -146,8 +146,8 @@ TargetPoseErrors targetPoseErrors(const TargetPoseData& test, const Eigen::Isome
 using TargetCalibrator =
     std::function<std::pair<Eigen::Isometry3d, Eigen::Isometry3d>(const TargetPoseData& train)>;
 
-/// \brief K-fold cross-validated held-out error over whole samples (folds shuffled by a seeded
-/// std::mt19937, as crossValidate()); `held_out` (optional) marks the samples whose errors enter
+/// \brief K-fold cross-validated held-out error over whole samples (folds shuffled from the seed
+/// as in crossValidate()); `held_out` (optional) marks the samples whose errors enter
 /// the statistics (e.g. only the clean ones of a corrupted set; empty = all).
 struct TargetCrossValidation {
   int folds = 0;

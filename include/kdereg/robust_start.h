@@ -40,7 +40,9 @@ struct ConsensusParams {
   /// Stop once a sample of three accepted pairs has been drawn with this probability
   /// (RANSAC's rule N = log(1 − p) / log(1 − (m/n)³), m = accepted pairs of the best hypothesis).
   double confidence = 0.999;
-  /// Seed of the sample generator; the result is a deterministic function of the input and seed.
+  /// Seed of the sample generator; the result is a deterministic function of the input and seed,
+  /// the same with any standard library (the generator, xoshiro256**, and its mapping to pair
+  /// indices are written out in the library rather than taken from <random>).
   std::uint32_t seed = 0x6b646572u;
 };
 
