@@ -3,6 +3,7 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -94,6 +95,29 @@ std::size_t residualsBelow(const Eigen::Isometry3d& h, const Points& s, const Po
     m += r2[i] < bound2 ? 1 : 0;
   }
   return m;
+}
+
+// Pairs given more than once (a pair exported twice: the same source and target coordinates and
+// prior): per pair the smallest index of its copies, itself for a pair given once.
+std::vector<Eigen::Index> firstCopies(const Points& s, const Points& d, const Eigen::VectorXd& prior) {
+  const Eigen::Index n = s.cols();
+  const auto key = [&](Eigen::Index i) {
+    return std::array<double, 7>{s(0, i), s(1, i), s(2, i), d(0, i), d(1, i), d(2, i),
+                                 prior.size() != 0 ? prior(i) : 1.0};
+  };
+  std::vector<Eigen::Index> order(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) order[static_cast<std::size_t>(i)] = i;
+  // Stable: copies stay in index order, so a run's first element is its smallest index.
+  std::stable_sort(order.begin(), order.end(),
+                   [&](Eigen::Index a, Eigen::Index b) { return key(a) < key(b); });
+  std::vector<Eigen::Index> first(static_cast<std::size_t>(n));
+  for (std::size_t b = 0; b < order.size();) {
+    std::size_t e = b + 1;
+    while (e < order.size() && key(order[e]) == key(order[b])) ++e;
+    for (std::size_t k = b; k < e; ++k) first[static_cast<std::size_t>(order[k])] = order[b];
+    b = e;
+  }
+  return first;
 }
 
 // The score max_{k ≥ kMinSupport} (k − 3) / r₍ₖ₎³ of the sorted squared residuals kept[0, m), m ≥
@@ -422,6 +446,38 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
         << ") <= max_samples (" << params.max_samples << "), confidence (" << params.confidence
         << ") in (0, 1) and scale_floor (" << scale_floor << ") > 0";
     throw InvalidInput(msg.str());
+  }
+  // A pair given more than once is one pair to the sampling and the score: its copies are no
+  // support of a sample that holds it, and with them three outliers that fit each other and one
+  // more pair closely outscore the truth (the pairs of the score's k ≥ 6 are then 4 distinct
+  // ones). The consensus of the distinct pairs, each copy taking its first's decision.
+  const std::vector<Eigen::Index> first = firstCopies(source, target, prior);
+  std::vector<Eigen::Index> distinct;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (first[static_cast<std::size_t>(i)] == i) distinct.push_back(i);
+  }
+  const auto u = static_cast<Eigen::Index>(distinct.size());
+  if (u < n && u >= static_cast<Eigen::Index>(kMinSupport)) {
+    Points s(3, u), d(3, u);
+    Eigen::VectorXd p(prior.size() != 0 ? u : 0);
+    std::vector<Eigen::Index> position(static_cast<std::size_t>(n), -1);
+    for (Eigen::Index j = 0; j < u; ++j) {
+      const Eigen::Index i = distinct[static_cast<std::size_t>(j)];
+      s.col(j) = source.col(i);
+      d.col(j) = target.col(i);
+      if (p.size() != 0) p(j) = prior(i);
+      position[static_cast<std::size_t>(i)] = j;
+    }
+    ConsensusResult r = consensusStart(s, d, p, params, scale_floor, degeneracy_ratio);
+    std::vector<bool> accepted(static_cast<std::size_t>(n));
+    r.accepted = 0;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const Eigen::Index j = position[static_cast<std::size_t>(first[static_cast<std::size_t>(i)])];
+      accepted[static_cast<std::size_t>(i)] = r.accepted_pairs[static_cast<std::size_t>(j)];
+      r.accepted += accepted[static_cast<std::size_t>(i)] ? 1 : 0;
+    }
+    r.accepted_pairs = std::move(accepted);
+    return r;
   }
   detail::Xoshiro256 rng(params.seed);
   // The refinement's rule: the 99.9% radius without the small-sample correction. A wider rule lets

@@ -5,9 +5,11 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <sstream>
+#include <vector>
 
 #include "kdereg/rigid_fit.h"
 
@@ -57,6 +59,41 @@ inline std::vector<Eigen::Index> addGrossErrors(std::mt19937& rng, Points& targe
     target.col(i) += magnitude * dir.normalized();
   }
   return idx;
+}
+
+/// Gross errors that bias least squares, on a `fraction` of the pairs: the target point moves by
+/// 30σ along a random direction n plus 20σ · x along a direction m ⟂ n, with x the source point's
+/// first coordinate about the sources' mean over `extent` (about −1 to 1) — a common shift and a
+/// shear, so least squares' translation and rotation both move — plus a uniform scatter of up to
+/// 10σ per axis, so that the gross errors do not form a dense cluster of their own. Every
+/// displacement is at least 12σ. Returns a flag per pair (1 inlier, 0 outlier): the weights of
+/// the inlier oracle.
+inline Eigen::VectorXd addBiasedGrossErrors(std::mt19937& rng, const Points& source, Points& target,
+                                            double fraction, double sigma, double extent) {
+  std::vector<Eigen::Index> idx(static_cast<std::size_t>(target.cols()));
+  for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = static_cast<Eigen::Index>(i);
+  std::shuffle(idx.begin(), idx.end(), rng);
+  idx.resize(static_cast<std::size_t>(std::lround(fraction * static_cast<double>(target.cols()))));
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::uniform_real_distribution<double> u(-10.0 * sigma, 10.0 * sigma);
+  const Eigen::Vector3d n = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+  const Eigen::Vector3d m = n.unitOrthogonal();
+  const double mean_x = source.row(0).mean();
+  Eigen::VectorXd inlier = Eigen::VectorXd::Ones(target.cols());
+  for (Eigen::Index i : idx) {
+    const double x = (source(0, i) - mean_x) / extent;
+    target.col(i) += 30.0 * sigma * n + 20.0 * sigma * x * m + Eigen::Vector3d(u(rng), u(rng), u(rng));
+    inlier(i) = 0.0;
+  }
+  return inlier;
+}
+
+/// sqrt(mean ‖a s − b s‖²) over the points s: one number for a pose error (rotation and
+/// translation) in the points' units.
+inline double pointRms(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, const Points& s) {
+  const Points diff =
+      ((a.linear() - b.linear()) * s).colwise() + (a.translation() - b.translation());
+  return std::sqrt(diff.squaredNorm() / static_cast<double>(s.cols()));
 }
 
 inline double translationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {

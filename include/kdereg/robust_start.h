@@ -113,7 +113,9 @@ struct ConsensusResult {
 /// the origin,
 ///   score = max_{k ≥ 6} (k − 3) / max(r₍ₖ₎, floor)³,
 /// r₍ₖ₎ the k-th smallest residual norm (the 3 fitted pairs are not counted; k ≥ 6 asks for 3
-/// supporting pairs, so one outlier near the origin by chance cannot win). Under the right
+/// supporting pairs, so one outlier near the origin by chance cannot win; a pair given more than
+/// once, with the same coordinates and prior, is one pair to the sampling and the score, and its
+/// copies take its decision in `accepted_pairs`). Under the right
 /// transform the inliers crowd the origin with density ∝ m/σ³; under a wrong one the residuals
 /// spread over the workspace with density ∝ n/L³, so the margin grows as (L/σ)³ and no noise
 /// scale has to be given. Each new best hypothesis is refined by refitAccepted()'s rule (radius

@@ -41,6 +41,43 @@ Data makeData(std::uint32_t seed, Eigen::Index n, double extent, const Eigen::Ve
 
 const Params kPresets[] = {Params{}, Params::icp()};
 
+// n pairs in a cube of half-size `extent` about the origin, noise σ = 1e-3 · extent, a fraction
+// of gross errors that bias least squares (test::addBiasedGrossErrors); `inlier` flags the rest.
+struct Biased : Data {
+  Eigen::VectorXd inlier;
+};
+
+Biased makeBiased(std::uint32_t seed, Eigen::Index n, double extent, double outliers) {
+  std::mt19937 rng(seed);
+  Biased d;
+  d.truth = test::randomTransform(rng, extent);
+  d.source = test::randomPoints(rng, n, extent);
+  d.target = test::addNoise(rng, test::transformPoints(d.truth, d.source), 1e-3 * extent);
+  d.inlier = test::addBiasedGrossErrors(rng, d.source, d.target, outliers, 1e-3 * extent, extent);
+  return d;
+}
+
+// The estimate's pose error (test::pointRms over the sources) within `factor` of the inlier
+// oracle's (least squares on the inliers alone), where least squares on all pairs is at least 10×
+// the oracle's: a check that least squares cannot pass.
+::testing::AssertionResult nearTheOracle(const Eigen::Isometry3d& estimate, const Biased& d,
+                                         double factor) {
+  const double oracle = test::pointRms(fitRigid(d.source, d.target, d.inlier), d.truth, d.source);
+  const double ls = test::pointRms(fitRigid(d.source, d.target), d.truth, d.source);
+  const double err = test::pointRms(estimate, d.truth, d.source);
+  if (!(ls >= 10.0 * oracle)) {
+    return ::testing::AssertionFailure()
+           << "least squares' error " << ls << " is below 10x the inlier oracle's " << oracle
+           << ": the case cannot tell a robust estimate from least squares";
+  }
+  if (!(err <= factor * oracle)) {
+    return ::testing::AssertionFailure() << "error " << err << " is above " << factor
+                                         << "x the inlier oracle's " << oracle
+                                         << " (least squares: " << ls << ")";
+  }
+  return ::testing::AssertionSuccess() << "error " << err / oracle << "x the oracle's";
+}
+
 // Millimetres 1e5 from the origin stored as float (a robot base frame far from the scanner's):
 // the float spacing there is 0.0078 mm, the noise 0.5 mm, 20% gross errors.
 TEST(Stress, FloatCoordinatesOffsetBy1e5) {
@@ -60,10 +97,10 @@ TEST(Stress, FloatCoordinatesOffsetBy1e5) {
 // floating point and every rule of the estimator is scale-equivariant, so the rotation must be
 // bitwise the same and the translation exactly scaled. 1e-6 and 1e6 themselves: within 1e-9.
 TEST(Stress, TinyAndHugeScalesGiveTheSameFit) {
-  const Data d = makeData(2, 200, 1.0, Eigen::Vector3d::Zero(), 0.2);
+  const Biased d = makeBiased(2, 200, 1.0, 0.2);
   for (const Params& p : kPresets) {
     const Result unit = estimate(d.source, d.target, p);
-    ASSERT_TRUE(posesNear(unit.T_target_source, d.truth, 3e-3, 3e-3));
+    ASSERT_TRUE(nearTheOracle(unit.T_target_source, d, 2.0));
     for (double scale : {std::ldexp(1.0, -20), std::ldexp(1.0, 20)}) {
       const Result r = estimate(scale * d.source, scale * d.target, p);
       EXPECT_EQ(r.T_target_source.linear(), unit.T_target_source.linear()) << scale;
@@ -99,28 +136,34 @@ TEST(Stress, NearCollinearSetIsRejected) {
 
 // Exactly coplanar points (z = 0) fix the rotation: a correct result, with 20% gross errors.
 TEST(Stress, CoplanarSetIsSolved) {
+  Biased d = makeBiased(4, 200, 1.0, 0.0);
+  d.source.row(2).setZero();
   std::mt19937 rng(4);
-  Points s = test::randomPoints(rng, 200);
-  s.row(2).setZero();
-  const Eigen::Isometry3d truth = test::randomTransform(rng);
-  Points d = test::addNoise(rng, test::transformPoints(truth, s), 1e-3);
-  test::addGrossErrors(rng, d, 0.2, 0.03);
+  d.target = test::addNoise(rng, test::transformPoints(d.truth, d.source), 1e-3);
+  d.inlier = test::addBiasedGrossErrors(rng, d.source, d.target, 0.2, 1e-3, 1.0);
   for (const Params& p : kPresets) {
-    EXPECT_TRUE(posesNear(estimate(s, d, p).T_target_source, truth, 3e-3, 3e-3));
+    EXPECT_TRUE(nearTheOracle(estimate(d.source, d.target, p).T_target_source, d, 2.0));
   }
 }
 
 // Every pair given twice (a common export bug): the same quality as the pairs once.
 TEST(Stress, DuplicatedPairs) {
-  const Data d = makeData(5, 150, 1.0, Eigen::Vector3d::Zero(), 0.2);
-  Points s2(3, 300), d2(3, 300);
-  s2 << d.source, d.source;
-  d2 << d.target, d.target;
+  const Biased d = makeBiased(5, 150, 1.0, 0.2);
+  Biased twice_d = d;
+  twice_d.source.resize(3, 300);
+  twice_d.target.resize(3, 300);
+  twice_d.inlier.resize(300);
+  twice_d.source << d.source, d.source;
+  twice_d.target << d.target, d.target;
+  twice_d.inlier << d.inlier, d.inlier;
   for (const Params& p : kPresets) {
     const Result once = estimate(d.source, d.target, p);
-    const Result twice = estimate(s2, d2, p);
-    EXPECT_TRUE(posesNear(twice.T_target_source, d.truth, 3e-3, 3e-3));
-    EXPECT_LT(rotationAngle(twice.T_target_source, once.T_target_source), 1e-3);
+    const Result twice = estimate(twice_d.source, twice_d.target, p);
+    EXPECT_TRUE(nearTheOracle(once.T_target_source, d, 2.0));
+    EXPECT_TRUE(nearTheOracle(twice.T_target_source, twice_d, 2.0));
+    // The duplicates change the bandwidth (n is doubled), not the accepted set: the same fit.
+    EXPECT_LT(test::pointRms(twice.T_target_source, once.T_target_source, d.source),
+              0.1 * test::pointRms(once.T_target_source, d.truth, d.source));
   }
 }
 
@@ -147,16 +190,30 @@ TEST(Stress, AllPairsIdenticalIsRejected) {
   }
 }
 
-// 1e6 pairs with one NaN: the NaN pair is skipped and counted, the rest is used.
+// 1e6 pairs with one NaN and 10% gross errors: the NaN pair is skipped and counted, the rest is
+// used, as well as by the inlier oracle.
 TEST(Stress, MillionPairsWithOneNaN) {
-  Data d = makeData(7, 1000000, 1.0, Eigen::Vector3d::Zero(), 0.1);
-  d.source(1, 123456) = std::numeric_limits<double>::quiet_NaN();
-  const Result r = estimate(d.source, d.target, Params::icp());
+  const Biased d = makeBiased(7, 1000000, 1.0, 0.1);
+  Points source = d.source;
+  source(1, 123456) = std::numeric_limits<double>::quiet_NaN();
+  const Result r = estimate(source, d.target, Params::icp());
   EXPECT_EQ(r.skipped_nonfinite, 1u);
   EXPECT_EQ(r.used_pairs, 999999u);
   EXPECT_TRUE(std::isnan(r.residuals(123456)));
   EXPECT_EQ(r.weights(123456), 0.0);
-  EXPECT_TRUE(posesNear(r.T_target_source, d.truth, 1e-4, 1e-4));
+  EXPECT_FALSE(r.accepted[123456]);
+  EXPECT_TRUE(nearTheOracle(r.T_target_source, d, 2.0));
+}
+
+// 1e6 pairs with 30% gross errors, the ICP preset (the large-n passes) and the defaults (the
+// general path: consensus start, binned density): within 3x the inlier oracle's error.
+TEST(Stress, MillionPairsWith30PercentGrossErrors) {
+  const Biased d = makeBiased(12, 1000000, 1.0, 0.3);
+  for (const Params& p : kPresets) {
+    const Result r = estimate(d.source, d.target, p);
+    EXPECT_TRUE(nearTheOracle(r.T_target_source, d, 3.0));
+    EXPECT_EQ(r.used_pairs, 1000000u);
+  }
 }
 
 // 10⁶ pairs of which 99 % have a NaN coordinate; of the 10⁴ finite ones 20 % are displaced by a
