@@ -1265,6 +1265,7 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
   Eigen::VectorXd scratch;
   if (!accept && rounds) scratch = Eigen::VectorXd::Zero(n);
   Eigen::Isometry3d last_from = t;  // the transform the last round's residuals were taken under
+  Points last_sample;               // and its bandwidth rule's sample
   bool have_round = false;
   if (rounds) {
     for (int it = 0; it < params.max_iterations; ++it) {
@@ -1283,14 +1284,21 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
         next = detail::rigidFromMoments(round.fit.moments(), p0, q0, params.degeneracy_ratio);
       } catch (const DegenerateInput&) {
         result.termination = Termination::DegenerateWeights;
+        if (accept && have_round) {
+          // The kept round was not the final one, so its pass did not sum the acceptance start:
+          // that round again, as on an early stop below.
+          last.selected = passes.densityRound(last_from, last_sample, result.bandwidths.back(), m,
+                                              valid.max_prior, cut, nullptr, true).selected;
+        }
         break;
       }
       result.bandwidths.push_back(h);
       result.iterations = it + 1;
       last = round;
       last_from = t;
+      if (accept) last_sample = sample;
       have_round = true;
-      if (!accept) result.weights.swap(scratch);
+      if (!accept) result.weights = scratch;  // a copy: the result's own storage is kept
       const bool small = detail::roundIsSmall(next, t, params, target_spread);
       t = next;
       result.converged = small;

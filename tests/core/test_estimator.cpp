@@ -335,19 +335,60 @@ TEST(PairViewEstimate, StridedIndexedFloatsEqualTheDoubleCopy) {
   EXPECT_LT(r.accepted_count, 5600u);
 }
 
+// The large-n passes write into the caller's Result: the per-pair vectors keep their storage
+// when their size matches (the same data pointers and capacities), and every field is the fresh
+// estimate's, whatever the Result held before (here: values no estimate gives).
 TEST(PairViewEstimate, ResultStorageIsReusedAndFullyOverwritten) {
   const Problem p = makeProblem(32, 5000, 0.5, 0.2);
-  Result r;
-  estimate(PairView::of(p.source, p.target), Params::icp(), r);
-  const Result first = r;
-  Problem q = makeProblem(33, 5000, 0.5, 0.0);
-  estimate(PairView::of(q.source, q.target), Params::icp(), r);
-  const Result fresh = estimate(q.source, q.target, Params::icp());
-  EXPECT_TRUE(r.T_target_source.isApprox(fresh.T_target_source, 0.0));
-  EXPECT_EQ(r.weights, fresh.weights);
-  EXPECT_EQ(r.residuals, fresh.residuals);
-  EXPECT_EQ(r.bandwidths.size(), fresh.bandwidths.size());
-  EXPECT_NE(first.accepted_count, r.accepted_count);
+  const Problem q = makeProblem(33, 5000, 0.5, 0.0);
+  for (const Params& params : {Params::icp(), Params::paper()}) {
+    Result r;
+    estimate(PairView::of(p.source, p.target), params, r);
+    ASSERT_EQ(r.weights.size(), 5000);
+    ASSERT_EQ(r.residuals.size(), 5000);
+    const double* weights = r.weights.data();
+    const double* residuals = r.residuals.data();
+    const std::size_t accepted_capacity = r.accepted.capacity();
+    const std::size_t bandwidths_capacity = r.bandwidths.capacity();
+    // Stale values in every field.
+    r.T_target_source = Eigen::Isometry3d(Eigen::Translation3d(1.0, 2.0, 3.0));
+    r.weights.setConstant(-1.0);
+    r.residuals.setConstant(-2.0);
+    r.iterations = -5;
+    r.converged = !r.converged;
+    r.termination = Termination::DegenerateWeights;
+    r.rms = r.weighted_rms = -3.0;
+    r.skipped_nonfinite = r.used_pairs = 77;
+    r.accepted.flip();
+    r.accepted_count = 123456;
+    r.residual_covariance = -Eigen::Matrix3d::Identity();
+    r.final_loss = FinalLoss::Tukey;
+    r.final_loss_k = -4.0;
+    r.consensus_samples = -6;
+    estimate(PairView::of(q.source, q.target), params, r);
+    EXPECT_EQ(r.weights.data(), weights);
+    EXPECT_EQ(r.residuals.data(), residuals);
+    EXPECT_EQ(r.accepted.capacity(), accepted_capacity);
+    EXPECT_GE(r.bandwidths.capacity(), bandwidths_capacity);
+    const Result fresh = estimate(q.source, q.target, params);
+    EXPECT_EQ(r.T_target_source.matrix(), fresh.T_target_source.matrix());
+    EXPECT_EQ(r.weights, fresh.weights);
+    EXPECT_EQ(r.residuals, fresh.residuals);
+    EXPECT_EQ(r.bandwidths, fresh.bandwidths);
+    EXPECT_EQ(r.iterations, fresh.iterations);
+    EXPECT_EQ(r.converged, fresh.converged);
+    EXPECT_EQ(r.termination, fresh.termination);
+    EXPECT_EQ(r.rms, fresh.rms);
+    EXPECT_EQ(r.weighted_rms, fresh.weighted_rms);
+    EXPECT_EQ(r.skipped_nonfinite, fresh.skipped_nonfinite);
+    EXPECT_EQ(r.used_pairs, fresh.used_pairs);
+    EXPECT_EQ(r.accepted, fresh.accepted);
+    EXPECT_EQ(r.accepted_count, fresh.accepted_count);
+    EXPECT_EQ(r.residual_covariance, fresh.residual_covariance);
+    EXPECT_EQ(r.final_loss, fresh.final_loss);
+    EXPECT_EQ(r.final_loss_k, fresh.final_loss_k);
+    EXPECT_EQ(r.consensus_samples, fresh.consensus_samples);
+  }
 }
 
 // Non-finite pairs in the large-n passes: skipped, counted, weight 0, residual NaN, flag false.

@@ -346,8 +346,8 @@ TEST(FastDensity, DeterministicAcrossThreadCounts) {
 }
 
 // With at least 2 residuals per grid node the grid is binned by several threads in fixed point:
-// bitwise the same with 1 and 2 threads, and when called from inside a caller's parallel region
-// (where the nested region gets one thread).
+// bitwise the same with 1 and 2 threads, and when called concurrently from the threads of a
+// caller's parallel region (where the nested region gets one thread).
 TEST(FastDensity, ParallelFixedPointBinningIsDeterministic) {
   const Pairs p = makePairs(9, 60000, 0.1);
   const Points e = residualsOf(fitRigid(p.source, p.target), p);
@@ -363,17 +363,24 @@ TEST(FastDensity, ParallelFixedPointBinningIsDeterministic) {
   omp_set_num_threads(2);
   EXPECT_EQ(densityWeightsBinned(e, h, true, o), reference);
   omp_set_num_threads(saved);
+  const int dynamic = omp_get_dynamic();
+  omp_set_dynamic(0);  // the team below must have the 2 threads it asks for
   Eigen::VectorXd nested[2];
+  int team = 0;
 #pragma omp parallel num_threads(2)
   {
     const int t = omp_get_thread_num();
+    if (t == 0) team = omp_get_num_threads();
     if (t < 2) nested[t] = densityWeightsBinned(e, h, true, o);
   }
-  for (const Eigen::VectorXd& v : nested) {
-    if (v.size() != 0) {
-      EXPECT_EQ(v, reference);
-    }
-  }
+  omp_set_dynamic(dynamic);
+  ASSERT_EQ(team, 2) << "the caller's parallel region did not run two threads";
+  EXPECT_EQ(nested[0], reference);
+  EXPECT_EQ(nested[1], reference);
+}
+#else
+TEST(FastDensity, ParallelFixedPointBinningIsDeterministic) {
+  GTEST_SKIP() << "built without OpenMP: the density has no threads to compare";
 }
 #endif
 

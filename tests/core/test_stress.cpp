@@ -293,6 +293,104 @@ TEST(Stress, MillionPairsMostlyNonFiniteStillEstimate) {
   }
 }
 
+// Pairs whose density weights concentrate on a collinear subset after the first round. The
+// inliers' sources lie on the x axis (noise σ = 1e-3 on their targets); the outliers' residuals
+// under the truth are the points g of a lattice of spacing `spacing` (|index| ≤ half on x and z, ≤ levels
+// on y, none within 2 spacings of 0), noise-free, and follow a rotation by κ about y, g = κ y × s
+// on x and z, so least squares tilts about y and spreads the inliers' residuals along z. Round 1's
+// bandwidth is then wider than the lattice and the outliers weigh in (their sources span 3-D);
+// under round 1's fit the bandwidth falls to the noise's, every outlier is alone, its weight 0
+// (leave-one-out), and round 2's weighted sources are collinear: DegenerateWeights.
+struct Collinear : Data {
+  Eigen::Index line = 0;  // the inliers are pairs 0..line-1
+};
+
+Collinear collinearAfterRoundOne(std::uint32_t seed, Eigen::Index line, int half, int levels,
+                                 double spacing) {
+  constexpr double sigma = 1e-3;
+  const double kappa = half * spacing;  // so that the outliers' sources span [-1, 1] on x and z
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Collinear c;
+  c.line = line;
+  c.truth = test::randomTransform(rng, 1.0);
+  std::vector<Eigen::Vector3d> src, off;
+  for (Eigen::Index k = 0; k < line; ++k) {
+    src.emplace_back(u(rng), 0.0, 0.0);
+    off.emplace_back(Eigen::Vector3d::Zero());
+  }
+  for (int i = -half; i <= half; ++i) {
+    for (int j = -levels; j <= levels; ++j) {
+      for (int k = -half; k <= half; ++k) {
+        if (std::max({std::abs(i), std::abs(j), std::abs(k)}) <= 2) continue;
+        const Eigen::Vector3d g = spacing * Eigen::Vector3d(i, j, k);
+        src.emplace_back(-g.z() / kappa, u(rng), g.x() / kappa);  // κ y × s = (g.x, 0, g.z)
+        off.push_back(g);
+      }
+    }
+  }
+  const auto n = static_cast<Eigen::Index>(src.size());
+  c.source.resize(3, n);
+  for (Eigen::Index k = 0; k < n; ++k) c.source.col(k) = src[static_cast<std::size_t>(k)];
+  c.target = test::transformPoints(c.truth, c.source);
+  const Points noisy = test::addNoise(rng, c.target.leftCols(line), sigma);
+  c.target.leftCols(line) = noisy;
+  for (Eigen::Index k = line; k < n; ++k) {  // residual R s + t − d = R g
+    c.target.col(k) -= c.truth.linear() * off[static_cast<std::size_t>(k)];
+  }
+  return c;
+}
+
+// A round whose weights are degenerate ends the rounds with the previous one kept; with the
+// acceptance refit on, the refit starts from the kept round's acceptance start, so the result is
+// the one of the same problem stopped after that round (max_iterations = the kept rounds), bit for
+// bit. In the large-n passes (2.1e5 pairs) the kept round's start is summed again (its pass did not
+// sum it); the general path (1.6e3 pairs) keeps the round's weights. The outliers are rejected and
+// the inliers accepted.
+TEST(Stress, DegenerateWeightsRefitFromTheKeptRound) {
+  struct Size {
+    Eigen::Index line;
+    int half, levels;
+    double spacing;
+  };
+  for (const Size& size : {Size{170000, 20, 12, 5e-3}, Size{1000, 5, 2, 2e-2}}) {
+    const Collinear c = collinearAfterRoundOne(13, size.line, size.half, size.levels, size.spacing);
+    const Eigen::Index n = c.source.cols();
+    {
+      const Params p = Params::icp();
+      const Result r = estimate(c.source, c.target, p);
+      ASSERT_EQ(r.termination, Termination::DegenerateWeights) << n;
+      ASSERT_GE(r.iterations, 1) << n;
+      Params stopped = p;
+      stopped.max_iterations = r.iterations;
+      const Result ref = estimate(c.source, c.target, stopped);
+      EXPECT_EQ(r.T_target_source.matrix(), ref.T_target_source.matrix()) << n;
+      EXPECT_EQ(r.accepted, ref.accepted) << n;
+      EXPECT_EQ(r.residual_covariance, ref.residual_covariance) << n;
+      EXPECT_EQ(r.weights, ref.weights) << n;
+      ASSERT_EQ(r.accepted.size(), static_cast<std::size_t>(n));
+      // The flags are the rule e' Σ⁻¹ e ≤ c² under the returned transform and covariance (up to
+      // round-off at the boundary); nearly all inliers pass, nearly no outlier (the rotation about
+      // the line is set by the outliers' small weights in round 1, so one may fit by chance).
+      const Eigen::Matrix3d inv = r.residual_covariance.inverse();
+      const Points e = test::transformPoints(r.T_target_source, c.source) - c.target;
+      std::size_t line_accepted = 0, outliers_accepted = 0, off_rule = 0;
+      for (Eigen::Index k = 0; k < n; ++k) {
+        const bool accepted = r.accepted[static_cast<std::size_t>(k)];
+        (k < c.line ? line_accepted : outliers_accepted) += accepted ? 1 : 0;
+        const double d2 = e.col(k).dot(inv * e.col(k));
+        const double c2 = p.acceptance.threshold * p.acceptance.threshold;
+        off_rule += accepted != (d2 <= c2) && std::abs(d2 - c2) > 1e-9 * c2 ? 1 : 0;
+      }
+      EXPECT_EQ(off_rule, 0u) << n;
+      EXPECT_LE(outliers_accepted, static_cast<std::size_t>(1e-3 * static_cast<double>(n - c.line)))
+          << n;
+      EXPECT_GE(line_accepted, static_cast<std::size_t>(0.98 * static_cast<double>(c.line))) << n;
+      EXPECT_EQ(r.accepted_count, line_accepted + outliers_accepted) << n;
+    }
+  }
+}
+
 // The large-n passes keep their buffers across the calls of one thread, but a call whose density
 // grid outgrew the keep limit frees it on return: what a thread holds afterwards is bounded as
 // src/pass_workspace.h states. A small fixed bandwidth makes the grid above 2^20 nodes.
