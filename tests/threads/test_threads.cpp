@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "kdereg/estimator.h"
+#include "kdereg/pair_view.h"
 #include "test_utils.h"
 
 namespace {
@@ -57,6 +58,53 @@ TEST(Threads, CoreEstimatesInParallelMatchTheSerialOnes) {
   for (std::size_t k = 0; k < kThreads; ++k) {
     // Deterministic: bit for bit the serial result.
     EXPECT_EQ(parallel[k].matrix(), serial[k].matrix()) << "thread " << k;
+  }
+}
+
+// Above kBinnedDensityMinResiduals pairs Params::icp() and Params::paper() take the large-n
+// passes, whose buffers each calling thread keeps (src/pass_workspace.h): 2.0e5 to 2.3e5 pairs
+// per thread, each estimated twice concurrently with the others (the second call reuses the
+// thread's buffers, of another size than the other threads'), bit for bit the serial estimate.
+TEST(Threads, LargeNPassesInParallelMatchTheSerialOnes) {
+  struct Large {
+    kdereg::Points s, d;
+    kdereg::Params params;
+    kdereg::Result serial;
+  };
+  std::vector<Large> cases(kThreads);
+  for (std::size_t k = 0; k < cases.size(); ++k) {
+    std::mt19937 rng(static_cast<unsigned>(20 + k));
+    Large& c = cases[k];
+    const Eigen::Isometry3d truth = kdereg::test::randomTransform(rng, 1.0);
+    c.s = kdereg::test::randomPoints(rng, 200000 + 10000 * static_cast<Eigen::Index>(k), 1.0);
+    c.d = kdereg::test::addNoise(rng, kdereg::test::transformPoints(truth, c.s), 0.005);
+    kdereg::test::addGrossErrors(rng, c.d, 0.2, 0.3);
+    c.params = k % 2 == 0 ? kdereg::Params::icp() : kdereg::Params::paper();
+    c.serial = kdereg::estimate(c.s, c.d, c.params);
+  }
+  std::vector<std::vector<kdereg::Result>> parallel(kThreads);
+  std::vector<std::thread> pool;
+  for (std::size_t k = 0; k < cases.size(); ++k) {
+    pool.emplace_back([&, k] {
+      const Large& c = cases[k];
+      kdereg::Result reused;
+      for (int rep = 0; rep < 2; ++rep) {
+        kdereg::estimate(kdereg::PairView::of(c.s, c.d), c.params, reused);
+        parallel[k].push_back(reused);
+      }
+    });
+  }
+  for (auto& t : pool) t.join();
+  for (std::size_t k = 0; k < cases.size(); ++k) {
+    const kdereg::Result& serial = cases[k].serial;
+    ASSERT_EQ(parallel[k].size(), 2u);
+    for (const kdereg::Result& r : parallel[k]) {
+      EXPECT_EQ(r.T_target_source.matrix(), serial.T_target_source.matrix()) << "thread " << k;
+      EXPECT_EQ(r.weights, serial.weights) << "thread " << k;
+      EXPECT_EQ(r.residuals, serial.residuals) << "thread " << k;
+      EXPECT_EQ(r.accepted, serial.accepted) << "thread " << k;
+      EXPECT_EQ(r.bandwidths, serial.bandwidths) << "thread " << k;
+    }
   }
 }
 
