@@ -427,23 +427,37 @@ TEST(Evaluation, CrossValidationSeesTheNoise) {
   EXPECT_LT(cv.errors.mean, 2.5);
 }
 
+// Over 20 sets of 30 noisy poses the bootstrap's standard errors agree with the actual errors of X:
+// the RMS of either over the sets within 0.7–1.3 of the RMS of the other, in rotation and in
+// translation. Measured over 400 such sets: per 20 sets 0.82–1.16 (mean 0.97, σ 0.095), 0.96
+// (translation) and 0.94 (rotation) over all 400; one set alone spreads from 0.43 to 5.0 (1 % and
+// 99 % quantiles), too wide to test.
 TEST(Evaluation, BootstrapSpreadMatchesTheActualError) {
+  double se_t = 0.0, err_t = 0.0, se_r = 0.0, err_r = 0.0;
+  for (std::uint32_t set = 0; set < 20; ++set) {
+    const Simulated s = simulatePoses(1000 + set, Mounting::EyeToHand, 30, 1.0);
+    const HandEyeResult r = calibratePoses(s.data, Params::leastSquares());
+    const Uncertainty u = bootstrap(s.data, Params::leastSquares(), r, 40, 7);
+    EXPECT_EQ(u.replicates + u.failed, 40);
+    EXPECT_EQ(u.marker_offsets.size(), 2u);
+    se_t += u.translation_norm * u.translation_norm;
+    err_t += (r.transform.translation() - s.truth.translation()).squaredNorm();
+    const double angle = rotationAngle(r.transform, s.truth) * 180.0 / kPi;
+    se_r += u.rotation_deg * u.rotation_deg;
+    err_r += angle * angle;
+  }
+  const double ratio_t = std::sqrt(se_t / err_t), ratio_r = std::sqrt(se_r / err_r);
+  EXPECT_GT(ratio_t, 0.7);
+  EXPECT_LT(ratio_t, 1.3);
+  EXPECT_GT(ratio_r, 0.7);
+  EXPECT_LT(ratio_r, 1.3);
+  // Seeded: the same seed gives the same answer.
   const Simulated s = simulatePoses(15, Mounting::EyeToHand, 30, 1.0);
   const HandEyeResult r = calibratePoses(s.data, Params::leastSquares());
   const Uncertainty u = bootstrap(s.data, Params::leastSquares(), r, 40, 7);
-  EXPECT_EQ(u.replicates + u.failed, 40);
-  EXPECT_GT(u.translation_norm, 0.0);
-  // The actual error is within a few standard errors of zero, and the standard error is not
-  // absurdly larger than the error.
-  const double err_t = test::translationError(r.transform, s.truth);
-  EXPECT_LT(err_t, 4.0 * u.translation_norm);
-  EXPECT_LT(u.translation_norm, 20.0 * std::max(err_t, 0.05));
-  const double err_r = rotationAngle(r.transform, s.truth) * 180.0 / kPi;
-  EXPECT_LT(err_r, 4.0 * u.rotation_deg);
-  EXPECT_EQ(u.marker_offsets.size(), 2u);
-  // Seeded: the same seed gives the same answer.
   const Uncertainty again = bootstrap(s.data, Params::leastSquares(), r, 40, 7);
-  EXPECT_DOUBLE_EQ(again.rotation_deg, u.rotation_deg);
+  EXPECT_EQ(again.rotation_deg, u.rotation_deg);
+  EXPECT_EQ(again.translation_norm, u.translation_norm);
   EXPECT_THROW(bootstrap(s.data, Params{}, r, 1, 7), InvalidInput);
 }
 

@@ -201,6 +201,7 @@ TEST(Stress, MillionPairsWithOneNaN) {
   EXPECT_EQ(r.used_pairs, 999999u);
   EXPECT_TRUE(std::isnan(r.residuals(123456)));
   EXPECT_EQ(r.weights(123456), 0.0);
+  ASSERT_EQ(r.accepted.size(), 1000000u);
   EXPECT_FALSE(r.accepted[123456]);
   EXPECT_TRUE(nearTheOracle(r.T_target_source, d, 2.0));
 }
