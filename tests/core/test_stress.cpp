@@ -41,6 +41,43 @@ Data makeData(std::uint32_t seed, Eigen::Index n, double extent, const Eigen::Ve
 
 const Params kPresets[] = {Params{}, Params::icp()};
 
+// n pairs in a cube of half-size `extent` about the origin, noise σ = 1e-3 · extent, a fraction
+// of gross errors that bias least squares (test::addBiasedGrossErrors); `inlier` flags the rest.
+struct Biased : Data {
+  Eigen::VectorXd inlier;
+};
+
+Biased makeBiased(std::uint32_t seed, Eigen::Index n, double extent, double outliers) {
+  std::mt19937 rng(seed);
+  Biased d;
+  d.truth = test::randomTransform(rng, extent);
+  d.source = test::randomPoints(rng, n, extent);
+  d.target = test::addNoise(rng, test::transformPoints(d.truth, d.source), 1e-3 * extent);
+  d.inlier = test::addBiasedGrossErrors(rng, d.source, d.target, outliers, 1e-3 * extent, extent);
+  return d;
+}
+
+// The estimate's pose error (test::pointRms over the sources) within `factor` of the inlier
+// oracle's (least squares on the inliers alone), where least squares on all pairs is at least 10×
+// the oracle's: a check that least squares cannot pass.
+::testing::AssertionResult nearTheOracle(const Eigen::Isometry3d& estimate, const Biased& d,
+                                         double factor) {
+  const double oracle = test::pointRms(fitRigid(d.source, d.target, d.inlier), d.truth, d.source);
+  const double ls = test::pointRms(fitRigid(d.source, d.target), d.truth, d.source);
+  const double err = test::pointRms(estimate, d.truth, d.source);
+  if (!(ls >= 10.0 * oracle)) {
+    return ::testing::AssertionFailure()
+           << "least squares' error " << ls << " is below 10x the inlier oracle's " << oracle
+           << ": the case cannot tell a robust estimate from least squares";
+  }
+  if (!(err <= factor * oracle)) {
+    return ::testing::AssertionFailure() << "error " << err << " is above " << factor
+                                         << "x the inlier oracle's " << oracle
+                                         << " (least squares: " << ls << ")";
+  }
+  return ::testing::AssertionSuccess() << "error " << err / oracle << "x the oracle's";
+}
+
 // Millimetres 1e5 from the origin stored as float (a robot base frame far from the scanner's):
 // the float spacing there is 0.0078 mm, the noise 0.5 mm, 20% gross errors.
 TEST(Stress, FloatCoordinatesOffsetBy1e5) {
@@ -60,10 +97,10 @@ TEST(Stress, FloatCoordinatesOffsetBy1e5) {
 // floating point and every rule of the estimator is scale-equivariant, so the rotation must be
 // bitwise the same and the translation exactly scaled. 1e-6 and 1e6 themselves: within 1e-9.
 TEST(Stress, TinyAndHugeScalesGiveTheSameFit) {
-  const Data d = makeData(2, 200, 1.0, Eigen::Vector3d::Zero(), 0.2);
+  const Biased d = makeBiased(2, 200, 1.0, 0.2);
   for (const Params& p : kPresets) {
     const Result unit = estimate(d.source, d.target, p);
-    ASSERT_TRUE(posesNear(unit.T_target_source, d.truth, 3e-3, 3e-3));
+    ASSERT_TRUE(nearTheOracle(unit.T_target_source, d, 2.0));
     for (double scale : {std::ldexp(1.0, -20), std::ldexp(1.0, 20)}) {
       const Result r = estimate(scale * d.source, scale * d.target, p);
       EXPECT_EQ(r.T_target_source.linear(), unit.T_target_source.linear()) << scale;
@@ -99,28 +136,34 @@ TEST(Stress, NearCollinearSetIsRejected) {
 
 // Exactly coplanar points (z = 0) fix the rotation: a correct result, with 20% gross errors.
 TEST(Stress, CoplanarSetIsSolved) {
+  Biased d = makeBiased(4, 200, 1.0, 0.0);
+  d.source.row(2).setZero();
   std::mt19937 rng(4);
-  Points s = test::randomPoints(rng, 200);
-  s.row(2).setZero();
-  const Eigen::Isometry3d truth = test::randomTransform(rng);
-  Points d = test::addNoise(rng, test::transformPoints(truth, s), 1e-3);
-  test::addGrossErrors(rng, d, 0.2, 0.03);
+  d.target = test::addNoise(rng, test::transformPoints(d.truth, d.source), 1e-3);
+  d.inlier = test::addBiasedGrossErrors(rng, d.source, d.target, 0.2, 1e-3, 1.0);
   for (const Params& p : kPresets) {
-    EXPECT_TRUE(posesNear(estimate(s, d, p).T_target_source, truth, 3e-3, 3e-3));
+    EXPECT_TRUE(nearTheOracle(estimate(d.source, d.target, p).T_target_source, d, 2.0));
   }
 }
 
 // Every pair given twice (a common export bug): the same quality as the pairs once.
 TEST(Stress, DuplicatedPairs) {
-  const Data d = makeData(5, 150, 1.0, Eigen::Vector3d::Zero(), 0.2);
-  Points s2(3, 300), d2(3, 300);
-  s2 << d.source, d.source;
-  d2 << d.target, d.target;
+  const Biased d = makeBiased(5, 150, 1.0, 0.2);
+  Biased twice_d = d;
+  twice_d.source.resize(3, 300);
+  twice_d.target.resize(3, 300);
+  twice_d.inlier.resize(300);
+  twice_d.source << d.source, d.source;
+  twice_d.target << d.target, d.target;
+  twice_d.inlier << d.inlier, d.inlier;
   for (const Params& p : kPresets) {
     const Result once = estimate(d.source, d.target, p);
-    const Result twice = estimate(s2, d2, p);
-    EXPECT_TRUE(posesNear(twice.T_target_source, d.truth, 3e-3, 3e-3));
-    EXPECT_LT(rotationAngle(twice.T_target_source, once.T_target_source), 1e-3);
+    const Result twice = estimate(twice_d.source, twice_d.target, p);
+    EXPECT_TRUE(nearTheOracle(once.T_target_source, d, 2.0));
+    EXPECT_TRUE(nearTheOracle(twice.T_target_source, twice_d, 2.0));
+    // The duplicates change the bandwidth (n is doubled), not the accepted set: the same fit.
+    EXPECT_LT(test::pointRms(twice.T_target_source, once.T_target_source, d.source),
+              0.1 * test::pointRms(once.T_target_source, d.truth, d.source));
   }
 }
 
@@ -147,16 +190,31 @@ TEST(Stress, AllPairsIdenticalIsRejected) {
   }
 }
 
-// 1e6 pairs with one NaN: the NaN pair is skipped and counted, the rest is used.
+// 1e6 pairs with one NaN and 10% gross errors: the NaN pair is skipped and counted, the rest is
+// used, as well as by the inlier oracle.
 TEST(Stress, MillionPairsWithOneNaN) {
-  Data d = makeData(7, 1000000, 1.0, Eigen::Vector3d::Zero(), 0.1);
-  d.source(1, 123456) = std::numeric_limits<double>::quiet_NaN();
-  const Result r = estimate(d.source, d.target, Params::icp());
+  const Biased d = makeBiased(7, 1000000, 1.0, 0.1);
+  Points source = d.source;
+  source(1, 123456) = std::numeric_limits<double>::quiet_NaN();
+  const Result r = estimate(source, d.target, Params::icp());
   EXPECT_EQ(r.skipped_nonfinite, 1u);
   EXPECT_EQ(r.used_pairs, 999999u);
   EXPECT_TRUE(std::isnan(r.residuals(123456)));
   EXPECT_EQ(r.weights(123456), 0.0);
-  EXPECT_TRUE(posesNear(r.T_target_source, d.truth, 1e-4, 1e-4));
+  ASSERT_EQ(r.accepted.size(), 1000000u);
+  EXPECT_FALSE(r.accepted[123456]);
+  EXPECT_TRUE(nearTheOracle(r.T_target_source, d, 2.0));
+}
+
+// 1e6 pairs with 30% gross errors, the ICP preset (the large-n passes) and the defaults (the
+// general path: consensus start, binned density): within 3x the inlier oracle's error.
+TEST(Stress, MillionPairsWith30PercentGrossErrors) {
+  const Biased d = makeBiased(12, 1000000, 1.0, 0.3);
+  for (const Params& p : kPresets) {
+    const Result r = estimate(d.source, d.target, p);
+    EXPECT_TRUE(nearTheOracle(r.T_target_source, d, 3.0));
+    EXPECT_EQ(r.used_pairs, 1000000u);
+  }
 }
 
 // 10⁶ pairs of which 99 % have a NaN coordinate; of the 10⁴ finite ones 20 % are displaced by a
@@ -233,6 +291,104 @@ TEST(Stress, MillionPairsMostlyNonFiniteStillEstimate) {
     EXPECT_LT(test::translationError(r.T_target_source, truth), 3.0 * oracle_t) << fixed;
     EXPECT_LT(rotationAngle(r.T_target_source, truth), 3.0 * rotationAngle(oracle, truth))
         << fixed;
+  }
+}
+
+// Pairs whose density weights concentrate on a collinear subset after the first round. The
+// inliers' sources lie on the x axis (noise σ = 1e-3 on their targets); the outliers' residuals
+// under the truth are the points g of a lattice of spacing `spacing` (|index| ≤ half on x and z, ≤ levels
+// on y, none within 2 spacings of 0), noise-free, and follow a rotation by κ about y, g = κ y × s
+// on x and z, so least squares tilts about y and spreads the inliers' residuals along z. Round 1's
+// bandwidth is then wider than the lattice and the outliers weigh in (their sources span 3-D);
+// under round 1's fit the bandwidth falls to the noise's, every outlier is alone, its weight 0
+// (leave-one-out), and round 2's weighted sources are collinear: DegenerateWeights.
+struct Collinear : Data {
+  Eigen::Index line = 0;  // the inliers are pairs 0..line-1
+};
+
+Collinear collinearAfterRoundOne(std::uint32_t seed, Eigen::Index line, int half, int levels,
+                                 double spacing) {
+  constexpr double sigma = 1e-3;
+  const double kappa = half * spacing;  // so that the outliers' sources span [-1, 1] on x and z
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Collinear c;
+  c.line = line;
+  c.truth = test::randomTransform(rng, 1.0);
+  std::vector<Eigen::Vector3d> src, off;
+  for (Eigen::Index k = 0; k < line; ++k) {
+    src.emplace_back(u(rng), 0.0, 0.0);
+    off.emplace_back(Eigen::Vector3d::Zero());
+  }
+  for (int i = -half; i <= half; ++i) {
+    for (int j = -levels; j <= levels; ++j) {
+      for (int k = -half; k <= half; ++k) {
+        if (std::max({std::abs(i), std::abs(j), std::abs(k)}) <= 2) continue;
+        const Eigen::Vector3d g = spacing * Eigen::Vector3d(i, j, k);
+        src.emplace_back(-g.z() / kappa, u(rng), g.x() / kappa);  // κ y × s = (g.x, 0, g.z)
+        off.push_back(g);
+      }
+    }
+  }
+  const auto n = static_cast<Eigen::Index>(src.size());
+  c.source.resize(3, n);
+  for (Eigen::Index k = 0; k < n; ++k) c.source.col(k) = src[static_cast<std::size_t>(k)];
+  c.target = test::transformPoints(c.truth, c.source);
+  const Points noisy = test::addNoise(rng, c.target.leftCols(line), sigma);
+  c.target.leftCols(line) = noisy;
+  for (Eigen::Index k = line; k < n; ++k) {  // residual R s + t − d = R g
+    c.target.col(k) -= c.truth.linear() * off[static_cast<std::size_t>(k)];
+  }
+  return c;
+}
+
+// A round whose weights are degenerate ends the rounds with the previous one kept; with the
+// acceptance refit on, the refit starts from the kept round's acceptance start, so the result is
+// the one of the same problem stopped after that round (max_iterations = the kept rounds), bit for
+// bit. In the large-n passes (2.1e5 pairs) the kept round's start is summed again (its pass did not
+// sum it); the general path (1.6e3 pairs) keeps the round's weights. The outliers are rejected and
+// the inliers accepted.
+TEST(Stress, DegenerateWeightsRefitFromTheKeptRound) {
+  struct Size {
+    Eigen::Index line;
+    int half, levels;
+    double spacing;
+  };
+  for (const Size& size : {Size{170000, 20, 12, 5e-3}, Size{1000, 5, 2, 2e-2}}) {
+    const Collinear c = collinearAfterRoundOne(13, size.line, size.half, size.levels, size.spacing);
+    const Eigen::Index n = c.source.cols();
+    {
+      const Params p = Params::icp();
+      const Result r = estimate(c.source, c.target, p);
+      ASSERT_EQ(r.termination, Termination::DegenerateWeights) << n;
+      ASSERT_GE(r.iterations, 1) << n;
+      Params stopped = p;
+      stopped.max_iterations = r.iterations;
+      const Result ref = estimate(c.source, c.target, stopped);
+      EXPECT_EQ(r.T_target_source.matrix(), ref.T_target_source.matrix()) << n;
+      EXPECT_EQ(r.accepted, ref.accepted) << n;
+      EXPECT_EQ(r.residual_covariance, ref.residual_covariance) << n;
+      EXPECT_EQ(r.weights, ref.weights) << n;
+      ASSERT_EQ(r.accepted.size(), static_cast<std::size_t>(n));
+      // The flags are the rule e' Σ⁻¹ e ≤ c² under the returned transform and covariance (up to
+      // round-off at the boundary); nearly all inliers pass, nearly no outlier (the rotation about
+      // the line is set by the outliers' small weights in round 1, so one may fit by chance).
+      const Eigen::Matrix3d inv = r.residual_covariance.inverse();
+      const Points e = test::transformPoints(r.T_target_source, c.source) - c.target;
+      std::size_t line_accepted = 0, outliers_accepted = 0, off_rule = 0;
+      for (Eigen::Index k = 0; k < n; ++k) {
+        const bool accepted = r.accepted[static_cast<std::size_t>(k)];
+        (k < c.line ? line_accepted : outliers_accepted) += accepted ? 1 : 0;
+        const double d2 = e.col(k).dot(inv * e.col(k));
+        const double c2 = p.acceptance.threshold * p.acceptance.threshold;
+        off_rule += accepted != (d2 <= c2) && std::abs(d2 - c2) > 1e-9 * c2 ? 1 : 0;
+      }
+      EXPECT_EQ(off_rule, 0u) << n;
+      EXPECT_LE(outliers_accepted, static_cast<std::size_t>(1e-3 * static_cast<double>(n - c.line)))
+          << n;
+      EXPECT_GE(line_accepted, static_cast<std::size_t>(0.98 * static_cast<double>(c.line))) << n;
+      EXPECT_EQ(r.accepted_count, line_accepted + outliers_accepted) << n;
+    }
   }
 }
 
