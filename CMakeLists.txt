@@ -32,7 +32,9 @@ add_library(kdereg_core
   src/fast_density.cpp
   src/gaussian_kernel.cpp
   src/estimator.cpp
-  src/pair_estimator.cpp
+  src/density_grid.cpp
+  src/pass_kernels.cpp
+  src/pipeline.cpp
   src/pair_view.cpp
   src/pass_workspace.cpp
   src/robust_start.cpp
@@ -56,9 +58,9 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set_source_files_properties(src/robust_start.cpp PROPERTIES
                               COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off")
   set_source_files_properties(src/rigid_fit.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
-  # The large-n passes: vector selects and square roots (neither changes a value).
-  set_source_files_properties(src/pair_estimator.cpp PROPERTIES
-                              COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
+  # The passes over a PairView: vector selects and square roots (neither changes a value).
+  set_source_files_properties(src/pipeline.cpp src/pass_kernels.cpp src/density_grid.cpp
+                              PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
   set_source_files_properties(src/fast_density.cpp PROPERTIES
                               COMPILE_OPTIONS "-ffp-contract=off;-fno-trapping-math")
 endif()

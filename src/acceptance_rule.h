@@ -39,4 +39,14 @@ inline std::size_t settledChanges(const AcceptanceParams& p, std::size_t accepte
   return static_cast<std::size_t>(std::floor(p.settled_fraction * static_cast<double>(accepted)));
 }
 
+// Round 0's Σ of the rule from density weights: the pairs whose weight is at least exp(−c²/2) of
+// the largest (for density weights, ≈ a Gaussian in the residual, the same Mahalanobis test; it
+// keeps the many small weights of far outliers out of Σ), their residual scatter under `start`
+// unweighted, divided by their count and κ, with the small-sample correction (shrink()). Used by
+// refitAccepted() and by the estimator's driver after density rounds on copied pairs.
+Eigen::Matrix3d densityStartCovariance(const Points& s, const Points& d,
+                                       const Eigen::Isometry3d& start,
+                                       const Eigen::VectorXd& weights,
+                                       const AcceptanceParams& params);
+
 }  // namespace kdereg::detail

@@ -10,25 +10,20 @@
 #include "kdereg/errors.h"
 #include "kdereg/fast_density.h"
 #include "bandwidth.h"
+#include "robust_stats.h"
 #include "sampling.h"
 
 namespace kdereg {
 namespace {
 
-constexpr double kMadToSigma = 1.482602218505602;   // 1 / Φ⁻¹(3/4)
 constexpr double kMeanAdToSigma = 1.2533141373155;  // sqrt(π/2)
 constexpr double kChi3MedianRoot = 1.5381722544550;  // sqrt of the median of χ²₃
 constexpr double kChi3Mean = 1.5957691216057;        // E‖z‖ for z ~ N(0, I₃) = 2 sqrt(2/π)
 
-double median(std::vector<double>& v) {
-  if (v.empty()) throw InvalidInput("kdereg: the median of no residuals");
-  const std::size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid), v.end());
-  const double upper = v[mid];
-  if (v.size() % 2 == 1) return upper;
-  const double lower = *std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid));
-  return 0.5 * (lower + upper);
-}
+using detail::kMadToSigma;
+
+// The bandwidth rules' median: the mean of the two middle values for an even count.
+double median(std::vector<double>& v) { return detail::median(v, "kdereg::selectBandwidth"); }
 
 // Robust scale of one axis: 1.4826·MAD, else 1.2533·mean |e − median|, floored.
 double robustScale(const Points& e, int axis, double floor, std::vector<double>& buffer) {

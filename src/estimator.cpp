@@ -10,32 +10,43 @@
 #include "kdereg/fast_density.h"
 #include "estimator_detail.h"
 #include "parallel.h"
+#include "robust_stats.h"
 
 namespace kdereg {
 namespace detail {
 
-void validateParams(const Params& p) {
+void checkAcceptance(const AcceptanceParams& a, const char* where) {
+  if (!(a.threshold > 0.0) || !std::isfinite(a.threshold) || a.max_rounds < 1 ||
+      !(a.shrinkage_pairs >= 0.0) || !std::isfinite(a.shrinkage_pairs) ||
+      !(a.settled_fraction >= 0.0 && a.settled_fraction < 1.0)) {
+    std::ostringstream msg;
+    msg << where << ": acceptance threshold " << a.threshold << " must be > 0, max_rounds "
+        << a.max_rounds << " >= 1, shrinkage_pairs " << a.shrinkage_pairs
+        << " >= 0 and settled_fraction " << a.settled_fraction << " in [0, 1)";
+    throw InvalidInput(msg.str());
+  }
+}
+
+void validateParams(const Params& p, const char* where) {
   std::ostringstream msg;
+  msg << where << ": ";
   if (p.max_iterations < 0) {
-    msg << "kdereg: max_iterations is " << p.max_iterations << ", must be >= 0";
+    msg << "max_iterations is " << p.max_iterations << ", must be >= 0";
   } else if (!(p.tolerance >= 0.0) || !std::isfinite(p.tolerance)) {
-    msg << "kdereg: tolerance is " << p.tolerance << ", must be finite and >= 0";
+    msg << "tolerance is " << p.tolerance << ", must be finite and >= 0";
   } else if (p.min_pairs_for_density < 3) {
-    msg << "kdereg: min_pairs_for_density is " << p.min_pairs_for_density << ", must be >= 3";
+    msg << "min_pairs_for_density is " << p.min_pairs_for_density << ", must be >= 3";
   } else if (!(p.degeneracy_ratio >= 0.0 && p.degeneracy_ratio < 1.0)) {
-    msg << "kdereg: degeneracy_ratio is " << p.degeneracy_ratio << ", must be in [0, 1)";
+    msg << "degeneracy_ratio is " << p.degeneracy_ratio << ", must be in [0, 1)";
   } else if (!(p.weight_cap >= 0.0) || !std::isfinite(p.weight_cap)) {
-    msg << "kdereg: weight_cap is " << p.weight_cap << ", must be finite and >= 0 (0 = off)";
-  } else if (!(p.acceptance.threshold > 0.0) || !std::isfinite(p.acceptance.threshold) ||
-             p.acceptance.max_rounds < 1 || !(p.acceptance.shrinkage_pairs >= 0.0) ||
-             !std::isfinite(p.acceptance.shrinkage_pairs) ||
-             !(p.acceptance.settled_fraction >= 0.0 && p.acceptance.settled_fraction < 1.0)) {
-    msg << "kdereg: acceptance threshold " << p.acceptance.threshold << " must be > 0, max_rounds "
-        << p.acceptance.max_rounds << " >= 1, shrinkage_pairs " << p.acceptance.shrinkage_pairs
-        << " >= 0 and settled_fraction " << p.acceptance.settled_fraction << " in [0, 1)";
+    msg << "weight_cap is " << p.weight_cap << ", must be finite and >= 0 (0 = off)";
   } else if (!std::isfinite(p.density.bandwidth) || p.density.bandwidth < 0.0) {
-    msg << "kdereg: bandwidth is " << p.density.bandwidth << ", must be > 0, or 0 for automatic";
+    msg << "bandwidth is " << p.density.bandwidth << ", must be > 0, or 0 for automatic";
+  } else if (p.density.bandwidth == 0.0 &&
+             (!(p.density.bandwidth_scale > 0.0) || !std::isfinite(p.density.bandwidth_scale))) {
+    msg << "bandwidth_scale is " << p.density.bandwidth_scale << ", must be finite and > 0";
   } else {
+    checkAcceptance(p.acceptance, where);
     return;
   }
   throw InvalidInput(msg.str());
@@ -62,9 +73,7 @@ namespace {
 // w_i = min(1, f_i / (c · median f)); the median of n values by partial sort (upper median).
 void capWeights(Eigen::VectorXd& f, double c) {
   std::vector<double> v(f.data(), f.data() + f.size());
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  const double level = c * *mid;
+  const double level = c * detail::upperMedian(v, "kdereg::estimate");
   if (!(level > 0.0)) return;  // more than half the densities are zero: keep f / max f
   f = (f / level).cwiseMin(1.0);
 }

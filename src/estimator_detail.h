@@ -1,15 +1,19 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The general path of estimate() and its parameter check, shared by estimator.cpp and
-// pair_estimator.cpp (the large-n passes hand other settings and small sets to it). Private to src/.
+// pipeline.cpp (the large-n passes hand other settings and small sets to it). Private to src/.
 #include <Eigen/Core>
 
 #include "kdereg/estimator.h"
 
 namespace kdereg::detail {
 
-// InvalidInput for out-of-range Params fields.
-void validateParams(const Params& p);
+// InvalidInput for out-of-range Params fields, the message starting with `where` (the estimator's
+// "kdereg", the hand-eye solvers' names); the one check of Params for every caller.
+void validateParams(const Params& p, const char* where = "kdereg");
+// InvalidInput for out-of-range AcceptanceParams fields (part of validateParams(); refitAccepted()
+// checks its own options with it).
+void checkAcceptance(const AcceptanceParams& a, const char* where);
 
 // InvalidInput for a view whose fields would read outside the memory they describe
 // (pair_view.h); the indices themselves are checked by the pass that reads them.

@@ -16,6 +16,7 @@
 #include "gaussian_kernel.h"
 #include "kdereg/errors.h"
 #include "parallel.h"
+#include "robust_stats.h"
 #include "fixed_point.h"
 #include "sampling.h"
 #include "target_clones.h"
@@ -24,7 +25,6 @@ namespace kdereg {
 namespace {
 
 constexpr double kTwoPiPow1_5 = 15.749609945722419;  // (2π)^{3/2}
-constexpr double kMadToSigma = 1.482602218505602;    // 1 / Φ⁻¹(3/4)
 constexpr Eigen::Index kSubsample = 4096;            // residuals used for the bulk box
 constexpr Eigen::Index kParallelExactRows = 2048;    // exact sum: threads from this n on
 
@@ -44,12 +44,8 @@ double normaliser(Eigen::Index n, const Eigen::Vector3d& h, bool leave_one_out) 
   return 1.0 / (static_cast<double>(leave_one_out ? n - 1 : n) * kTwoPiPow1_5 * h.prod());
 }
 
-double median(std::vector<double>& v) {
-  if (v.empty()) throw InvalidInput("kdereg::densityWeightsBinned: the median of no residuals");
-  const std::size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid), v.end());
-  return v[mid];
-}
+using detail::kMadToSigma;
+constexpr const char* kWhere = "kdereg::densityWeightsBinned";
 
 // Scaled residual u_i = e_i / h, read on the fly so that no 3×n copy is made.
 struct Scaled {
@@ -119,17 +115,11 @@ void bulkBox(const Scaled& u, Eigen::Index n, const BinnedDensityOptions& o, Gri
     for (Eigen::Index j = 0; j * stride < n; ++j) {
       v.push_back(u(detail::jitteredIndex(j, stride, n), k));
     }
-    centre[k] = median(v);
-    const auto last = static_cast<double>(v.size() - 1);
-    const auto at = [&](double q) {
-      const auto r = static_cast<std::ptrdiff_t>(q);
-      std::nth_element(v.begin(), v.begin() + r, v.end());
-      return v[static_cast<std::size_t>(r)];
-    };
-    q_lo[k] = at(std::floor(o.grow_tail * last));
-    q_hi[k] = at(std::ceil((1.0 - o.grow_tail) * last));
+    centre[k] = detail::upperMedian(v, kWhere);
+    q_lo[k] = detail::lowerQuantile(v, o.grow_tail, kWhere);
+    q_hi[k] = detail::upperQuantile(v, 1.0 - o.grow_tail, kWhere);
     for (double& x : v) x = std::abs(x - centre[k]);
-    const double sigma = kMadToSigma * median(v);
+    const double sigma = kMadToSigma * detail::upperMedian(v, kWhere);
     half[k] = std::max(o.bulk_extent * sigma, 0.5);
   }
   const auto nodes = [&](const double* lo, const double* hi) {

@@ -15,13 +15,15 @@
 #include "kdereg/density.h"
 #include "kdereg/errors.h"
 #include "bootstrap_spread.h"
+#include "estimator_detail.h"
+#include "robust_stats.h"
 #include "rotation_util.h"
 #include "kdereg/rigid_fit.h"
 
 namespace kdereg {
 namespace {
 
-using detail::median;
+using detail::medianOrNaN;
 using detail::nearestRotation;
 using detail::skew;
 
@@ -239,23 +241,6 @@ void solveWeighted(const PoseProblem& p, const Eigen::VectorXd& w, PoseState& s,
   }
 }
 
-void validateParams(const Params& p) {
-  // estimate() validates the same fields; reuse its checks on a trivial problem would be costly,
-  // so the essential ones are repeated here.
-  if (p.max_iterations < 0) {
-    throw InvalidInput("kdereg: max_iterations is " + std::to_string(p.max_iterations) +
-                       ", must be >= 0");
-  }
-  if (!std::isfinite(p.density.bandwidth) || p.density.bandwidth < 0.0) {
-    std::ostringstream msg;
-    msg << "kdereg: bandwidth is " << p.density.bandwidth << ", must be > 0, or 0 for automatic";
-    throw InvalidInput(msg.str());
-  }
-  if (!(p.tolerance >= 0.0) || !std::isfinite(p.tolerance)) {
-    throw InvalidInput("kdereg: tolerance must be finite and >= 0");
-  }
-}
-
 void finishStats(HandEyeResult& r) {
   double sq = 0.0, wsq = 0.0, ws = 0.0;
   std::size_t used = 0;
@@ -336,7 +321,7 @@ namespace {
 template <class Rounds>
 HandEyeResult solvePoses(const HandEyeData& data, const Params& params,
                          const PoseSolverOptions& options, Rounds&& rounds) {
-  validateParams(params);
+  detail::validateParams(params, "kdereg::calibratePoses");
   const PoseProblem p = makeProblem(data, options);
   PoseState s = linearInit(p, options.min_conditioning);
   Eigen::VectorXd w = Eigen::VectorXd::Ones(p.n);
@@ -538,7 +523,7 @@ ErrorStats errorStats(const Eigen::VectorXd& errors) {
   }
   s.mean /= static_cast<double>(v.size());
   s.mean_squared /= static_cast<double>(v.size());
-  s.median = median(v);
+  s.median = medianOrNaN(v);
   return s;
 }
 
@@ -547,9 +532,9 @@ double outlierThreshold(const Eigen::VectorXd& residuals) {
   for (Eigen::Index i = 0; i < residuals.size(); ++i) {
     if (std::isfinite(residuals(i))) v.push_back(residuals(i));
   }
-  const double med = median(v);
+  const double med = medianOrNaN(v);
   for (double& x : v) x = std::abs(x - med);
-  return med + 3.0 * 1.4826 * median(v);
+  return med + 3.0 * detail::kMadToSigmaStated * medianOrNaN(v);
 }
 
 const char* outlierRule() { return "residual > median(r) + 3 * 1.4826 * MAD(r)"; }

@@ -13,12 +13,14 @@
 
 #include "kdereg/errors.h"
 #include "bootstrap_spread.h"
+#include "estimator_detail.h"
+#include "robust_stats.h"
 #include "rotation_util.h"
 
 namespace kdereg {
 namespace {
 
-using detail::median;
+using detail::medianOrNaN;
 using detail::nearestRotation;
 using detail::rotationVector;
 using detail::skew;
@@ -183,7 +185,7 @@ Problem makeProblem(const TargetPoseData& data, const TargetSolverOptions& optio
     p.c.push_back(data.target[k]);
     dist.push_back(data.target[k].translation().norm());
   }
-  const double d = median(dist);
+  const double d = medianOrNaN(dist);
   p.s = options.rotation_scale > 0.0 ? options.rotation_scale : d;
   if (!(p.s > 0.0)) p.s = 1.0;  // every target at the camera's origin: radians as they are
   p.scale = std::max(d, p.s);
@@ -219,11 +221,11 @@ double robustScale6(const std::vector<Vector6d>& e) {
   for (int c = 0; c < 6; ++c) {
     std::vector<double> v;
     for (const auto& x : e) v.push_back(x(c));
-    med(c) = median(v);
+    med(c) = medianOrNaN(v);
   }
   std::vector<double> d;
   for (const auto& x : e) d.push_back((x - med).norm());
-  return median(d) / kChi6MedianRoot;
+  return medianOrNaN(d) / kChi6MedianRoot;
 }
 
 struct Consensus {
@@ -362,24 +364,6 @@ std::vector<std::size_t> indicesOf(const std::vector<bool>& a) {
   return idx;
 }
 
-void validate(const Params& params) {
-  if (params.max_iterations < 0) {
-    throw InvalidInput("kdereg::calibrateTargetPoses: max_iterations is " +
-                       std::to_string(params.max_iterations) + ", must be >= 0");
-  }
-  if (!std::isfinite(params.density.bandwidth) || params.density.bandwidth < 0.0 ||
-      !(params.density.bandwidth_scale > 0.0)) {
-    throw InvalidInput("kdereg::calibrateTargetPoses: the bandwidth must be >= 0 (0 = automatic) "
-                       "and its scale > 0");
-  }
-  if (!(params.tolerance >= 0.0) || !std::isfinite(params.tolerance)) {
-    throw InvalidInput("kdereg::calibrateTargetPoses: tolerance must be finite and >= 0");
-  }
-  if (!(params.acceptance.threshold > 0.0)) {
-    throw InvalidInput("kdereg::calibrateTargetPoses: the acceptance threshold must be > 0");
-  }
-}
-
 }  // namespace
 
 TargetPoseData TargetPoseData::subset(const std::vector<std::size_t>& samples) const {
@@ -497,7 +481,7 @@ void closedFormTargetPoses(const TargetPoseData& data, const Eigen::VectorXd& we
 
 TargetPoseResult calibrateTargetPoses(const TargetPoseData& data, const Params& params,
                                       const TargetSolverOptions& options) {
-  validate(params);
+  detail::validateParams(params, "kdereg::calibrateTargetPoses");
   const Problem p = makeProblem(data, options);
   checkRotationSpan(data, options.min_rotation_span);
   const auto n = static_cast<Eigen::Index>(p.n);

@@ -14,6 +14,10 @@
 #include <cstddef>
 #include <vector>
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 namespace kdereg {
 namespace detail {
 
@@ -23,27 +27,58 @@ namespace detail {
 // never into a std::vector<bool>, whose bits share words.
 inline constexpr Eigen::Index kPassBlock = 16384;
 
-// pass(lo, hi) over the blocks [begin + b·kPassBlock, …) of [begin, end), on all threads from two
-// blocks up, the block results combined by add(sum, part) in block order starting from the first
-// block's: the blocks are fixed by the range alone, so the result is the same for any thread
-// count. With one block (or none) it is the single call pass(begin, end).
+// The one block reducer of the core: pass(b, lo, hi) over the blocks [begin + b·block, …) of
+// [begin, end), on all threads from two blocks up, the block results combined by add(sum, part)
+// in block order starting from the first block's: the blocks are fixed by the range and the block
+// size alone, so the result is the same for any thread count. With one block (or none) it is the
+// single call pass(0, begin, end). The callers' block sizes: kPassBlock for passes over 3×N
+// doubles, 2048 for the large-n passes over a PairView (passes.h).
 template <typename Pass, typename Add>
-auto blockSum(Eigen::Index begin, Eigen::Index end, const Pass& pass, const Add& add) {
-  const Eigen::Index blocks = (end - begin + kPassBlock - 1) / kPassBlock;
-  if (blocks <= 1) return pass(begin, end);
-  std::vector<decltype(pass(begin, end))> part(static_cast<std::size_t>(blocks));
+auto blockReduce(Eigen::Index begin, Eigen::Index end, Eigen::Index block, const Pass& pass,
+                 const Add& add) {
+  const Eigen::Index blocks = (end - begin + block - 1) / block;
+  if (blocks <= 1) return pass(Eigen::Index(0), begin, end);
+  std::vector<decltype(pass(Eigen::Index(0), begin, end))> part(static_cast<std::size_t>(blocks));
   // Blocks dealt round-robin, so two threads' shares differ by at most one block: ICP's 1.66·10⁵
-  // pairs are 11 blocks, 5 full ones plus the short last against 5 full, where the contiguous
-  // split gave one thread 6 full blocks (98k pairs against 68k). Which thread sums a block changes
-  // no value.
+  // pairs are 11 blocks of kPassBlock, 5 full ones plus the short last against 5 full, where the
+  // contiguous split gave one thread 6 full blocks (98k pairs against 68k). Which thread sums a
+  // block changes no value.
 KDEREG_OMP(omp parallel for schedule(static, 1))
   for (Eigen::Index b = 0; b < blocks; ++b) {
-    const Eigen::Index lo = begin + b * kPassBlock;
-    part[static_cast<std::size_t>(b)] = pass(lo, std::min(end, lo + kPassBlock));
+    const Eigen::Index lo = begin + b * block;
+    part[static_cast<std::size_t>(b)] = pass(b, lo, std::min(end, lo + block));
   }
   auto sum = part[0];
   for (std::size_t b = 1; b < part.size(); ++b) add(sum, part[b]);
   return sum;
+}
+
+// fn(b, lo, hi, thread) over the same blocks as blockReduce(), for passes whose blocks write
+// per-thread state (the density grid's counts) instead of returning a value.
+template <typename Fn>
+void forEachBlock(Eigen::Index begin, Eigen::Index end, Eigen::Index block, const Fn& fn) {
+  const Eigen::Index blocks = (end - begin + block - 1) / block;
+  if (blocks <= 1) {
+    fn(Eigen::Index(0), begin, end, 0);
+    return;
+  }
+KDEREG_OMP(omp parallel for schedule(static, 1))
+  for (Eigen::Index b = 0; b < blocks; ++b) {
+    int thread = 0;
+#ifdef _OPENMP
+    thread = omp_get_thread_num();
+#endif
+    const Eigen::Index lo = begin + b * block;
+    fn(b, lo, std::min(end, lo + block), thread);
+  }
+}
+
+// blockReduce() with blocks of kPassBlock and pass(lo, hi).
+template <typename Pass, typename Add>
+auto blockSum(Eigen::Index begin, Eigen::Index end, const Pass& pass, const Add& add) {
+  return blockReduce(begin, end, kPassBlock,
+                     [&](Eigen::Index, Eigen::Index lo, Eigen::Index hi) { return pass(lo, hi); },
+                     add);
 }
 
 }  // namespace detail

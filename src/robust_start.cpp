@@ -10,8 +10,11 @@
 #include <sstream>
 
 #include "acceptance_rule.h"
+#include "estimator_detail.h"
+#include "final_loss.h"
 #include "kdereg/errors.h"
 #include "parallel.h"
+#include "robust_stats.h"
 #include "target_clones.h"
 
 namespace kdereg {
@@ -190,6 +193,27 @@ KDEREG_OMP(omp parallel for schedule(static, detail::kPassBlock))
   for (Eigen::Index i = 0; i < w.size(); ++i) fill(i);
 }
 
+}  // namespace
+
+Eigen::Matrix3d detail::densityStartCovariance(const Points& s, const Points& d,
+                                               const Eigen::Isometry3d& start,
+                                               const Eigen::VectorXd& weights,
+                                               const AcceptanceParams& params) {
+  const double cut = weights.maxCoeff() * std::exp(-0.5 * params.threshold * params.threshold);
+  Flags selected(static_cast<std::size_t>(s.cols()));
+  std::size_t count = 0;
+  for (Eigen::Index i = 0; i < s.cols(); ++i) {
+    selected[static_cast<std::size_t>(i)] = weights(i) >= cut ? 1 : 0;
+    count += selected[static_cast<std::size_t>(i)];
+  }
+  const double c2 = params.threshold * params.threshold;
+  return shrink(acceptedScatter(start, s, d, selected) /
+                    (static_cast<double>(count) * chi5Cdf(c2) / chi3Cdf(c2)),
+                count, params);
+}
+
+namespace {
+
 // Accept by the rule with Σ = cov0, refit on the accepted pairs, re-estimate Σ; repeat. The
 // decisions end in `accepted` (the result's `accepted` is left empty).
 AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& start,
@@ -233,31 +257,6 @@ AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::I
   return out;
 }
 
-// Median of the χ distribution with 3 degrees of freedom, sqrt(χ²₃ median 2.365974).
-constexpr double kChi3Median = 1.538172;
-// Candidate losses of the adaptive final fit: Huber's (k) and Tukey's biweight (c), on the
-// whitened residual norm u. weight = ψ(u)/u, slope = (2 ψ/u + ψ′(u)) / 3.
-struct Loss {
-  bool tukey;
-  double k;
-  double weight(double u) const {
-    if (tukey) {
-      if (u >= k) return 0.0;
-      const double a = 1.0 - (u / k) * (u / k);
-      return a * a;
-    }
-    return u <= k ? 1.0 : k / u;
-  }
-  double slope(double u) const {
-    if (tukey) {
-      if (u >= k) return 0.0;
-      const double q = (u / k) * (u / k);
-      return (2.0 * (1.0 - q) * (1.0 - q) + (1.0 - q) * (1.0 - 5.0 * q)) / 3.0;
-    }
-    return u <= k ? 1.0 : 2.0 * k / (3.0 * u);
-  }
-};
-constexpr Loss kLossCandidates[] = {{false, 1.345}, {false, 2.0}, {false, 3.0}, {true, 4.685}};
 
 // The final fit on the accepted pairs by the loss of smallest estimated asymptotic variance
 // (AcceptanceParams::adaptive_loss). For a loss ρ(u) of the whitened norm with isotropic noise
@@ -284,32 +283,9 @@ void adaptiveLossFit(const Points& s, const Points& d, double floor, double dege
   for (Eigen::Index i = 0; i < n; ++i) {
     if (accepted[static_cast<std::size_t>(i)]) acc.push_back(dist[static_cast<std::size_t>(i)]);
   }
-  const auto mid = acc.begin() + static_cast<std::ptrdiff_t>(acc.size() / 2);
-  std::nth_element(acc.begin(), mid, acc.end());
-  // Not below the scale floor (in whitened units): round-off residuals of noise-free pairs have
-  // no distribution to adapt to, and keep least squares' uniform weights.
-  const double scale =
-      std::max(*mid / kChi3Median, floor / std::sqrt(out.covariance.trace() / 3.0));
+  const double scale = detail::lossScale(acc, floor, out.covariance.trace());
   if (!(scale > 0.0) || !std::isfinite(scale)) return;
-  // Estimated variance factor of least squares and of each candidate (common scale omitted).
-  const double m = static_cast<double>(acc.size());
-  double best_v = 0.0;
-  for (double x : acc) best_v += (x / scale) * (x / scale);
-  best_v /= 3.0 * m;
-  const Loss* best = nullptr;
-  for (const Loss& loss : kLossCandidates) {
-    double psi2 = 0.0, slope = 0.0;
-    for (double x : acc) {
-      const double u = x / scale, psi = u * loss.weight(u);
-      psi2 += psi * psi;
-      slope += loss.slope(u);
-    }
-    const double v = (psi2 / (3.0 * m)) / ((slope / m) * (slope / m));
-    if (slope > 0.0 && v < best_v) {
-      best_v = v;
-      best = &loss;
-    }
-  }
+  const detail::Loss* best = detail::chooseLoss(acc, scale);
   if (best == nullptr) return;
   // The chosen loss by reweighting, Σ, ŝ and the accepted set fixed.
   Eigen::Isometry3d t = out.T_target_source;
@@ -342,14 +318,10 @@ void adaptiveLossFit(const Points& s, const Points& d, double floor, double dege
 }
 
 void validate(const AcceptanceParams& p, double floor) {
-  if (!(p.threshold > 0.0) || !std::isfinite(p.threshold) || p.max_rounds < 1 || !(floor > 0.0) ||
-      !(p.shrinkage_pairs >= 0.0) || !std::isfinite(p.shrinkage_pairs) ||
-      !(p.settled_fraction >= 0.0 && p.settled_fraction < 1.0)) {
+  detail::checkAcceptance(p, "kdereg::refitAccepted");
+  if (!(floor > 0.0)) {
     std::ostringstream msg;
-    msg << "kdereg::refitAccepted: threshold " << p.threshold << " must be > 0, max_rounds "
-        << p.max_rounds << " >= 1, shrinkage_pairs " << p.shrinkage_pairs
-        << " >= 0, settled_fraction " << p.settled_fraction << " in [0, 1) and scale_floor "
-        << floor << " > 0";
+    msg << "kdereg::refitAccepted: scale_floor " << floor << " must be > 0";
     throw InvalidInput(msg.str());
   }
 }
@@ -383,17 +355,7 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
   // small weights of far outliers out of Σ.
   Eigen::Matrix3d cov0 = shrink(start_covariance, start_covariance_pairs, params);
   if (!start_covariance.allFinite() || !(start_covariance.trace() > 0.0)) {
-    const double cut = weights.maxCoeff() * std::exp(-0.5 * params.threshold * params.threshold);
-    Flags selected(static_cast<std::size_t>(source.cols()));
-    std::size_t count = 0;
-    for (Eigen::Index i = 0; i < source.cols(); ++i) {
-      selected[static_cast<std::size_t>(i)] = weights(i) >= cut ? 1 : 0;
-      count += selected[static_cast<std::size_t>(i)];
-    }
-    const double c2 = params.threshold * params.threshold;
-    cov0 = shrink(acceptedScatter(start, source, target, selected) /
-                      (static_cast<double>(count) * chi5Cdf(c2) / chi3Cdf(c2)),
-                  count, params);
+    cov0 = detail::densityStartCovariance(source, target, start, weights, params);
   }
   Flags accepted;
   AcceptanceResult out = acceptanceLoop(source, target, start, cov0, prior, params, scale_floor,

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-// Small rotation and statistics helpers shared by the hand-eye solvers. Private to src/.
+// Small rotation helpers shared by the hand-eye solvers. Private to src/.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
@@ -35,15 +35,6 @@ inline Eigen::Vector3d rotationVector(const Eigen::Matrix3d& r) {
   const double n = v.norm();
   if (n < 1e-300) return 2.0 * v;
   return (2.0 * std::atan2(n, q.w()) / n) * v;
-}
-
-/// Median (the mean of the two middle values for an even count); NaN when empty.
-inline double median(std::vector<double> v) {
-  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  if (v.size() % 2 == 1) return *mid;
-  return 0.5 * (*mid + *std::max_element(v.begin(), mid));
 }
 
 }  // namespace kdereg::detail
