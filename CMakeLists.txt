@@ -35,6 +35,7 @@ add_library(kdereg_core
   src/density_grid.cpp
   src/pass_kernels.cpp
   src/pipeline.cpp
+  src/sample_rounds.cpp
   src/pair_view.cpp
   src/pass_workspace.cpp
   src/robust_start.cpp

@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-// The general path of estimate() and its parameter check, shared by estimator.cpp and
-// pipeline.cpp (the large-n passes hand other settings and small sets to it). Private to src/.
+// The parameter check of Params (every caller's: the estimator, the hand-eye solvers) and the
+// pieces of the estimator's rounds shared by its driver (pipeline.cpp) and the density rounds on
+// copied pairs (sample_rounds.cpp). Private to src/.
 #include <Eigen/Core>
 
 #include "kdereg/estimator.h"
@@ -25,10 +26,5 @@ bool roundIsSmall(const Eigen::Isometry3d& next, const Eigen::Isometry3d& t, con
                   double target_spread);
 // DegenerateInput: every density weight of a round is zero.
 [[noreturn]] void throwAllWeightsZero(int round, const Eigen::Vector3d& h);
-
-// estimate() on 3×N doubles: least squares, consensus start, density rounds (exact or binned
-// density), acceptance refit, as docs/ARCHITECTURE.md's data flow.
-Result estimatePoints(const Points& source, const Points& target, const Params& params,
-                      const Eigen::VectorXd& prior);
 
 }  // namespace kdereg::detail

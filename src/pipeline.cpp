@@ -1,18 +1,26 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// estimate(const PairView&): the estimator on pairs read in place. From
-// kStreamMinPairs usable pairs on (and for the settings it covers, see streamable()) every step is
-// a pass over the pairs that recomputes the residuals instead of storing them (passes.h):
-//   pass 0       validity of each pair (one state byte), least-squares moments;
-//   per round    a bandwidth from a deterministic subsample of residuals; pass A bins the
-//                residuals (linear binning, fixed point) on a grid over their bulk; the grid is
-//                convolved with the Gaussian; pass B interpolates each residual's density
-//                (trilinear, its own kernel removed; a residual outside the grid, which is the
-//                bulk's box plus one bandwidth, keeps its self term only) and accumulates
-//                the weighted moments of the next fit and the moments of the acceptance start;
-//   acceptance   one pass per round: the rule, the moments of the refit on the accepted pairs and
-//                of their residual covariance under the refit, the residual norms and flags.
-// Below kStreamMinPairs, and for the consensus start, the adaptive final loss and weight capping,
-// the pairs are copied into 3×N doubles and estimated by the general path (estimator.cpp).
+// estimate(const PairView&): the estimator's one driver. Every setting runs the same stages over
+// the pairs where they are (passes.h: each pass recomputes the residuals it needs instead of
+// storing them; per-pair state is one byte):
+//   pass 0       validity of each pair, least-squares moments, target spread → T⁰;
+//                least squares when max_iterations = 0 or too few usable pairs;
+//   sample       the usable pairs copied into 3×k doubles when a stage needs them: all of them
+//                for the density rounds on copied pairs, else a deterministic stratified sample
+//                of 4096–8191 (all below 8192) for the consensus start and the adaptive loss'
+//                statistics;
+//   start        least squares, or consensusStart() on the sample;
+//   rounds       the density rounds: passes over all pairs (the grid, pass A bins, pass B
+//                interpolates and sums the weighted fit's moments) from kBinnedDensityMinResiduals
+//                usable pairs on, else, and for the exact evaluator and weight capping, on the
+//                copied pairs (sample_rounds.h);
+//   acceptance   over all pairs, one pass per round: the rule, the refit's moments on the
+//                accepted pairs and their residual scatter under the refit; then the adaptive
+//                final loss, its loss chosen from the sample's accepted pairs and fitted over all
+//                pairs, one pass per reweighting;
+//   outputs      weights, residual norms, accepted flags of every pair.
+// Determinism: every floating-point sum over the pairs is taken per block and the blocks are
+// added in order; the grid is summed in fixed point; so the thread count changes no value.
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -22,10 +30,12 @@
 #include "acceptance_rule.h"
 #include "bandwidth.h"
 #include "estimator_detail.h"
+#include "final_loss.h"
 #include "kdereg/errors.h"
 #include "kdereg/estimator.h"
 #include "kdereg/fast_density.h"
 #include "passes.h"
+#include "sample_rounds.h"
 
 namespace kdereg {
 
@@ -34,175 +44,249 @@ namespace {
 using detail::Index;
 using detail::kAccepted;
 using detail::kUsable;
+using detail::PairSample;
 using detail::Passes;
 using detail::Typed;
 using detail::Validity;
 
-// Usable pairs from which the passes run (the binned density's own switch point).
-constexpr Index kStreamMinPairs = kBinnedDensityMinResiduals;
+// Usable pairs from which the density rounds are passes over the grid (the binned density's own
+// switch point).
+constexpr Index kGridMinPairs = kBinnedDensityMinResiduals;
+// The sample of the consensus start and of the adaptive loss' statistics: all usable pairs below
+// 2 · kSampleHalf, else kSampleHalf to 2 · kSampleHalf − 1 of them (one per window). The consensus
+// start's cost is its samples times this size; the loss' scale from 4096 pairs is within about 2%.
+constexpr Index kSampleHalf = 4096;
 
-// The settings the passes cover; the others go to the general path.
-bool streamable(const Params& p) {
-  if (p.max_iterations == 0) return true;
-  return !p.consensus.enabled && p.weight_cap == 0.0 &&
-         p.density.evaluator != DensityEvaluator::Exact &&
-         !(p.acceptance.enabled && p.acceptance.adaptive_loss);
+// Whether the density rounds run on the copied usable pairs: the exact evaluator and weight
+// capping need every residual's density at once, and below kGridMinPairs the grid does not pay.
+bool roundsOnCopy(const Params& p, Index m) {
+  return m < kGridMinPairs || p.density.evaluator == DensityEvaluator::Exact ||
+         p.weight_cap > 0.0;
 }
 
-// The general path on a copy of the view's pairs (out-of-range indices are errors).
+// InvalidInput for what pass 0 found wrong: an index outside its cloud, a bad prior, too few
+// usable pairs.
 template <typename S>
-Result generalPath(const PairView& view, const Params& params) {
+void checkPass0(const PairView& view, const Validity& valid) {
   const Typed<S> v(view);
-  const Index n = static_cast<Index>(view.size);
-  Points s(3, n), d(3, n);
-  Eigen::VectorXd w;
-  if (view.prior) w.resize(n);
-  for (Index k = 0; k < n; ++k) {
-    const std::int32_t a = v.si ? v.si[k * v.sis] : 0;
-    const std::int32_t b = v.ti ? v.ti[k * v.tis] : 0;
-    if ((v.si && (a < 0 || static_cast<std::size_t>(a) >= view.source_points)) ||
-        (v.ti && (b < 0 || static_cast<std::size_t>(b) >= view.target_points))) {
-      std::ostringstream msg;
-      msg << "kdereg::estimate: pair " << k << " indexes point " << (v.si ? a : k) << " -> "
-          << (v.ti ? b : k) << ", outside the " << view.source_points << " source and "
-          << view.target_points << " target points";
-      throw InvalidInput(msg.str());
-    }
-    const S* ps = v.s(k);
-    const S* pd = v.d(k);
-    s.col(k) << ps[0], ps[1], ps[2];
-    d.col(k) << pd[0], pd[1], pd[2];
-    if (view.prior) w(k) = v.w(k);
-  }
-  return detail::estimatePoints(s, d, params, w);
-}
-
-template <typename S>
-void streamPath(const PairView& view, const Params& params, Result& result) {
-  detail::PassWorkspace& ws = detail::passWorkspace();
-  ws.largest_grid = 0;
-  const detail::TrimOnExit trim{ws};  // after `passes`, which uses the workspace
-  Passes<S> passes(view, params);
-  const Validity valid = passes.validate(view);
-  const Index n = static_cast<Index>(view.size);
-  if (valid.bad_index >= 0 || valid.bad_prior >= 0 || valid.count < kStreamMinPairs ||
-      !streamable(params)) {
-    // Errors are reported, and small sets estimated, by the general path, as for 3×N input.
-    result = generalPath<S>(view, params);
+  std::ostringstream msg;
+  msg << "kdereg::estimate: ";
+  if (valid.bad_index >= 0) {
+    const Index k = valid.bad_index;
+    msg << "pair " << k << " indexes point " << (v.si ? v.si[k * v.sis] : k) << " -> "
+        << (v.ti ? v.ti[k * v.tis] : k) << ", outside the " << view.source_points
+        << " source and " << view.target_points << " target points";
+  } else if (valid.bad_prior >= 0) {
+    msg << "prior weight " << valid.bad_prior << " is " << v.w(valid.bad_prior)
+        << "; must be finite and >= 0";
+  } else if (valid.count < 3.0) {
+    const auto m = static_cast<std::size_t>(valid.count);
+    msg << m << " usable pairs (of " << view.size << ", " << view.size - m
+        << " skipped as non-finite); at least 3 are needed";
+  } else {
     return;
   }
-  const Index m = static_cast<Index>(valid.count);
-  // The pairs with a positive prior: the bandwidth rule's n and the subsample's population.
-  const Index sampled = static_cast<Index>(valid.sampled);
-  // Every field is set below; the per-pair vectors keep their storage when their size matches
-  // (every entry is written).
-  {
-    Eigen::VectorXd weights = std::move(result.weights), residuals = std::move(result.residuals);
-    std::vector<bool> accepted = std::move(result.accepted);
-    std::vector<Eigen::Vector3d> bandwidths = std::move(result.bandwidths);
-    result = Result{};
-    result.weights = std::move(weights);
-    result.residuals = std::move(residuals);
-    result.accepted = std::move(accepted);
-    result.accepted.clear();
-    result.bandwidths = std::move(bandwidths);
-    result.bandwidths.clear();
-  }
-  result.used_pairs = static_cast<std::size_t>(m);
-  result.skipped_nonfinite = static_cast<std::size_t>(n - m);
-  const Eigen::Vector3d p0 = passes.p0(), q0 = passes.q0();
-  if (!(valid.fit.v[0] > 0.0)) throw DegenerateInput("kdereg::estimate: all prior weights are zero");
-  Eigen::Isometry3d t = detail::rigidFromMoments(valid.fit.moments(), p0, q0, params.degeneracy_ratio);
-  const double md = static_cast<double>(m);
-  const Eigen::Vector3d mean_q(valid.sq[0] / md, valid.sq[1] / md, valid.sq[2] / md);
-  const double target_spread = std::sqrt(std::max(valid.sqq / md - mean_q.squaredNorm(), 0.0));
-  const double scale_floor = 1e-9 * target_spread;
+  throw InvalidInput(msg.str());
+}
 
+// Every field of `result` is set by the driver; the per-pair vectors keep their storage when
+// their size matches (every entry is written).
+void resetResult(Result& result, Index n) {
+  Eigen::VectorXd weights = std::move(result.weights), residuals = std::move(result.residuals);
+  std::vector<bool> accepted = std::move(result.accepted);
+  std::vector<Eigen::Vector3d> bandwidths = std::move(result.bandwidths);
+  result = Result{};
+  result.weights = std::move(weights);
+  result.residuals = std::move(residuals);
+  result.accepted = std::move(accepted);
+  result.accepted.clear();
+  result.bandwidths = std::move(bandwidths);
+  result.bandwidths.clear();
   result.weights.resize(n);
   result.residuals.resize(n);
-  const auto& state = passes.state();
+}
 
-  const bool rounds = params.max_iterations > 0 && m >= params.min_pairs_for_density;
-  result.termination = params.max_iterations == 0 ? Termination::LeastSquares
-                                                  : (rounds ? Termination::MaxIterations
-                                                            : Termination::TooFewPairs);
-  result.converged = !rounds;
-  const bool accept = params.acceptance.enabled && rounds;
-  const double c = params.acceptance.threshold;
-  const double cut = std::exp(-0.5 * c * c);
-  typename Passes<S>::Round last;
-  // Without the acceptance refit the weights are the last successful round's: written to scratch,
-  // swapped in when the round's fit succeeds.
-  Eigen::VectorXd scratch;
-  if (!accept && rounds) scratch = Eigen::VectorXd::Zero(n);
-  Eigen::Isometry3d last_from = t;  // the transform the last round's residuals were taken under
-  bool have_round = false;
-  if (rounds) {
-    for (int it = 0; it < params.max_iterations; ++it) {
-      const Points sample = passes.sampleResiduals(t, sampled);
-      const Eigen::Vector3d h =
-          detail::bandwidthOfSample(sample, sampled, params.density, scale_floor);
-      const bool final_round = it + 1 == params.max_iterations;
-      typename Passes<S>::Round round = passes.densityRound(
-          t, sample, h, m, valid.max_prior, cut, accept ? nullptr : scratch.data(),
-          accept && final_round);
+template <typename S>
+class Driver {
+ public:
+  Driver(const PairView& view, const Params& params, Result& result)
+      : view_(view), params_(params), result_(result), passes_(view, params),
+        n_(static_cast<Index>(view.size)) {}
+
+  void run() {
+    const Validity valid = passes_.validate(view_);
+    checkPass0<S>(view_, valid);
+    m_ = static_cast<Index>(valid.count);
+    resetResult(result_, n_);
+    result_.used_pairs = static_cast<std::size_t>(m_);
+    result_.skipped_nonfinite = static_cast<std::size_t>(n_ - m_);
+    p0_ = passes_.p0();
+    q0_ = passes_.q0();
+    if (!(valid.fit.v[0] > 0.0)) {
+      throw DegenerateInput("kdereg::estimate: all prior weights are zero");
+    }
+    t_ = fit(valid.fit);
+    const double md = static_cast<double>(m_);
+    const Eigen::Vector3d mean_q(valid.sq[0] / md, valid.sq[1] / md, valid.sq[2] / md);
+    spread_ = std::sqrt(std::max(valid.sqq / md - mean_q.squaredNorm(), 0.0));
+    floor_ = 1e-9 * spread_;
+
+    const bool rounds = params_.max_iterations > 0 && m_ >= params_.min_pairs_for_density;
+    result_.termination = params_.max_iterations == 0
+                              ? Termination::LeastSquares
+                              : (rounds ? Termination::MaxIterations : Termination::TooFewPairs);
+    result_.converged = !rounds;
+    accept_ = params_.acceptance.enabled && rounds;
+    if (rounds) {
+      on_copy_ = roundsOnCopy(params_, m_);
+      const bool adaptive = accept_ && params_.acceptance.adaptive_loss;
+      if (on_copy_ || params_.consensus.enabled || adaptive) {
+        sample_ = passes_.samplePairs(m_, on_copy_ ? m_ : kSampleHalf);
+      }
+      if (on_copy_) {
+        // The same least squares from the copied pairs, summed as the rounds' fits sum theirs.
+        t_ = fitRigid(sample_.s, sample_.d,
+                      sample_.prior.size() != 0 ? sample_.prior
+                                                : Eigen::VectorXd::Ones(sample_.s.cols()),
+                      params_.degeneracy_ratio);
+      }
+      density_ = params_.density;
+      if (params_.consensus.enabled && m_ >= 6) startFromConsensus();
+      if (on_copy_) {
+        roundsOnCopiedPairs();
+      } else {
+        roundsOnGrid(valid);
+      }
+    }
+    if (accept_ && have_round_) {
+      acceptance();
+    } else {
+      finishWithoutAcceptance();
+    }
+    result_.T_target_source = t_;
+  }
+
+ private:
+  Eigen::Isometry3d fit(const detail::Fit& f) const {
+    return detail::rigidFromMoments(f.moments(), p0_, q0_, params_.degeneracy_ratio);
+  }
+  // The sample's pairs stand for m_ / sample size pairs each.
+  double sampleScale() const {
+    return static_cast<double>(m_) / static_cast<double>(sample_.s.cols());
+  }
+
+  // The consensus start on the sample: its transform, its inliers' covariance for the acceptance
+  // rule's round 0 and, with the automatic bandwidth, Scott's rule on its scale (the median of all
+  // residuals breaks down at 50%). Counts from a subsample stand for m_ / k pairs each.
+  void startFromConsensus() {
+    const ConsensusResult start = consensusStart(sample_.s, sample_.d, sample_.prior,
+                                                 params_.consensus, floor_,
+                                                 params_.degeneracy_ratio);
+    t_ = start.T_target_source;
+    result_.consensus_samples = start.samples;
+    if (start.accepted < 3) return;
+    const double accepted = static_cast<double>(start.accepted) * sampleScale();
+    start_covariance_ = start.covariance;
+    start_pairs_ = static_cast<std::size_t>(std::llround(accepted));
+    if (density_.bandwidth == 0.0) {
+      density_.bandwidth =
+          std::sqrt(start.covariance.trace() / 3.0) * std::pow(accepted, -1.0 / 7.0);
+    }
+  }
+
+  void roundsOnCopiedPairs() {
+    copy_rounds_ = detail::densityRoundsOnCopy(sample_.s, sample_.d, sample_.prior, params_,
+                                               density_, floor_, spread_, t_, result_);
+    have_round_ = copy_rounds_.any;
+  }
+
+  // The density rounds as passes over all pairs. Without the acceptance refit the weights are the
+  // last successful round's: written to scratch, swapped in when the round's fit succeeds.
+  void roundsOnGrid(const Validity& valid) {
+    const Index sampled = static_cast<Index>(valid.sampled);
+    const double c = params_.acceptance.threshold;
+    const double cut = std::exp(-0.5 * c * c);
+    Eigen::VectorXd scratch;
+    if (!accept_) scratch = Eigen::VectorXd::Zero(n_);
+    for (int it = 0; it < params_.max_iterations; ++it) {
+      const Points sample = passes_.sampleResiduals(t_, sampled);
+      const Eigen::Vector3d h = detail::bandwidthOfSample(sample, sampled, density_, floor_);
+      const bool final_round = it + 1 == params_.max_iterations;
+      typename Passes<S>::Round round = passes_.densityRound(
+          t_, sample, h, m_, valid.max_prior, cut, accept_ ? nullptr : scratch.data(),
+          accept_ && final_round);
       if (!(round.max_weight > 0.0) || !std::isfinite(round.max_weight)) {
         detail::throwAllWeightsZero(it + 1, h);
       }
       Eigen::Isometry3d next;
       try {
-        next = detail::rigidFromMoments(round.fit.moments(), p0, q0, params.degeneracy_ratio);
+        next = fit(round.fit);
       } catch (const DegenerateInput&) {
-        result.termination = Termination::DegenerateWeights;
+        result_.termination = Termination::DegenerateWeights;
         break;
       }
-      result.bandwidths.push_back(h);
-      result.iterations = it + 1;
-      last = round;
-      last_from = t;
-      have_round = true;
-      if (!accept) result.weights.swap(scratch);
-      const bool small = detail::roundIsSmall(next, t, params, target_spread);
-      t = next;
-      result.converged = small;
-      if (small && params.early_stop) {
-        result.termination = Termination::Converged;
-        if (accept && !final_round) {
+      result_.bandwidths.push_back(h);
+      result_.iterations = it + 1;
+      last_selected_ = round.selected;
+      last_from_ = t_;
+      have_round_ = true;
+      if (!accept_) result_.weights.swap(scratch);
+      const bool small = detail::roundIsSmall(next, t_, params_, spread_);
+      t_ = next;
+      result_.converged = small;
+      if (small && params_.early_stop) {
+        result_.termination = Termination::Converged;
+        if (accept_ && !final_round) {
           // The acceptance start's moments of this round, which the pass above did not sum: the
           // same round again (same transform, sample and bandwidth, so the same grid).
-          last.selected = passes.densityRound(last_from, sample, h, m, valid.max_prior, cut,
-                                              nullptr, true).selected;
+          last_selected_ = passes_.densityRound(last_from_, sample, h, m_, valid.max_prior, cut,
+                                                nullptr, true).selected;
         }
         break;
       }
     }
   }
 
-  if (accept && have_round) {
-    const AcceptanceParams& ap = params.acceptance;
-    const double c2 = c * c;
-    const double kappa = detail::chi5Cdf(c2) / detail::chi3Cdf(c2);
-    const Eigen::Matrix3d reg = scale_floor * scale_floor * Eigen::Matrix3d::Identity();
-    const std::size_t sel = last.selected.count();
-    Eigen::Matrix3d cov;
-    if (sel >= 3) {
-      cov = detail::shrink(
-                last.selected.under(last_from, t, p0) / (static_cast<double>(sel) * kappa), sel,
-                ap) + reg;
-    } else {
-      // No pair reached the cut (the largest weight is only bounded, not known, in the pass):
-      // start from a covariance that accepts the bulk, 100 last bandwidths wide.
-      const double wide = 100.0 * result.bandwidths.back().maxCoeff();
-      cov = Eigen::Matrix3d::Identity() * wide * wide + reg;
+  // Σ of the rule's round 0 (with the floor's regularisation): the consensus inliers' covariance,
+  // else from the last round's density weights (refitAccepted()'s rule).
+  Eigen::Matrix3d startCovariance(double kappa, const Eigen::Matrix3d& reg) const {
+    const AcceptanceParams& ap = params_.acceptance;
+    if (start_covariance_.allFinite() && start_covariance_.trace() > 0.0) {
+      return detail::shrink(start_covariance_, start_pairs_, ap) + reg;
     }
-    for (int round = 0; round <= ap.max_rounds; ++round) {
+    if (on_copy_) {
+      return detail::densityStartCovariance(sample_.s, sample_.d, t_, copy_rounds_.weights, ap) +
+             reg;
+    }
+    const std::size_t sel = last_selected_.count();
+    if (sel >= 3) {
+      return detail::shrink(last_selected_.under(last_from_, t_, p0_) /
+                                (static_cast<double>(sel) * kappa),
+                            sel, ap) + reg;
+    }
+    // No pair reached the cut (the largest weight is only bounded, not known, in the pass): start
+    // from a covariance that accepts the bulk, 100 last bandwidths wide.
+    const double wide = 100.0 * result_.bandwidths.back().maxCoeff();
+    return Eigen::Matrix3d::Identity() * wide * wide + reg;
+  }
 
+  // The acceptance rule and its refits over all pairs (refitAccepted()'s rule and rounds), then
+  // the adaptive final loss; the outputs of every pair.
+  void acceptance() {
+    const AcceptanceParams& ap = params_.acceptance;
+    const double c2 = ap.threshold * ap.threshold;
+    const double kappa = detail::chi5Cdf(c2) / detail::chi3Cdf(c2);
+    const Eigen::Matrix3d reg = floor_ * floor_ * Eigen::Matrix3d::Identity();
+    const double md = static_cast<double>(m_);
+    Eigen::Matrix3d cov = startCovariance(kappa, reg);
+    int refits = 0;
+    for (int round = 0; round <= ap.max_rounds; ++round) {
       const Eigen::Matrix3d inv = cov.inverse();
-      const typename Passes<S>::Rule r = passes.rule(t, inv, c2, result.residuals.data());
-      result.accepted_count = static_cast<std::size_t>(r.accepted);
-      result.residual_covariance = cov;
-      result.rms = std::sqrt(r.sum_r2 / md);
-      result.weighted_rms = r.sum_w > 0.0 ? std::sqrt(r.sum_wr2 / r.sum_w) : 0.0;
+      const typename Passes<S>::Rule r = passes_.rule(t_, inv, c2, result_.residuals.data());
+      result_.accepted_count = static_cast<std::size_t>(r.accepted);
+      result_.residual_covariance = cov;
+      result_.rms = std::sqrt(r.sum_r2 / md);
+      result_.weighted_rms = r.sum_w > 0.0 ? std::sqrt(r.sum_wr2 / r.sum_w) : 0.0;
       if (round > 0 && r.changed <= static_cast<double>(detail::settledChanges(
                                          ap, static_cast<std::size_t>(r.accepted)))) {
         break;
@@ -210,50 +294,139 @@ void streamPath(const PairView& view, const Params& params, Result& result) {
       if (round == ap.max_rounds || r.accepted < 3.0 || !(r.fit.v[0] > 0.0)) break;
       Eigen::Isometry3d next;
       try {
-        next = detail::rigidFromMoments(r.fit.moments(), p0, q0, params.degeneracy_ratio);
+        next = fit(r.fit);
       } catch (const DegenerateInput&) {
         break;
       }
       const std::size_t acc = r.scatter.count();
-      cov = detail::shrink(r.scatter.under(t, next, p0) / (static_cast<double>(acc) * kappa), acc,
-                           ap) + reg;
-      t = next;
+      cov = detail::shrink(r.scatter.under(t_, next, p0_) / (static_cast<double>(acc) * kappa),
+                           acc, ap) + reg;
+      t_ = next;
+      ++refits;
     }
-    const double wmax_found = detail::blockSum(
-        0, n,
+    const auto& state = passes_.state();
+    double wmax = detail::blockSum(
+        0, n_,
         [&](Index b, Index e) {
           double mx = 0.0;
           for (Index k = b; k < e; ++k) {
             const bool acc = (state[static_cast<std::size_t>(k)] & kAccepted) != 0;
-            result.weights(k) = acc ? passes.prior(k) : 0.0;
-            mx = std::max(mx, result.weights(k));
+            result_.weights(k) = acc ? passes_.prior(k) : 0.0;
+            mx = std::max(mx, result_.weights(k));
           }
           return mx;
         },
         [](double& x, double y) { x = std::max(x, y); });
     // The public bit vector from the state bytes, serially (threads never share its words).
-    result.accepted.assign(static_cast<std::size_t>(n), false);
-    for (std::size_t k = 0; k < static_cast<std::size_t>(n); ++k) {
-      result.accepted[k] = (state[k] & kAccepted) != 0;
+    result_.accepted.assign(static_cast<std::size_t>(n_), false);
+    for (std::size_t k = 0; k < static_cast<std::size_t>(n_); ++k) {
+      result_.accepted[k] = (state[k] & kAccepted) != 0;
     }
-    double wmax = wmax_found;
     if (!(wmax > 0.0)) {  // the rule accepted nothing with a positive prior
-      for (Index k = 0; k < n; ++k) {
-        result.weights(k) = (state[static_cast<std::size_t>(k)] & kUsable) ? passes.prior(k) : 0.0;
+      for (Index k = 0; k < n_; ++k) {
+        result_.weights(k) =
+            (state[static_cast<std::size_t>(k)] & kUsable) ? passes_.prior(k) : 0.0;
       }
-      wmax = result.weights.maxCoeff();
-      const auto sums = passes.norms(t, result.weights.data(), result.residuals.data());
-      result.weighted_rms = std::sqrt(sums.sum_wr2 / sums.sum_w);
+      wmax = result_.weights.maxCoeff();
+      const auto sums = passes_.norms(t_, result_.weights.data(), result_.residuals.data());
+      result_.weighted_rms = std::sqrt(sums.sum_wr2 / sums.sum_w);
+    } else if (ap.adaptive_loss && refits > 0 && result_.accepted_count >= 6) {
+      wmax = adaptiveLoss(wmax);
     }
-    result.weights /= wmax;
-  } else {
-    const auto sums =
-        passes.norms(t, result.weights.data(), result.residuals.data(), !have_round);
-    result.rms = std::sqrt(sums.sum_r2 / md);
-    result.weighted_rms = std::sqrt(sums.sum_wr2 / sums.sum_w);
-    result.weights /= result.weights.maxCoeff();
+    result_.weights /= wmax;
   }
-  result.T_target_source = t;
+
+  // The adaptive final loss (AcceptanceParams::adaptive_loss): the loss chosen from the whitened
+  // norms of the sample's accepted pairs (all accepted pairs below 8192 usable ones), then fitted
+  // by reweighting over all pairs, the accepted set, Σ and ŝ fixed. Returns the largest weight.
+  double adaptiveLoss(double wmax) {
+    const Eigen::Matrix3d cov = result_.residual_covariance;
+    const Eigen::LLT<Eigen::Matrix3d> llt(cov);
+    const Eigen::Matrix3d l_inv = llt.matrixL().solve(Eigen::Matrix3d::Identity());
+    const auto& state = passes_.state();
+    const Eigen::Matrix3d r = t_.linear();
+    const Eigen::Vector3d v = t_.translation();
+    std::vector<double> acc;
+    for (Index j = 0; j < sample_.s.cols(); ++j) {
+      if (!(state[static_cast<std::size_t>(sample_.index[static_cast<std::size_t>(j)])] &
+            kAccepted)) {
+        continue;
+      }
+      acc.push_back((l_inv * (r * sample_.s.col(j) + v - sample_.d.col(j))).norm());
+    }
+    if (acc.size() < 6) return wmax;
+    const double scale = detail::lossScale(acc, floor_, cov.trace());
+    if (!(scale > 0.0) || !std::isfinite(scale)) return wmax;
+    const detail::Loss* best = detail::chooseLoss(acc, scale);
+    if (best == nullptr) return wmax;
+    Eigen::Isometry3d t = t_;
+    for (int it = 0; it < 20; ++it) {
+      const auto round = passes_.lossRound(t, l_inv, scale, best->tukey, best->k, nullptr);
+      Eigen::Isometry3d next;
+      try {
+        next = fit(round.fit);
+      } catch (const DegenerateInput&) {
+        return wmax;  // keep least squares on the accepted pairs
+      }
+      const double change = rotationAngle(next, t) +
+                            (next.translation() - t.translation()).norm() / std::sqrt(cov.trace());
+      t = next;
+      if (change < 1e-10) break;
+    }
+    Eigen::VectorXd w(n_);
+    const auto last = passes_.lossRound(t, l_inv, scale, best->tukey, best->k, w.data());
+    if (!(last.max_weight > 0.0)) return wmax;
+    result_.weights.swap(w);
+    t_ = t;
+    result_.final_loss = best->tukey ? FinalLoss::Tukey : FinalLoss::Huber;
+    result_.final_loss_k = best->k;
+    const auto sums = passes_.norms(t_, result_.weights.data(), result_.residuals.data());
+    result_.rms = std::sqrt(sums.sum_r2 / static_cast<double>(m_));
+    result_.weighted_rms = std::sqrt(sums.sum_wr2 / sums.sum_w);
+    return last.max_weight;
+  }
+
+  // Least squares, or the last density round's weights (the prior when no round succeeded).
+  void finishWithoutAcceptance() {
+    bool fill_prior = !have_round_;
+    if (have_round_ && on_copy_) {
+      result_.weights.setZero();
+      for (Index j = 0; j < sample_.s.cols(); ++j) {
+        result_.weights(sample_.index[static_cast<std::size_t>(j)]) = copy_rounds_.weights(j);
+      }
+    }
+    const auto sums =
+        passes_.norms(t_, result_.weights.data(), result_.residuals.data(), fill_prior);
+    result_.rms = std::sqrt(sums.sum_r2 / static_cast<double>(m_));
+    result_.weighted_rms = std::sqrt(sums.sum_wr2 / sums.sum_w);
+    result_.weights /= result_.weights.maxCoeff();
+  }
+
+  const PairView& view_;
+  const Params& params_;
+  Result& result_;
+  Passes<S> passes_;
+  const Index n_;
+  Index m_ = 0;
+  Eigen::Vector3d p0_, q0_;
+  Eigen::Isometry3d t_ = Eigen::Isometry3d::Identity();
+  double spread_ = 0.0, floor_ = 0.0;
+  bool accept_ = false, on_copy_ = false, have_round_ = false;
+  PairSample sample_;
+  DensityParams density_;
+  Eigen::Matrix3d start_covariance_ = Eigen::Matrix3d::Zero();
+  std::size_t start_pairs_ = 0;
+  detail::CopyRounds copy_rounds_;
+  detail::Scatter last_selected_;
+  Eigen::Isometry3d last_from_ = Eigen::Isometry3d::Identity();
+};
+
+template <typename S>
+void runDriver(const PairView& view, const Params& params, Result& result) {
+  detail::PassWorkspace& ws = detail::passWorkspace();
+  ws.largest_grid = 0;
+  const detail::TrimOnExit trim{ws};  // after the driver, whose passes use the workspace
+  Driver<S>(view, params, result).run();
 }
 
 }  // namespace
@@ -262,9 +435,9 @@ void estimate(const PairView& pairs, const Params& params, Result& result) {
   detail::validateParams(params);
   detail::validateView(pairs);
   if (pairs.type == PairView::Type::Float) {
-    streamPath<float>(pairs, params, result);
+    runDriver<float>(pairs, params, result);
   } else {
-    streamPath<double>(pairs, params, result);
+    runDriver<double>(pairs, params, result);
   }
 }
 

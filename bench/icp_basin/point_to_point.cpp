@@ -91,8 +91,8 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
     } else if (key == "aaguard") {
       aa_guard = static_cast<int>(value);
     } else if (key == "exact") {
-      // The exact O(n²) density: from 2000 correspondences on this is the general path, the
-      // reference for the large-n passes' binned density (docs/ICP.md).
+      // The exact O(n²) density (the density rounds on copied pairs), the reference for the
+      // large-n passes' binned density (docs/ICP.md).
       p.density.evaluator = kdereg::DensityEvaluator::Exact;
     } else {
       throw std::invalid_argument("unknown kde option " + kv + " in " + spec);

@@ -5,7 +5,7 @@
 // TransformationEstimationKDE, records the correspondences of every estimator call, then times
 // kdereg::estimate on each recorded set (best of --reps) and prints one line per call: how the
 // cost of the calls of one registration is spread (it once showed one call in ten costing 6× the
-// others, a dense residual cluster on the general path's exact evaluation).
+// others, a dense residual cluster on the exact path of the 3×N binned evaluator).
 //
 // Usage: icp_replay [--preset icp|default|rounds3] [--reps N] [--cloud FILE]
 #include <pcl/common/transforms.h>

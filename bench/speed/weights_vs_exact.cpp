@@ -3,7 +3,7 @@
 // and 30 % uniform outliers (docs/BENCHMARKS.md). For Params::paper() (the density weights are the
 // final weights) it prints the largest difference of the final weights (both scaled to a largest
 // weight of 1) and of the transforms; for Params::icp() the transforms' difference and the
-// accepted counts. Exact = DensityEvaluator::Exact, which takes the general path.
+// accepted counts. Exact = DensityEvaluator::Exact: the density rounds on copied pairs.
 #include <cstdio>
 #include <random>
 

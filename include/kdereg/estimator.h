@@ -148,14 +148,15 @@ Result estimate(const Points& source, const Points& target, const Params& params
 /// stride, optionally through index lists, with optional priors. The same estimator; the
 /// 3×N overload above is this function on PairView::of(source, target, prior).
 ///
-/// From 2000 usable pairs on (kBinnedDensityMinResiduals), for settings without the consensus
-/// start, the adaptive final loss and weight capping (Params::icp(), Params::paper(), any
-/// max_iterations = 0), every step is a pass over the pairs that recomputes the residuals instead
-/// of storing them: no copy of the pairs, O(1) passes per round, about 18 bytes of memory per pair
-/// (the per-pair outputs of Result and one state byte) plus the density grid. The density there is
-/// evaluated with trilinear instead of tricubic interpolation, and residuals outside the grid only
-/// meet each other (docs/ARCHITECTURE.md, "Large-n passes"). Other settings, and fewer pairs, copy
-/// the pairs into 3×N doubles and take the general path.
+/// Every setting runs one driver (docs/ARCHITECTURE.md, "Data flow of one estimate"): the least
+/// squares, the density rounds from 2000 usable pairs on (kBinnedDensityMinResiduals) and the
+/// acceptance refit with its final loss are passes over the pairs that recompute the residuals
+/// instead of storing them, about 18 bytes of memory per pair (the per-pair outputs of Result and
+/// one state byte) plus the density grid. The density there is evaluated with trilinear
+/// interpolation, and residuals outside the grid only meet each other ("Large-n passes"). The
+/// consensus start and the adaptive loss' choice work on a copy of the usable pairs: all of them
+/// below 8192, else a deterministic stratified sample of 4096–8191; the density rounds take a copy
+/// of all usable pairs below 2000 of them, with DensityEvaluator::Exact and with weight capping.
 /// \throws InvalidInput as above, and for a view without coordinates, strides below 3, or an
 ///         index outside its cloud (PairView::source_points / target_points)
 /// \throws DegenerateInput as above
