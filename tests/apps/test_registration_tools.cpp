@@ -630,9 +630,10 @@ TEST_F(RegistrationTools, KilledMidRunLeavesTheExistingOutputUntouched) {
   EXPECT_EQ(fileCount(), 2u);  // m.txt and guess.txt: no temporaries
 }
 
-// Out of memory is a clear error, not an abort: 2e6 pairs with the address space capped at 400 MB
-// (measured: it then fails in the estimator, after loading the clouds; 600 MB suffice). Not under
-// the sanitizers, which need terabytes of address space for their shadow memory.
+// Out of memory is a clear error, not an abort: 2e6 pairs with the address space capped at 300 MB
+// (measured: it then fails while loading the clouds; 400 MB suffice since the estimator no longer
+// copies the pairs, and at 340 MB libgomp cannot create its threads). Not under the sanitizers,
+// which need terabytes of address space for their shadow memory.
 TEST_F(RegistrationTools, OutOfMemoryIsAClearErrorAndWritesNothing) {
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
   GTEST_SKIP() << "address-space limits do not work under the sanitizers";
@@ -644,7 +645,7 @@ TEST_F(RegistrationTools, OutOfMemoryIsAClearErrorAndWritesNothing) {
   ASSERT_EQ(pcl::io::savePCDFileBinary(path("big.pcd"), big), 0);
   const std::string out = path("m.txt");
   std::ofstream(out) << "previous result\n";
-  const std::string cmd = "ulimit -v 400000; '" + kEstimate + "' " + path("big.pcd") + " " +
+  const std::string cmd = "ulimit -v 300000; '" + kEstimate + "' " + path("big.pcd") + " " +
                           path("big.pcd") + " --matrix " + out + " >'" + path(".stdout") + "' 2>'" +
                           path(".stderr") + "'";
   const int status = std::system(("bash -c \"" + cmd + "\"").c_str());
