@@ -1,15 +1,20 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-// The general path of estimate() and its parameter check, shared by estimator.cpp and
-// pair_estimator.cpp (the large-n passes hand other settings and small sets to it). Private to src/.
+// The parameter check of Params (every caller's: the estimator, the hand-eye solvers) and the
+// pieces of the estimator's rounds shared by its driver (pipeline.cpp) and the density rounds on
+// copied pairs (sample_rounds.cpp). Private to src/.
 #include <Eigen/Core>
 
 #include "kdereg/estimator.h"
 
 namespace kdereg::detail {
 
-// InvalidInput for out-of-range Params fields.
-void validateParams(const Params& p);
+// InvalidInput for out-of-range Params fields, the message starting with `where` (the estimator's
+// "kdereg", the hand-eye solvers' names); the one check of Params for every caller.
+void validateParams(const Params& p, const char* where = "kdereg");
+// InvalidInput for out-of-range AcceptanceParams fields (part of validateParams(); refitAccepted()
+// checks its own options with it).
+void checkAcceptance(const AcceptanceParams& a, const char* where);
 
 // InvalidInput for a view whose fields would read outside the memory they describe
 // (pair_view.h); the indices themselves are checked by the pass that reads them.
@@ -21,10 +26,5 @@ bool roundIsSmall(const Eigen::Isometry3d& next, const Eigen::Isometry3d& t, con
                   double target_spread);
 // DegenerateInput: every density weight of a round is zero.
 [[noreturn]] void throwAllWeightsZero(int round, const Eigen::Vector3d& h);
-
-// estimate() on 3×N doubles: least squares, consensus start, density rounds (exact or binned
-// density), acceptance refit, as docs/ARCHITECTURE.md's data flow.
-Result estimatePoints(const Points& source, const Points& target, const Params& params,
-                      const Eigen::VectorXd& prior);
 
 }  // namespace kdereg::detail
