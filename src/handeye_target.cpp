@@ -1,18 +1,18 @@
 // SPDX-License-Identifier: BSD-3-Clause
+// calibrateTargetPoses(): the pose residuals and their Gauss-Newton refinement, least squares from
+// the closed-form start (handeye_target_closed_form.cpp), the density consensus over minimal
+// samples of 3 poses, the density rounds over the 6-D pose residuals and the acceptance refit by
+// prediction covariance.
 #include "kdereg/handeye_target.h"
 
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
-#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
-#include <limits>
-#include <numeric>
-#include <sstream>
+#include <vector>
 
 #include "kdereg/errors.h"
-#include "bootstrap_spread.h"
 #include "estimator_detail.h"
+#include "handeye_target_detail.h"
 #include "random.h"
 #include "robust_stats.h"
 #include "rotation_util.h"
@@ -22,11 +22,10 @@ namespace {
 
 using detail::medianOrNaN;
 using detail::nearestRotation;
+using detail::robotTerm;
 using detail::rotationVector;
 using detail::skew;
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 /// sqrt of the median of χ²₆: the median norm of a 6-D standard Gaussian vector.
 constexpr double kChi6MedianRoot = 2.312589;
 /// sqrt of the 99.9% quantile of χ²₆ (22.4577).
@@ -49,10 +48,6 @@ Eigen::Matrix3d leftJacobianInverse(const Eigen::Vector3d& theta) {
   const double c = a < 1e-4 ? 1.0 / 12.0 + a * a / 720.0
                             : 1.0 / (a * a) - (1.0 + std::cos(a)) / (2.0 * a * std::sin(a));
   return Eigen::Matrix3d::Identity() - 0.5 * k + c * k * k;
-}
-
-Eigen::Isometry3d robotTerm(const Eigen::Isometry3d& robot, Mounting mounting) {
-  return mounting == Mounting::EyeInHand ? robot : robot.inverse();
 }
 
 // The problem with A_k⁻¹ (= T_tool_base eye-in-hand, T_base_tool eye-to-hand) and the measured
@@ -390,94 +385,6 @@ Eigen::Matrix<double, 6, 1> targetResidual(const Eigen::Isometry3d& X, const Eig
   e.tail<3>() = pred.translation() - target.translation();
   return e;
 }
-
-void checkRotationSpan(const TargetPoseData& data, double min_ratio) {
-  const std::size_t n = data.robot.size();
-  if (n < 3) {
-    throw DegenerateInput("kdereg: " + std::to_string(n) + " poses; at least 3 are needed");
-  }
-  Eigen::Matrix3Xd w(3, static_cast<Eigen::Index>(n - 1));
-  const Eigen::Matrix3d r0t = robotTerm(data.robot[0], data.mounting).linear().transpose();
-  for (std::size_t k = 1; k < n; ++k) {
-    w.col(static_cast<Eigen::Index>(k - 1)) =
-        rotationVector(r0t * robotTerm(data.robot[k], data.mounting).linear());
-  }
-  const Eigen::Vector3d sv = Eigen::JacobiSVD<Eigen::Matrix3Xd>(w).singularValues();
-  const double s1 = sv(0), s2 = sv.size() > 1 ? sv(1) : 0.0;
-  if (!(s2 >= min_ratio * s1) || !(s1 > 0.0)) {
-    const double rms = 1.0 / std::sqrt(static_cast<double>(n - 1));
-    std::ostringstream msg;
-    msg << "the robot's relative rotations turn about one axis only: their rotation vectors' "
-           "singular values are sigma1 = "
-        << s1 * rms * kRadToDeg << " deg and sigma2 = " << s2 * rms * kRadToDeg
-        << " deg (RMS over " << n - 1 << " relative rotations), sigma2/sigma1 = "
-        << (s1 > 0.0 ? s2 / s1 : 0.0) << " < " << min_ratio
-        << "; X and Y need rotations about at least two non-parallel axes (a third is not "
-           "needed)";
-    throw DegenerateInput(msg.str());
-  }
-}
-
-void closedFormTargetPoses(const TargetPoseData& data, const Eigen::VectorXd& weights,
-                           Eigen::Isometry3d& X, Eigen::Isometry3d& Y) {
-  const std::size_t n = data.robot.size();
-  Eigen::Matrix<double, 18, 18> N = Eigen::Matrix<double, 18, 18>::Zero();
-  std::vector<Eigen::Isometry3d> A(n), B(n);
-  for (std::size_t k = 0; k < n; ++k) {
-    A[k] = robotTerm(data.robot[k], data.mounting);
-    B[k] = data.target[k].inverse();
-    const double w = weights(static_cast<Eigen::Index>(k));
-    if (!(w > 0.0)) continue;
-    // vec(R_A R_X) = (I ⊗ R_A) vec R_X, vec(R_Y R_B) = (R_Bᵀ ⊗ I) vec R_Y (column-major vec).
-    Eigen::Matrix<double, 9, 18> M = Eigen::Matrix<double, 9, 18>::Zero();
-    const Eigen::Matrix3d& ra = A[k].linear();
-    const Eigen::Matrix3d& rb = B[k].linear();
-    for (int c = 0; c < 3; ++c) {
-      M.block<3, 3>(3 * c, 3 * c) = ra;
-      for (int r = 0; r < 3; ++r) {
-        M.block<3, 3>(3 * c, 9 + 3 * r) = -rb(r, c) * Eigen::Matrix3d::Identity();
-      }
-    }
-    N.noalias() += w * M.transpose() * M;
-  }
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 18, 18>> eig(N);
-  const auto& ev = eig.eigenvalues();
-  if (!(ev(1) > 1e-10 * ev(17))) {
-    std::ostringstream msg;
-    msg << "kdereg: the rotations do not determine X and Y (second smallest eigenvalue " << ev(1)
-        << " of the linear rotation system, largest " << ev(17) << ")";
-    throw DegenerateInput(msg.str());
-  }
-  Eigen::Matrix<double, 18, 1> v = eig.eigenvectors().col(0);
-  Eigen::Matrix3d rx = Eigen::Map<const Eigen::Matrix3d>(v.data());
-  Eigen::Matrix3d ry = Eigen::Map<const Eigen::Matrix3d>(v.data() + 9);
-  if (rx.determinant() < 0.0) rx = -rx, ry = -ry;
-  X.setIdentity();
-  Y.setIdentity();
-  X.linear() = nearestRotation(rx);
-  Y.linear() = nearestRotation(ry);
-  // R_A t_X − t_Y = R_Y t_B − t_A.
-  Eigen::Matrix<double, 6, 6> T = Eigen::Matrix<double, 6, 6>::Zero();
-  Eigen::Matrix<double, 6, 1> rhs = Eigen::Matrix<double, 6, 1>::Zero();
-  for (std::size_t k = 0; k < n; ++k) {
-    const double w = weights(static_cast<Eigen::Index>(k));
-    if (!(w > 0.0)) continue;
-    Eigen::Matrix<double, 3, 6> G;
-    G << A[k].linear(), -Eigen::Matrix3d::Identity();
-    const Eigen::Vector3d y = Y.linear() * B[k].translation() - A[k].translation();
-    T.noalias() += w * G.transpose() * G;
-    rhs.noalias() += w * G.transpose() * y;
-  }
-  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(T);
-  const Eigen::Matrix<double, 6, 1> t = ldlt.solve(rhs);
-  if (ldlt.info() != Eigen::Success || !t.allFinite() ||
-      !(ldlt.vectorD().minCoeff() > 1e-12 * T.diagonal().maxCoeff())) {
-    throw DegenerateInput("kdereg: the robot rotations do not determine the translations of X and Y");
-  }
-  X.translation() = t.head<3>();
-  Y.translation() = t.tail<3>();
-}
-
 TargetPoseResult calibrateTargetPoses(const TargetPoseData& data, const Params& params,
                                       const TargetSolverOptions& options) {
   detail::validateParams(params, "kdereg::calibrateTargetPoses");
@@ -603,105 +510,6 @@ TargetPoseResult calibrateTargetPoses(const TargetPoseData& data, const Params& 
     out.weights = w / w.maxCoeff();
   }
   return out;
-}
-
-TargetPoseErrors targetPoseErrors(const TargetPoseData& test, const Eigen::Isometry3d& X,
-                                  const Eigen::Isometry3d& Y) {
-  if (test.robot.size() != test.target.size()) {
-    throw InvalidInput("kdereg::targetPoseErrors: " + std::to_string(test.robot.size()) +
-                       " robot poses but " + std::to_string(test.target.size()) + " target poses");
-  }
-  const auto n = static_cast<Eigen::Index>(test.size());
-  TargetPoseErrors out;
-  out.rotation_deg.resize(n);
-  out.translation.resize(n);
-  for (Eigen::Index k = 0; k < n; ++k) {
-    const auto i = static_cast<std::size_t>(k);
-    const Eigen::Isometry3d pred = predictTargetPose(X, Y, test.robot[i], test.mounting);
-    out.rotation_deg(k) = rotationAngle(pred, test.target[i]) * kRadToDeg;
-    out.translation(k) = (pred.translation() - test.target[i].translation()).norm();
-  }
-  return out;
-}
-
-TargetCrossValidation crossValidateTargetPoses(const TargetPoseData& data, int k,
-                                               std::uint32_t seed,
-                                               const TargetCalibrator& calibrator,
-                                               const std::vector<bool>& held_out) {
-  if (!calibrator) throw InvalidInput("kdereg::crossValidateTargetPoses: no calibrator given");
-  const std::size_t n = data.size();
-  if (k < 2 || static_cast<std::size_t>(k) > n) {
-    throw InvalidInput("kdereg::crossValidateTargetPoses: " + std::to_string(k) + " folds for " +
-                       std::to_string(n) + " samples; need 2 <= K <= that number");
-  }
-  if (!held_out.empty() && held_out.size() != n) {
-    throw InvalidInput("kdereg::crossValidateTargetPoses: held_out has " +
-                       std::to_string(held_out.size()) + " entries for " + std::to_string(n) +
-                       " samples");
-  }
-  std::vector<std::size_t> order(n);
-  std::iota(order.begin(), order.end(), 0);
-  detail::Xoshiro256 rng(seed);
-  detail::shuffle(order.begin(), order.size(), rng);
-  TargetCrossValidation cv;
-  cv.folds = k;
-  cv.errors.rotation_deg = Eigen::VectorXd::Constant(static_cast<Eigen::Index>(n), kNaN);
-  cv.errors.translation = cv.errors.rotation_deg;
-  for (int f = 0; f < k; ++f) {
-    std::vector<std::size_t> train, test;
-    for (std::size_t g = 0; g < n; ++g) {
-      (static_cast<int>(g % static_cast<std::size_t>(k)) == f ? test : train).push_back(order[g]);
-    }
-    try {
-      const auto xy = calibrator(data.subset(train));
-      const TargetPoseErrors e = targetPoseErrors(data.subset(test), xy.first, xy.second);
-      for (std::size_t t = 0; t < test.size(); ++t) {
-        const auto i = static_cast<Eigen::Index>(test[t]);
-        cv.errors.rotation_deg(i) = e.rotation_deg(static_cast<Eigen::Index>(t));
-        cv.errors.translation(i) = e.translation(static_cast<Eigen::Index>(t));
-      }
-    } catch (const Error&) {
-      ++cv.failed_folds;
-    }
-  }
-  Eigen::VectorXd rot = cv.errors.rotation_deg, tr = cv.errors.translation;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (!held_out.empty() && !held_out[i]) {
-      rot(static_cast<Eigen::Index>(i)) = kNaN;
-      tr(static_cast<Eigen::Index>(i)) = kNaN;
-    }
-  }
-  cv.rotation_deg = errorStats(rot);
-  cv.translation = errorStats(tr);
-  return cv;
-}
-
-Uncertainty bootstrapTargetPoses(const TargetPoseData& data, const Params& params,
-                                 const Eigen::Isometry3d& estimate, int replicates,
-                                 std::uint32_t seed, const TargetSolverOptions& options) {
-  if (replicates < 2) {
-    throw InvalidInput("kdereg::bootstrapTargetPoses: " + std::to_string(replicates) +
-                       " replicates; at least 2 are needed");
-  }
-  if (data.size() == 0) throw InvalidInput("kdereg::bootstrapTargetPoses: no samples");
-  detail::Xoshiro256 rng(seed);
-  Uncertainty u;
-  detail::TransformSpread spread(estimate);
-  for (int b = 0; b < replicates; ++b) {
-    std::vector<std::size_t> samples(data.size());
-    for (auto& s : samples) s = rng.index(data.size());
-    TargetPoseResult r;
-    try {
-      r = calibrateTargetPoses(data.subset(samples), params, options);
-    } catch (const Error&) {
-      ++u.failed;
-      continue;
-    }
-    ++u.replicates;
-    spread.add(r.transform);
-  }
-  spread.finish(u, "kdereg::bootstrapTargetPoses", replicates);
-  return u;
 }
 
 }  // namespace kdereg
