@@ -9,7 +9,7 @@ option(KDEREG_BUILD_APPS "Build the command-line tools" ON)
 option(KDEREG_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(KDEREG_BUILD_BENCH "Build the benchmarks" OFF)
 option(KDEREG_BUILD_FUZZ "Build the libFuzzer targets (clang)" OFF)
-# The hand-eye solvers (src/handeye.cpp, src/handeye_target*.cpp: the largest units to compile).
+# The hand-eye solvers (src/handeye*.cpp: the largest units to compile).
 # OFF only for builds that need the estimator alone (scripts/sanitize.sh's ThreadSanitizer and
 # libFuzzer builds); the tools, the Python module and an installed package need them.
 option(KDEREG_BUILD_HANDEYE "Build the hand-eye solvers into kdereg::core" ON)
@@ -43,8 +43,9 @@ add_library(kdereg_core
   src/table_reader.cpp
   src/pose.cpp)
 if(KDEREG_BUILD_HANDEYE)
-  target_sources(kdereg_core PRIVATE src/handeye.cpp src/handeye_target.cpp
-                 src/handeye_target_closed_form.cpp src/handeye_target_evaluation.cpp)
+  target_sources(kdereg_core PRIVATE src/handeye.cpp src/handeye_evaluation.cpp
+                 src/handeye_target.cpp src/handeye_target_closed_form.cpp
+                 src/handeye_target_evaluation.cpp)
 endif()
 add_library(kdereg::core ALIAS kdereg_core)
 set_target_properties(kdereg_core PROPERTIES OUTPUT_NAME kdereg_core EXPORT_NAME core
