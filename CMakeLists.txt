@@ -30,6 +30,7 @@ add_library(kdereg_core
   src/rigid_fit.cpp
   src/density.cpp
   src/fast_density.cpp
+  src/fast_density_exact.cpp
   src/gaussian_kernel.cpp
   src/estimator.cpp
   src/density_grid.cpp
@@ -64,7 +65,7 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # The passes over a PairView: vector selects and square roots (neither changes a value).
   set_source_files_properties(src/pipeline.cpp src/pass_kernels.cpp src/density_grid.cpp
                               PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
-  set_source_files_properties(src/fast_density.cpp PROPERTIES
+  set_source_files_properties(src/fast_density.cpp src/fast_density_exact.cpp PROPERTIES
                               COMPILE_OPTIONS "-ffp-contract=off;-fno-trapping-math")
 endif()
 # kdereg/version.h: the project version as macros, for the library's users and the tools' --version.
