@@ -84,6 +84,7 @@ endif()
 if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   find_package(nlohmann_json 3 REQUIRED)
   add_executable(kdereg_test_registration_tools apps/test_registration_tools.cpp
+                 apps/test_icp_tool.cpp apps/test_estimate_tool.cpp apps/test_pcd_files.cpp
                  apps/test_icp_metrics.cpp)
   target_include_directories(kdereg_test_registration_tools PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(kdereg_test_registration_tools PRIVATE

@@ -3,13 +3,17 @@
 // What the registration tools' test files share: the tools and data, stdout's matrix, the JSON
 // report, a seeded perturbation and the pose error.
 #include <gtest/gtest.h>
+#include <pcl/common/common.h>
+#include <pcl/common/transforms.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <numeric>
 #include <random>
 #include <sstream>
 #include <string>
@@ -76,6 +80,31 @@ inline Eigen::Isometry3d perturbation(std::mt19937& rng, double diagonal) {
 // Rotation error in degrees plus translation error in percent of the diagonal.
 inline double poseError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, double diagonal) {
   return rotationAngle(a, b) * 180.0 / M_PI + test::translationError(a, b) / diagonal * 100.0;
+}
+
+// The fixture of the RegistrationTools tests, one class for all their files.
+class RegistrationTools : public ToolTest {};
+
+// bun0 moved by a known perturbation with noise of 0.1 % of the diagonal, then `fraction` of the
+// targets replaced by points uniform in the moved cloud's bounding box.
+inline Cloud uniformOutlierTarget(const Cloud& bun0, const Eigen::Isometry3d& truth, double fraction,
+                                  double diagonal, std::mt19937& rng) {
+  Cloud target;
+  pcl::transformPointCloud(bun0, target, truth.matrix().cast<float>());
+  std::normal_distribution<float> g(0.f, static_cast<float>(0.001 * diagonal));
+  for (auto& p : target) p.getVector3fMap() += Eigen::Vector3f(g(rng), g(rng), g(rng));
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(target, lo, hi);
+  std::vector<std::size_t> idx(target.size());
+  std::iota(idx.begin(), idx.end(), 0);
+  std::shuffle(idx.begin(), idx.end(), rng);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  const auto outliers = static_cast<std::size_t>(fraction * static_cast<double>(target.size()));
+  for (std::size_t k = 0; k < outliers; ++k) {
+    target[idx[k]].getVector3fMap() =
+        lo.head<3>() + Eigen::Vector3f(u(rng), u(rng), u(rng)).cwiseProduct((hi - lo).head<3>());
+  }
+  return target;
 }
 
 }  // namespace kdereg::test::registration
