@@ -9,7 +9,7 @@ option(KDEREG_BUILD_APPS "Build the command-line tools" ON)
 option(KDEREG_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(KDEREG_BUILD_BENCH "Build the benchmarks" OFF)
 option(KDEREG_BUILD_FUZZ "Build the libFuzzer targets (clang)" OFF)
-# The hand-eye solvers (src/handeye.cpp, src/handeye_target.cpp: the two largest units to compile).
+# The hand-eye solvers (src/handeye*.cpp: the largest units to compile).
 # OFF only for builds that need the estimator alone (scripts/sanitize.sh's ThreadSanitizer and
 # libFuzzer builds); the tools, the Python module and an installed package need them.
 option(KDEREG_BUILD_HANDEYE "Build the hand-eye solvers into kdereg::core" ON)
@@ -30,6 +30,7 @@ add_library(kdereg_core
   src/rigid_fit.cpp
   src/density.cpp
   src/fast_density.cpp
+  src/fast_density_exact.cpp
   src/gaussian_kernel.cpp
   src/estimator.cpp
   src/density_grid.cpp
@@ -43,7 +44,9 @@ add_library(kdereg_core
   src/table_reader.cpp
   src/pose.cpp)
 if(KDEREG_BUILD_HANDEYE)
-  target_sources(kdereg_core PRIVATE src/handeye.cpp src/handeye_target.cpp)
+  target_sources(kdereg_core PRIVATE src/handeye.cpp src/handeye_evaluation.cpp
+                 src/handeye_target.cpp src/handeye_target_closed_form.cpp
+                 src/handeye_target_evaluation.cpp)
 endif()
 add_library(kdereg::core ALIAS kdereg_core)
 set_target_properties(kdereg_core PROPERTIES OUTPUT_NAME kdereg_core EXPORT_NAME core
@@ -62,7 +65,7 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # The passes over a PairView: vector selects and square roots (neither changes a value).
   set_source_files_properties(src/pipeline.cpp src/pass_kernels.cpp src/density_grid.cpp
                               PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
-  set_source_files_properties(src/fast_density.cpp PROPERTIES
+  set_source_files_properties(src/fast_density.cpp src/fast_density_exact.cpp PROPERTIES
                               COMPILE_OPTIONS "-ffp-contract=off;-fno-trapping-math")
 endif()
 # kdereg/version.h: the project version as macros, for the library's users and the tools' --version.
