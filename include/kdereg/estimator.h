@@ -163,9 +163,10 @@ Result estimate(const Points& source, const Points& target, const Params& params
 Result estimate(const PairView& pairs, const Params& params = Params{});
 
 /// \brief estimate(pairs, params) into `result`, reusing its per-pair vectors' storage when their
-/// sizes match and the large-n passes run (a registration that calls the estimator once per
-/// iteration then writes into the same memory instead of fresh pages; the general path returns
-/// new vectors). Every field of `result` is overwritten; on an exception
+/// sizes match and the density rounds run as passes over the grid (2000 usable pairs or more,
+/// the binned evaluator, no weight capping): a registration that calls the estimator once per
+/// iteration then writes into the same memory instead of fresh pages; the rounds on copied pairs
+/// may return new vectors. Every field of `result` is overwritten; on an exception
 /// its contents are unspecified.
 void estimate(const PairView& pairs, const Params& params, Result& result);
 
