@@ -537,7 +537,8 @@ PYBIND11_MODULE(kdereg, m) {
       .def_readwrite("degeneracy_ratio", &Params::degeneracy_ratio)
       .def_readwrite("consensus", &Params::consensus)
       .def_readwrite("acceptance", &Params::acceptance)
-      .def_readwrite("weight_cap", &Params::weight_cap);
+      .def_readwrite("weight_cap", &Params::weight_cap)
+      .def_readwrite("sampled_rounds", &Params::sampled_rounds);
 
   // ------------------------------------------------------------ estimate
   py::class_<Result>(m, "Result", "What estimate() found (kdereg::Result); per-pair arrays in input order.")

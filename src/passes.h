@@ -125,9 +125,12 @@ struct PairSample {
 template <typename S>
 class Passes {
  public:
-  Passes(const PairView& view, const Params& params)
+  // The state bytes live in the calling thread's workspace, or in `state` when given (a second
+  // Passes alive at the same time, e.g. over the driver's sample, keeps its own; the grids are
+  // shared, so the two must not run passes at the same time).
+  Passes(const PairView& view, const Params& params, std::vector<std::uint8_t>* state = nullptr)
       : v_(view), params_(params), n_(static_cast<Index>(view.size)),
-        ws_(passWorkspace()), state_(ws_.state), counts_(ws_.counts) {
+        ws_(passWorkspace()), state_(state ? *state : ws_.state), counts_(ws_.counts) {
     state_.assign(view.size, 0);
     blocks_ = (n_ + kStreamBlock - 1) / kStreamBlock;
   }

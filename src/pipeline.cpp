@@ -9,10 +9,11 @@
 //                of 4096–8191 (all below 8192) for the consensus start and the adaptive loss'
 //                statistics;
 //   start        least squares, or consensusStart() on the sample;
-//   rounds       the density rounds: passes over all pairs (the grid, pass A bins, pass B
-//                interpolates and sums the weighted fit's moments) from kBinnedDensityMinResiduals
-//                usable pairs on, else, and for the exact evaluator and weight capping, on the
-//                copied pairs (sample_rounds.h);
+//   rounds       the density rounds: with the acceptance refit from 8192 usable pairs on, on the
+//                stratified sample (Params::sampled_rounds); else passes over all pairs (the grid,
+//                pass A bins, pass B interpolates and sums the weighted fit's moments) from
+//                kBinnedDensityMinResiduals usable pairs on, else, and for the exact evaluator and
+//                weight capping, on the copied pairs (sample_rounds.h);
 //   acceptance   over all pairs, one pass per round: the rule, the refit's moments on the
 //                accepted pairs and their residual scatter under the refit; then the adaptive
 //                final loss, its loss chosen from the sample's accepted pairs and fitted over all
@@ -139,8 +140,9 @@ class Driver {
     accept_ = params_.acceptance.enabled && rounds;
     if (rounds) {
       on_copy_ = roundsOnCopy(params_, m_);
+      on_sample_ = !on_copy_ && accept_ && params_.sampled_rounds && m_ >= 2 * kSampleHalf;
       const bool adaptive = accept_ && params_.acceptance.adaptive_loss;
-      if (on_copy_ || params_.consensus.enabled || adaptive) {
+      if (on_copy_ || on_sample_ || params_.consensus.enabled || adaptive) {
         sample_ = passes_.samplePairs(m_, on_copy_ ? m_ : kSampleHalf);
       }
       if (on_copy_) {
@@ -154,8 +156,10 @@ class Driver {
       if (params_.consensus.enabled && m_ >= 6) startFromConsensus();
       if (on_copy_) {
         roundsOnCopiedPairs();
+      } else if (on_sample_) {
+        roundsOnSample();
       } else {
-        roundsOnGrid(valid);
+        roundsOnGrid(passes_, valid, m_);
       }
     }
     if (accept_ && have_round_) {
@@ -189,8 +193,11 @@ class Driver {
     start_covariance_ = start.covariance;
     start_pairs_ = static_cast<std::size_t>(std::llround(accepted));
     if (density_.bandwidth == 0.0) {
+      // Scott's rule for the residuals the rounds estimate the density from: the sample's own
+      // count when the rounds run on it.
+      const double from = on_sample_ ? static_cast<double>(start.accepted) : accepted;
       density_.bandwidth =
-          std::sqrt(start.covariance.trace() / 3.0) * std::pow(accepted, -1.0 / 7.0);
+          std::sqrt(start.covariance.trace() / 3.0) * std::pow(from, -1.0 / 7.0);
     }
   }
 
@@ -200,35 +207,52 @@ class Driver {
     have_round_ = copy_rounds_.any;
   }
 
-  // The density rounds as passes over all pairs. Without the acceptance refit the weights are the
-  // last successful round's: written to scratch, copied in when the round's fit succeeds.
-  void roundsOnGrid(const Validity& valid) {
+  // The density rounds as passes over the sample's pairs (Params::sampled_rounds): the same
+  // passes on a view of the copied sample, with its own state bytes and reference pair.
+  void roundsOnSample() {
+    const PairView view = PairView::of(sample_.s, sample_.d, sample_.prior);
+    std::vector<std::uint8_t> state;
+    Passes<double> passes(view, params_, &state);
+    const Validity valid = passes.validate(view);
+    roundsOnGrid(passes, valid, static_cast<Index>(valid.count));
+  }
+
+  // The density rounds as passes over the pairs of `passes` (all pairs, or the sample's), m of
+  // them usable. Without the acceptance refit the weights are the last successful round's: written
+  // to scratch, copied in when the round's fit succeeds.
+  template <typename T>
+  void roundsOnGrid(Passes<T>& passes, const Validity& valid, Index m) {
+    const Eigen::Vector3d p0 = passes.p0(), q0 = passes.q0();
+    rounds_p0_ = p0;
+    const auto fitOf = [&](const detail::Fit& f) {
+      return detail::rigidFromMoments(f.moments(), p0, q0, params_.degeneracy_ratio);
+    };
     const Index sampled = static_cast<Index>(valid.sampled);
     const double c = params_.acceptance.threshold;
     const double cut = std::exp(-0.5 * c * c);
     Eigen::VectorXd scratch;
-    if (!accept_) scratch = Eigen::VectorXd::Zero(n_);
+    if (!accept_) scratch = Eigen::VectorXd::Zero(static_cast<Index>(passes.state().size()));
     Points last_sample;  // the kept round's bandwidth sample (with the acceptance refit)
     for (int it = 0; it < params_.max_iterations; ++it) {
-      const Points sample = passes_.sampleResiduals(t_, sampled);
+      const Points sample = passes.sampleResiduals(t_, sampled);
       const Eigen::Vector3d h = detail::bandwidthOfSample(sample, sampled, density_, floor_);
       const bool final_round = it + 1 == params_.max_iterations;
-      typename Passes<S>::Round round = passes_.densityRound(
-          t_, sample, h, m_, valid.max_prior, cut, accept_ ? nullptr : scratch.data(),
+      typename Passes<T>::Round round = passes.densityRound(
+          t_, sample, h, m, valid.max_prior, cut, accept_ ? nullptr : scratch.data(),
           accept_ && final_round);
       if (!(round.max_weight > 0.0) || !std::isfinite(round.max_weight)) {
         detail::throwAllWeightsZero(it + 1, h);
       }
       Eigen::Isometry3d next;
       try {
-        next = fit(round.fit);
+        next = fitOf(round.fit);
       } catch (const DegenerateInput&) {
         result_.termination = Termination::DegenerateWeights;
         if (accept_ && have_round_) {
           // The kept round was not the final one, so its pass did not sum the acceptance start:
           // that round again, as on an early stop below.
-          last_selected_ = passes_.densityRound(last_from_, last_sample, result_.bandwidths.back(),
-                                                m_, valid.max_prior, cut, nullptr, true).selected;
+          last_selected_ = passes.densityRound(last_from_, last_sample, result_.bandwidths.back(),
+                                                m, valid.max_prior, cut, nullptr, true).selected;
         }
         break;
       }
@@ -247,7 +271,7 @@ class Driver {
         if (accept_ && !final_round) {
           // The acceptance start's moments of this round, which the pass above did not sum: the
           // same round again (same transform, sample and bandwidth, so the same grid).
-          last_selected_ = passes_.densityRound(last_from_, sample, h, m_, valid.max_prior, cut,
+          last_selected_ = passes.densityRound(last_from_, sample, h, m, valid.max_prior, cut,
                                                 nullptr, true).selected;
         }
         break;
@@ -268,7 +292,7 @@ class Driver {
     }
     const std::size_t sel = last_selected_.count();
     if (sel >= 3) {
-      return detail::shrink(last_selected_.under(last_from_, t_, p0_) /
+      return detail::shrink(last_selected_.under(last_from_, t_, rounds_p0_) /
                                 (static_cast<double>(sel) * kappa),
                             sel, ap) + reg;
     }
@@ -419,7 +443,9 @@ class Driver {
   Eigen::Vector3d p0_, q0_;
   Eigen::Isometry3d t_ = Eigen::Isometry3d::Identity();
   double spread_ = 0.0, floor_ = 0.0;
-  bool accept_ = false, on_copy_ = false, have_round_ = false;
+  // on_copy_: the rounds on a copy of all usable pairs; on_sample_: on the stratified sample
+  // (Params::sampled_rounds), the acceptance over all pairs.
+  bool accept_ = false, on_copy_ = false, on_sample_ = false, have_round_ = false;
   PairSample sample_;
   DensityParams density_;
   Eigen::Matrix3d start_covariance_ = Eigen::Matrix3d::Zero();
@@ -427,6 +453,7 @@ class Driver {
   detail::CopyRounds copy_rounds_;
   detail::Scatter last_selected_;
   Eigen::Isometry3d last_from_ = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d rounds_p0_ = Eigen::Vector3d::Zero();  // the rounds' reference point
 };
 
 template <typename S>

@@ -247,6 +247,7 @@ nlohmann::json EstimatorOptions::settingsJson() const {
   j["bandwidth_scale"] = params_.density.bandwidth_scale;
   j["density_evaluator"] = evaluatorName(params_.density.evaluator);
   j["weight_cap"] = params_.weight_cap;
+  j["sampled_rounds"] = params_.sampled_rounds;
   j["consensus"] = params_.consensus.enabled;
   j["consensus_min_samples"] = params_.consensus.min_samples;
   j["acceptance"] = params_.acceptance.enabled;

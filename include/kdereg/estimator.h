@@ -45,6 +45,14 @@ struct Params {
   /// subset. Off by default: in the ICP convergence study (docs/ICP.md) c = 0.2 was no better
   /// overall than uncapped weights (better on the cturtle scene, worse on bun0 → bun4). Must be ≥ 0.
   double weight_cap = 0.0;
+  /// With the acceptance refit and at least 8192 usable pairs, the density rounds run on a
+  /// deterministic stratified sample of 4096–8191 of them (the consensus start's sample); the
+  /// acceptance rule, its refits and the final loss then run over all pairs, so the estimate keeps
+  /// least squares' efficiency on the accepted set at a fixed cost for the rounds. false: every
+  /// round is a pass over all pairs. Without the acceptance refit (Params::paper()) the rounds'
+  /// weights are the result, and the rounds always see all pairs. Measured in docs/BENCHMARKS.md
+  /// ("Sampled density rounds").
+  bool sampled_rounds = true;
 
   /// \brief The seed paper's exact variant: least-squares start, self-inclusive density (eq. 20),
   /// one isotropic bandwidth, exactly 3 rounds with no early stop, no consensus, no refit.

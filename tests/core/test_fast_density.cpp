@@ -98,12 +98,14 @@ TEST_P(BinnedVsExact, TransformsAgree) {
 // A density round that converges before the last one ends the rounds early; the acceptance rule
 // then starts from that round's selection, which the large-n passes sum in a second pass over the
 // same grid. A loose tolerance makes the second round converge; with one refit round the accepted
-// set is the rule's second decision, one refit from that start.
+// set is the rule's second decision, one refit from that start. The rounds over all pairs
+// (sampled_rounds off), where the exact path sees the same residuals.
 TEST(FastDensity, EarlyStopInTheLargeNPassesStartsTheAcceptanceAsTheExactPath) {
   const Pairs p = makePairs(7, 10000, 0.2);
   Params params = Params::icp();
   params.tolerance = 1e-2;
   params.acceptance.max_rounds = 1;
+  params.sampled_rounds = false;
   params.density.evaluator = DensityEvaluator::Exact;
   const Result exact = estimate(p.source, p.target, params);
   params.density.evaluator = DensityEvaluator::Binned;

@@ -161,5 +161,28 @@ TEST(Pipeline, AdaptiveLossIsFittedOverAllPairsAtLargeN) {
   EXPECT_NEAR(r.rms, std::sqrt(e.squaredNorm() / static_cast<double>(e.size())), 1e-9 * r.rms);
 }
 
+// Params::sampled_rounds: with the acceptance refit, the density rounds on the stratified sample
+// of 4096–8191 pairs and the acceptance over all pairs give the transform of rounds over all
+// pairs within 1e-5 rad and 1e-3 of the noise scale, at 10⁴ and 10⁶ pairs, 0 % and 30 % gross
+// errors, for the plugin's preset and the defaults. The sample's fit alone, without the acceptance
+// over all pairs, is several times further off at 10⁶ (its n is 120× smaller).
+TEST(Pipeline, SampledRoundsAgreeWithRoundsOverAllPairs) {
+  const double sigma = 0.5;
+  for (const Eigen::Index n : {Eigen::Index(10000), Eigen::Index(1000000)}) {
+    for (const double outliers : {0.0, 0.3}) {
+      const Pairs p = makePairs(31, n, sigma, outliers);
+      for (Params params : {Params::icp(), Params{}}) {
+        const Result sampled = estimate(p.source, p.target, params);
+        params.sampled_rounds = false;
+        const Result all = estimate(p.source, p.target, params);
+        EXPECT_TRUE(posesNear(sampled.T_target_source, all.T_target_source, 1e-5, 1e-3 * sigma))
+            << n << " pairs, " << outliers << " outliers, consensus " << params.consensus.enabled;
+        EXPECT_NEAR(static_cast<double>(sampled.accepted_count),
+                    static_cast<double>(all.accepted_count), 1e-4 * static_cast<double>(n));
+      }
+    }
+  }
+}
+
 }  // namespace pipeline_test
 }  // namespace kdereg

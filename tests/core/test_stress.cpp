@@ -284,8 +284,13 @@ TEST(Stress, MillionPairsMostlyNonFiniteStillEstimate) {
     }
     EXPECT_TRUE(posesNear(r.T_target_source, alone.T_target_source, 1e-9, 1e-9)) << fixed;
     if (fixed == 0.0) {
-      const Result positive = estimate(ps, pt, p);
-      EXPECT_LT((r.bandwidths[0] - positive.bandwidths[0]).norm(),
+      // With every round over all pairs (the sampled rounds draw their sample from the usable
+      // pairs, zero priors included, so their bandwidth sample differs from the positive pairs').
+      Params all = p;
+      all.sampled_rounds = false;
+      const Result r_all = estimate(s, t, all, prior);
+      const Result positive = estimate(ps, pt, all);
+      EXPECT_LT((r_all.bandwidths[0] - positive.bandwidths[0]).norm(),
                 1e-9 * positive.bandwidths[0].norm());
     }
     EXPECT_LT(test::translationError(r.T_target_source, truth), 3.0 * oracle_t) << fixed;
