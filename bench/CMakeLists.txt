@@ -57,6 +57,10 @@ if(KDEREG_BUILD_PCL)
     add_executable(weights_vs_exact speed/weights_vs_exact.cpp)
     target_link_libraries(weights_vs_exact PRIVATE kdereg::core)
     kdereg_set_warnings(weights_vs_exact)
+    # The density rounds on the stratified sample against rounds over all pairs (docs/BENCHMARKS.md).
+    add_executable(sampled_rounds speed/sampled_rounds.cpp)
+    target_link_libraries(sampled_rounds PRIVATE kdereg::core)
+    kdereg_set_warnings(sampled_rounds)
     # 2·10⁷ pairs in one estimate, for the memory row of docs/BENCHMARKS.md.
     add_executable(pairs_2e7 speed/pairs_2e7.cpp)
     target_link_libraries(pairs_2e7 PRIVATE kdereg::pcl)

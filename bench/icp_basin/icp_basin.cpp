@@ -69,6 +69,8 @@ void usage() {
                "                      norefit (no acceptance refit), iters=N, loo=0|1, cap=C,\n"
                "                      rounds=N (acceptance rounds), thr=C (acceptance radius),\n"
                "                      hscale=K (bandwidth factor), exact (exact density),\n"
+               "                      allpairs (density rounds over all pairs, not the\n"
+               "                      sample),\n"
                "                      mult=P (prior weight\n"
                "                      1/m^P, m = correspondences sharing the target point),\n"
                "                      anneal=S (bandwidth factor S times the preset's on ICP's\n"

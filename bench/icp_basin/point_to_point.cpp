@@ -90,6 +90,10 @@ Estimation::Ptr makeEstimator(const std::string& spec) {
       aa_depth = static_cast<int>(value);
     } else if (key == "aaguard") {
       aa_guard = static_cast<int>(value);
+    } else if (key == "allpairs") {
+      // Every density round over all correspondences instead of the stratified sample
+      // (Params::sampled_rounds = false), the reference for the sampled rounds (docs/ICP.md).
+      p.sampled_rounds = false;
     } else if (key == "exact") {
       // The exact O(n²) density (the density rounds on copied pairs), the reference for the
       // large-n passes' binned density (docs/ICP.md).

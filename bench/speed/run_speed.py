@@ -110,6 +110,11 @@ def main():
     times, iters, ratios = tool_icp(a.build, a.tool_reps)
     wexe = os.path.join(ROOT, a.build, "bench", "weights_vs_exact")
     weights = subprocess.run([wexe], check=True, capture_output=True, text=True).stdout.strip()
+    sexe = os.path.join(ROOT, a.build, "bench", "sampled_rounds")
+    sampled = subprocess.run([sexe], check=True, capture_output=True, text=True).stdout.strip()
+    pexe = os.path.join(ROOT, "bench", "speed", "profile_small_n.sh")
+    profile = subprocess.run([pexe, a.build, "100", "10000"], check=True, capture_output=True,
+                             text=True).stdout.strip()
     bexe = os.path.join(ROOT, a.build, "bench", "pairs_2e7")
     big = subprocess.run(["/usr/bin/time", "-v", bexe], check=True, capture_output=True, text=True)
     big_rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", big.stderr).group(1))
@@ -195,7 +200,8 @@ heap memory and pays no page faults (`{cmd_nofault}`):
   {s_ls:.2f}).
 - Peak heap per pair during one call at 10⁶ (the input clouds not counted): {memory(inter)} bytes.
   The default keeps one state byte per pair and its per-pair outputs (weights, residual norms,
-  accepted flags: 16 bytes and a bit), plus the density grid.
+  accepted flags: 16 bytes and a bit), plus the sample's copy and the density grid of its rounds,
+  whose sizes do not grow with n.
 - Rotation error at 10⁶: {errors(inter)}.
 - 2·10⁷ pairs (`/usr/bin/time -v {os.path.relpath(bexe, ROOT)}`): one estimate of the default in
   {big_ms / 1000:.2f} s, maximum resident set {big_rss / 1024:.0f} MiB for the whole process, the two
@@ -239,13 +245,29 @@ is the drop-in's (robust) or least squares' (refinement), see docs/ICP.md.
 
 Median of the paired ratios: {statistics.median(ratios):.2f}× (range {min(ratios):.2f}–{max(ratios):.2f}).
 
+## Sampled density rounds
+
+`{os.path.relpath(sexe, ROOT)}`: with the acceptance refit (`Params::icp()`, `Params{{}}`) and at
+least 8192 usable pairs the density rounds run on the driver's stratified sample of 4096–8191 pairs
+(`Params::sampled_rounds`, the default), and the acceptance rule, its refits and the adaptive loss
+over all pairs; against rounds over all pairs (`sampled_rounds = false`) on the same pairs (σ = 0.5,
+points in a 200-unit cube, uniform outliers; times: median of 5 calls each, called in turn):
+
+{sampled}
+
+The accepted sets are the same, and the transforms agree far inside 10⁻⁵ rad and 10⁻³ σ
+(tests/core/test_pipeline.cpp, `SampledRoundsAgreeWithRoundsOverAllPairs`, asserts that bound; it
+fails when the acceptance does not run over all pairs). At 10⁴ pairs the sample is about half of
+the pairs, so the two cost about the same.
+
 ## Large-n density against the exact sum
 
 `{os.path.relpath(wexe, ROOT)}`: n = 10⁴ pairs (σ = 0.5, points in a 200-unit cube), the large-n
 passes' binned density against the exact O(n²) sum (`DensityEvaluator::Exact`). For
 `Params::paper()` the density weights are the final weights: their largest difference, as a
 fraction of the largest weight, and the transforms' difference; for the default `Params::icp()`
-the transforms' difference and the accepted counts.
+(density rounds on the sample, binned, against the exact density of all pairs) the transforms'
+difference and the accepted counts.
 
 {weights}
 
@@ -257,26 +279,34 @@ what the user gets, and tests/core/test_fast_density.cpp asserts it (1e-5 rad, 1
 
 ## How the large-n estimate is built
 
-From 2000 pairs on, the plugin's default reads the PCL clouds in place and makes one pass over the
-pairs per step (docs/ARCHITECTURE.md, "Large-n passes"): a least-squares pass, two passes per
-density round (binning; interpolation fused with the weighted fit's moments), and one pass per
-acceptance round (rule, refit moments and residual scatter together). At 10⁶ pairs with 10 %
-outliers that is 1 + 3·2 + 3 = 10 passes; the floor has 7, on a fixed 64³ nearest-node grid and
-without a bandwidth rule, outlier handling or acceptance refit. Where the floor itself is not
-faster than PCL's SVD (see the tables), no three-round design can be. The acceptance rounds stop once at most 10⁻⁴
-of the decisions change (AcceptanceParams::settled_fraction: at 10⁶ pairs the set kept changing by
-274, 40, 2 and then 0 boundary pairs, each round moving the fit by about 10⁻³ of the noise).
+From 2000 pairs on, the estimator reads the PCL clouds in place and makes one pass over the pairs
+per step (docs/ARCHITECTURE.md, "Large-n passes"): a least-squares pass; the density rounds, two
+passes each (binning; interpolation fused with the weighted fit's moments); one pass per
+acceptance round (rule, refit moments and residual scatter together); for `Params{{}}` one pass per
+reweighting of the adaptive loss. With the acceptance refit and from 8192 usable pairs the rounds'
+passes run over the stratified sample, not over all pairs, so at 10⁶ pairs with 10 % outliers the
+default makes 1 pass for least squares, 3 over all pairs for the acceptance, the residual norms,
+and the rounds' fixed cost on about 8000 pairs; the floor makes 7 over all pairs on a fixed 64³
+nearest-node grid. The acceptance rounds stop once at most 10⁻⁴ of the decisions change
+(AcceptanceParams::settled_fraction).
 
-What stays above PCL's SVD at small n is, first, the passes themselves: `max_iterations = 0` is
-two of them (validity with the least-squares moments; the residual norms), so the default's at
-least 1 + 3·2 + 1 = 8 passes cost about 4 × its time, {4 * c4['ls_x_svd']:.2f}× PCL's SVD at 10⁴
-pairs and {4 * c5['ls_x_svd']:.2f}× at 10⁵, before anything else. Second, a fixed cost per round
-that the SVD does not have: the bandwidth rule (the spatial median and the median distance of
-4096–8191 sampled residuals), the grid's box (medians and quantiles of about 1024), and the
-convolution of the grid (about 3·10⁴ nodes at 10⁴ pairs, 3 axes × 13 taps per node). At 10⁴ pairs
-these are about a third of the default's instructions (`valgrind --tool=callgrind`, one thread),
-so a default at 2× PCL's SVD there would leave the three rounds less than PCL's own time for all of
-them.
+What stays above PCL's SVD at small n is the rounds' cost, which the sample does not shrink below
+10⁴ pairs. `max_iterations = 0` is two passes (validity with the least-squares moments; the
+residual norms): {c4['ls_x_svd']:.2f}× PCL's SVD at 10⁴ pairs. Beyond the passes each round has a
+fixed cost that the SVD does not have: the bandwidth rule (the spatial median and the median
+distance of the sampled residuals), the grid's box (medians and quantiles of about 1024), and the
+convolution of the grid (about 3·10⁴ nodes at 10⁴ pairs, 3 axes × 13 taps per node); below 2000
+pairs the exact density, O(n²) kernel evaluations per round. Where the default spends its time
+(`bench/speed/profile_small_n.sh {a.build} 100 10000`: `perf record`, one thread; shares of the
+samples, symbols above 2 %):
+
+{profile}
+
+At 10⁴ pairs the rank selections of the bandwidth rule and the grid's box (`valueOfRank`), the
+convolution and the spatial median are fixed costs of the three rounds; at 100 pairs the exact
+kernel sums and the spatial median are more than half of the time. Each of the three rounds needs
+at least one bandwidth from order statistics of its residuals and one density of every residual,
+so these costs are per round, not per pair.
 """
     with open(os.path.join(ROOT, "docs", "BENCHMARKS.md"), "w") as f:
         f.write(doc)

@@ -156,15 +156,17 @@ Result estimate(const Points& source, const Points& target, const Params& params
 /// stride, optionally through index lists, with optional priors. The same estimator; the
 /// 3×N overload above is this function on PairView::of(source, target, prior).
 ///
-/// Every setting runs one driver (docs/ARCHITECTURE.md, "Data flow of one estimate"): the least
-/// squares, the density rounds from 2000 usable pairs on (kBinnedDensityMinResiduals) and the
-/// acceptance refit with its final loss are passes over the pairs that recompute the residuals
-/// instead of storing them, about 18 bytes of memory per pair (the per-pair outputs of Result and
-/// one state byte) plus the density grid. The density there is evaluated with trilinear
-/// interpolation, and residuals outside the grid only meet each other ("Large-n passes"). The
-/// consensus start and the adaptive loss' choice work on a copy of the usable pairs: all of them
-/// below 8192, else a deterministic stratified sample of 4096–8191; the density rounds take a copy
-/// of all usable pairs below 2000 of them, with DensityEvaluator::Exact and with weight capping.
+/// Every setting runs one driver (src/pipeline.cpp; docs/ARCHITECTURE.md, "Data flow of one
+/// estimate"): the least squares, the density rounds from 2000 usable pairs on
+/// (kBinnedDensityMinResiduals) and the acceptance refit with its final loss are passes over the
+/// pairs that recompute the residuals instead of storing them, about 17 bytes of memory per pair
+/// (the per-pair outputs of Result and one state byte) plus the density grid. The density there is
+/// evaluated with trilinear interpolation, and residuals outside the grid only meet each other
+/// ("Large-n passes"). The consensus start and the adaptive loss' choice work on a copy of the
+/// usable pairs: all of them below 8192, else a deterministic stratified sample of 4096–8191; with
+/// the acceptance refit the density rounds run on that sample too (Params::sampled_rounds), the
+/// acceptance over all pairs; the density rounds take a copy of all usable pairs below 2000 of
+/// them, with DensityEvaluator::Exact and with weight capping.
 /// \throws InvalidInput as above, and for a view without coordinates, strides below 3, or an
 ///         index outside its cloud (PairView::source_points / target_points)
 /// \throws DegenerateInput as above
