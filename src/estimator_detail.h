@@ -20,6 +20,14 @@ void checkAcceptance(const AcceptanceParams& a, const char* where);
 // (pair_view.h); the indices themselves are checked by the pass that reads them.
 void validateView(const PairView& v);
 
+// The estimator's acceptance stage alone on a view (refitAccepted() and the consensus start's
+// refinement run it; pipeline.cpp): the rule and its refits from `start` with Σ⁰ = cov0 + floor² I,
+// then the adaptive loss if ap.adaptive_loss; the weights are the prior (or the loss' weights) on
+// the accepted pairs, not normalised. InvalidInput messages start with `where`.
+AcceptanceResult acceptOnView(const PairView& pairs, const Eigen::Isometry3d& start,
+                              const Eigen::Matrix3d& cov0, const AcceptanceParams& ap,
+                              double scale_floor, double degeneracy_ratio, const char* where);
+
 // Whether a reweighting round that moved the transform from `t` to `next` is below the tolerance
 // (rotation < tolerance rad, translation ≤ tolerance × the target spread).
 bool roundIsSmall(const Eigen::Isometry3d& next, const Eigen::Isometry3d& t, const Params& p,

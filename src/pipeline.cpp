@@ -68,10 +68,10 @@ bool roundsOnCopy(const Params& p, Index m) {
 // InvalidInput for what pass 0 found wrong: an index outside its cloud, a bad prior, too few
 // usable pairs.
 template <typename S>
-void checkPass0(const PairView& view, const Validity& valid) {
+void checkPass0(const PairView& view, const Validity& valid, const char* where) {
   const Typed<S> v(view);
   std::ostringstream msg;
-  msg << "kdereg::estimate: ";
+  msg << where << ": ";
   if (valid.bad_index >= 0) {
     const Index k = valid.bad_index;
     msg << "pair " << k << " indexes point " << (v.si ? v.si[k * v.sis] : k) << " -> "
@@ -110,13 +110,16 @@ void resetResult(Result& result, Index n) {
 template <typename S>
 class Driver {
  public:
-  Driver(const PairView& view, const Params& params, Result& result)
-      : view_(view), params_(params), result_(result), passes_(view, params),
+  // `state`: the pairs' state bytes when not the calling thread's workspace (a driver that runs
+  // while another one is alive: the consensus start's refinement inside an estimate).
+  Driver(const PairView& view, const Params& params, Result& result,
+         std::vector<std::uint8_t>* state = nullptr)
+      : view_(view), params_(params), result_(result), passes_(view, params, state),
         n_(static_cast<Index>(view.size)) {}
 
   void run() {
     const Validity valid = passes_.validate(view_);
-    checkPass0<S>(view_, valid);
+    checkPass0<S>(view_, valid, "kdereg::estimate");
     m_ = static_cast<Index>(valid.count);
     resetResult(result_, n_);
     result_.used_pairs = static_cast<std::size_t>(m_);
@@ -169,6 +172,30 @@ class Driver {
     }
     result_.T_target_source = t_;
   }
+
+  // The acceptance stage alone (detail::acceptOnView(): refitAccepted(), the consensus start's
+  // refinement): pass 0, then the rule and its refits from `start` with Σ⁰ = cov0 (the floor's
+  // regularisation added) and the adaptive loss; the weights are not normalised.
+  void runAcceptance(const Eigen::Isometry3d& start, const Eigen::Matrix3d& cov0, double floor,
+                     const char* where) {
+    const Validity valid = passes_.validate(view_);
+    checkPass0<S>(view_, valid, where);
+    m_ = static_cast<Index>(valid.count);
+    resetResult(result_, n_);
+    result_.used_pairs = static_cast<std::size_t>(m_);
+    result_.skipped_nonfinite = static_cast<std::size_t>(n_ - m_);
+    p0_ = passes_.p0();
+    q0_ = passes_.q0();
+    floor_ = floor;
+    t_ = start;
+    given_cov0_ = cov0;
+    alone_ = true;
+    if (params_.acceptance.adaptive_loss) sample_ = passes_.samplePairs(m_, kSampleHalf);
+    acceptance();
+    result_.T_target_source = t_;
+  }
+  int refits() const { return refits_; }
+  bool settled() const { return settled_; }
 
  private:
   Eigen::Isometry3d fit(const detail::Fit& f) const {
@@ -283,6 +310,7 @@ class Driver {
   // else from the last round's density weights (refitAccepted()'s rule).
   Eigen::Matrix3d startCovariance(double kappa, const Eigen::Matrix3d& reg) const {
     const AcceptanceParams& ap = params_.acceptance;
+    if (alone_) return given_cov0_ + reg;
     if (start_covariance_.allFinite() && start_covariance_.trace() > 0.0) {
       return detail::shrink(start_covariance_, start_pairs_, ap) + reg;
     }
@@ -311,7 +339,7 @@ class Driver {
     const Eigen::Matrix3d reg = floor_ * floor_ * Eigen::Matrix3d::Identity();
     const double md = static_cast<double>(m_);
     Eigen::Matrix3d cov = startCovariance(kappa, reg);
-    int refits = 0;
+    int& refits = refits_;
     for (int round = 0; round <= ap.max_rounds; ++round) {
       const Eigen::Matrix3d inv = cov.inverse();
       const typename Passes<S>::Rule r = passes_.rule(t_, inv, c2, result_.residuals.data());
@@ -321,6 +349,7 @@ class Driver {
       result_.weighted_rms = r.sum_w > 0.0 ? std::sqrt(r.sum_wr2 / r.sum_w) : 0.0;
       if (round > 0 && r.changed <= static_cast<double>(detail::settledChanges(
                                          ap, static_cast<std::size_t>(r.accepted)))) {
+        settled_ = true;
         break;
       }
       if (round == ap.max_rounds || r.accepted < 3.0 || !(r.fit.v[0] > 0.0)) break;
@@ -353,6 +382,11 @@ class Driver {
     result_.accepted.assign(static_cast<std::size_t>(n_), false);
     for (std::size_t k = 0; k < static_cast<std::size_t>(n_); ++k) {
       result_.accepted[k] = (state[k] & kAccepted) != 0;
+    }
+    if (alone_) {
+      // refitAccepted()'s weights: the prior on the accepted pairs, or the final loss' weights.
+      if (ap.adaptive_loss && refits > 0 && result_.accepted_count >= 6) adaptiveLoss(wmax);
+      return;
     }
     if (!(wmax > 0.0)) {  // the rule accepted nothing with a positive prior
       for (Index k = 0; k < n_; ++k) {
@@ -446,6 +480,11 @@ class Driver {
   // on_copy_: the rounds on a copy of all usable pairs; on_sample_: on the stratified sample
   // (Params::sampled_rounds), the acceptance over all pairs.
   bool accept_ = false, on_copy_ = false, on_sample_ = false, have_round_ = false;
+  // runAcceptance(): the acceptance stage alone from a given Σ⁰; its refits and whether the
+  // decisions settled.
+  bool alone_ = false, settled_ = false;
+  int refits_ = 0;
+  Eigen::Matrix3d given_cov0_ = Eigen::Matrix3d::Zero();
   PairSample sample_;
   DensityParams density_;
   Eigen::Matrix3d start_covariance_ = Eigen::Matrix3d::Zero();
@@ -465,6 +504,37 @@ void runDriver(const PairView& view, const Params& params, Result& result) {
 }
 
 }  // namespace
+
+AcceptanceResult detail::acceptOnView(const PairView& pairs, const Eigen::Isometry3d& start,
+                                      const Eigen::Matrix3d& cov0, const AcceptanceParams& ap,
+                                      double scale_floor, double degeneracy_ratio,
+                                      const char* where) {
+  detail::validateView(pairs);
+  Params params;
+  params.acceptance = ap;
+  params.degeneracy_ratio = degeneracy_ratio;
+  Result r;
+  std::vector<std::uint8_t> state;
+  AcceptanceResult out;
+  const auto run = [&](auto driver) {
+    driver.runAcceptance(start, cov0, scale_floor, where);
+    out.rounds = driver.refits();
+    out.converged = driver.settled();
+  };
+  if (pairs.type == PairView::Type::Float) {
+    run(Driver<float>(pairs, params, r, &state));
+  } else {
+    run(Driver<double>(pairs, params, r, &state));
+  }
+  out.T_target_source = r.T_target_source;
+  out.accepted = std::move(r.accepted);
+  out.accepted_count = r.accepted_count;
+  out.covariance = r.residual_covariance;
+  out.loss = r.final_loss;
+  out.loss_k = r.final_loss_k;
+  out.weights = std::move(r.weights);
+  return out;
+}
 
 void estimate(const PairView& pairs, const Params& params, Result& result) {
   detail::validateParams(params);

@@ -1,7 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "kdereg/robust_start.h"
 
-#include <Eigen/Cholesky>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -11,7 +10,6 @@
 
 #include "acceptance_rule.h"
 #include "estimator_detail.h"
-#include "final_loss.h"
 #include "kdereg/errors.h"
 #include "parallel.h"
 #include "random.h"
@@ -27,18 +25,10 @@ constexpr std::size_t kMinSupport = 6;
 
 using detail::chi3Cdf;
 using detail::chi5Cdf;
-using detail::settledChanges;
 using detail::shrink;
 
-// Per-pair decisions as one byte each (1 accepted, 0 not): the parallel blocks write whole bytes,
-// never bits of a shared word; the public std::vector<bool> fields are filled from them serially.
+// Per-pair selections as one byte each.
 using Flags = std::vector<std::uint8_t>;
-
-std::vector<bool> boolsOf(const Flags& flags) {
-  std::vector<bool> b(flags.size());
-  for (std::size_t i = 0; i < flags.size(); ++i) b[i] = flags[i] != 0;
-  return b;
-}
 
 void checkPairs(const Points& source, const Points& target, const Eigen::VectorXd& v,
                 const char* what, const char* fn) {
@@ -48,12 +38,6 @@ void checkPairs(const Points& source, const Points& target, const Eigen::VectorX
         << " target points and " << v.size() << " " << what << " do not match";
     throw InvalidInput(msg.str());
   }
-}
-
-// L⁻¹ for Σ = L Lᵀ (Σ⁻¹ = L⁻ᵀ L⁻¹): ‖L⁻¹ e‖ is the Mahalanobis norm of e.
-Eigen::Matrix3d whitening(const Eigen::Matrix3d& cov) {
-  const Eigen::LLT<Eigen::Matrix3d> llt(cov);
-  return llt.matrixL().solve(Eigen::Matrix3d::Identity());
 }
 
 // o = m a for a 3×3 matrix m, the sums in the order Eigen 3.4 gives Matrix3d * Vector3d on SSE2
@@ -146,42 +130,6 @@ double bestScore(const double* __restrict kept, std::size_t m, double* __restric
   return score;
 }
 
-// inside[i − begin] = (‖L⁻¹ (t s_i − d_i)‖² ≤ c2) for i in [begin, end), with the values of
-// Eigen's (l_inv * (R * s.col(i) + v - d.col(i))).squaredNorm(), in a loop that vectorises.
-KDEREG_TARGET_CLONES
-void insideRule(const Eigen::Matrix3d& l_inv, const Eigen::Isometry3d& t, const Points& s,
-                const Points& d, double c2, Eigen::Index begin, Eigen::Index end,
-                unsigned char* __restrict inside) {
-  const Eigen::Matrix3d r = t.linear();
-  const Eigen::Vector3d v = t.translation();
-  const double* __restrict ps = s.data();
-  const double* __restrict pd = d.data();
-  for (Eigen::Index i = begin; i < end; ++i) {
-    double e0, e1, e2, z0, z1, z2;
-    residual(r, v, ps + 3 * i, pd + 3 * i, e0, e1, e2);
-    multiply(l_inv, e0, e1, e2, z0, z1, z2);
-    inside[i - begin] = z0 * z0 + z1 * z1 + z2 * z2 <= c2 ? 1 : 0;
-  }
-}
-
-// Marks e_iᵀ Σ⁻¹ e_i ≤ c², e_i = t s_i − d_i, and returns the count (each block of
-// detail::blockSum() writes its own bytes of `accepted`).
-std::size_t applyRule(const Eigen::Isometry3d& t, const Points& s, const Points& d,
-                      const Eigen::Matrix3d& cov, double c, Flags& accepted) {
-  const Eigen::Matrix3d l_inv = whitening(cov);
-  const double c2 = c * c;
-  const Eigen::Index n = s.cols();
-  accepted.assign(static_cast<std::size_t>(n), 0);
-  const auto pass = [&](Eigen::Index begin, Eigen::Index end) {
-    unsigned char* inside = accepted.data() + begin;
-    insideRule(l_inv, t, s, d, c2, begin, end, inside);
-    std::size_t count = 0;
-    for (Eigen::Index i = 0; i < end - begin; ++i) count += inside[i];
-    return count;
-  };
-  return detail::blockSum(0, n, pass, [](std::size_t& a, std::size_t b) { a += b; });
-}
-
 // Σ_{accepted} e_i e_iᵀ with e_i = t s_i − d_i, in index order within each block, blocks added in
 // order (detail::blockSum()).
 Eigen::Matrix3d acceptedScatter(const Eigen::Isometry3d& t, const Points& s, const Points& d,
@@ -202,21 +150,6 @@ Eigen::Matrix3d acceptedScatter(const Eigen::Isometry3d& t, const Points& s, con
                           [](Eigen::Matrix3d& a, const Eigen::Matrix3d& b) { a += b; });
 }
 
-// w_i = prior_i (1 without a prior) for accepted pairs, 0 for rejected ones.
-void acceptedWeights(const Flags& accepted, const Eigen::VectorXd& prior, Eigen::VectorXd& w) {
-  w.resize(static_cast<Eigen::Index>(accepted.size()));
-  const auto fill = [&](Eigen::Index i) {
-    w(i) = accepted[static_cast<std::size_t>(i)] ? (prior.size() ? prior(i) : 1.0) : 0.0;
-  };
-  // Every output on its own, so the thread count changes no value; threads from one block up.
-  if (w.size() < detail::kPassBlock) {
-    for (Eigen::Index i = 0; i < w.size(); ++i) fill(i);
-    return;
-  }
-KDEREG_OMP(omp parallel for schedule(static, detail::kPassBlock))
-  for (Eigen::Index i = 0; i < w.size(); ++i) fill(i);
-}
-
 }  // namespace
 
 Eigen::Matrix3d detail::densityStartCovariance(const Points& s, const Points& d,
@@ -227,7 +160,9 @@ Eigen::Matrix3d detail::densityStartCovariance(const Points& s, const Points& d,
   Flags selected(static_cast<std::size_t>(s.cols()));
   std::size_t count = 0;
   for (Eigen::Index i = 0; i < s.cols(); ++i) {
-    selected[static_cast<std::size_t>(i)] = weights(i) >= cut ? 1 : 0;
+    // Pairs with a non-finite coordinate are skipped, as the acceptance stage skips them.
+    const bool finite = s.col(i).allFinite() && d.col(i).allFinite();
+    selected[static_cast<std::size_t>(i)] = finite && weights(i) >= cut ? 1 : 0;
     count += selected[static_cast<std::size_t>(i)];
   }
   const double c2 = params.threshold * params.threshold;
@@ -237,109 +172,6 @@ Eigen::Matrix3d detail::densityStartCovariance(const Points& s, const Points& d,
 }
 
 namespace {
-
-// Accept by the rule with Σ = cov0, refit on the accepted pairs, re-estimate Σ; repeat. The
-// decisions end in `accepted` (the result's `accepted` is left empty).
-AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::Isometry3d& start,
-                                Eigen::Matrix3d cov, const Eigen::VectorXd& prior,
-                                const AcceptanceParams& p, double floor, double degeneracy_ratio,
-                                Flags& accepted) {
-  const Eigen::Index n = s.cols();
-  const double c = p.threshold;
-  const double kappa = chi5Cdf(c * c) / chi3Cdf(c * c);
-  const Eigen::Matrix3d reg = floor * floor * Eigen::Matrix3d::Identity();
-  AcceptanceResult out;
-  out.T_target_source = start;
-  out.covariance = cov + reg;
-  out.accepted_count = applyRule(start, s, d, out.covariance, c, accepted);
-  Flags prev = accepted;
-  Eigen::VectorXd w(n);  // the fit's weights, reused by every round
-  for (int round = 0; round < p.max_rounds; ++round) {
-    if (out.accepted_count < 3) break;
-    acceptedWeights(accepted, prior, w);
-    Eigen::Isometry3d next;
-    try {
-      next = fitRigid(s, d, w, degeneracy_ratio);
-    } catch (const DegenerateInput&) {
-      break;
-    }
-    const Eigen::Matrix3d sum = acceptedScatter(next, s, d, accepted);
-    const auto m = static_cast<double>(out.accepted_count);
-    cov = shrink(sum / (m * kappa), out.accepted_count, p) + reg;
-    out.T_target_source = next;
-    out.covariance = cov;
-    out.rounds = round + 1;
-    out.accepted_count = applyRule(next, s, d, cov, c, accepted);
-    std::size_t changed = 0;
-    for (std::size_t i = 0; i < prev.size(); ++i) changed += prev[i] != accepted[i] ? 1 : 0;
-    if (changed <= settledChanges(p, out.accepted_count)) {
-      out.converged = true;
-      break;
-    }
-    prev = accepted;
-  }
-  return out;
-}
-
-
-// The final fit on the accepted pairs by the loss of smallest estimated asymptotic variance
-// (AcceptanceParams::adaptive_loss). For a loss ρ(u) of the whitened norm with isotropic noise
-// the estimate's covariance is ∝ (E ψ² / 3) / (E (2 ψ/u + ψ′) / 3)²; least squares gives E u² / 3.
-// `out.weights` holds the accepted pairs' least-squares weights on entry.
-void adaptiveLossFit(const Points& s, const Points& d, double floor, double degeneracy_ratio,
-                     const Flags& accepted, AcceptanceResult& out) {
-  const Eigen::Index n = s.cols();
-  const Eigen::Matrix3d l_inv = whitening(out.covariance);
-  const auto distances = [&](const Eigen::Isometry3d& t, std::vector<double>& dist) {
-    const Eigen::Matrix3d r = t.linear();
-    const Eigen::Vector3d v = t.translation();
-    dist.assign(static_cast<std::size_t>(n), 0.0);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      if (accepted[static_cast<std::size_t>(i)]) {
-        dist[static_cast<std::size_t>(i)] = (l_inv * (r * s.col(i) + v - d.col(i))).norm();
-      }
-    }
-  };
-  std::vector<double> dist;
-  distances(out.T_target_source, dist);
-  std::vector<double> acc;
-  acc.reserve(out.accepted_count);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    if (accepted[static_cast<std::size_t>(i)]) acc.push_back(dist[static_cast<std::size_t>(i)]);
-  }
-  const double scale = detail::lossScale(acc, floor, out.covariance.trace());
-  if (!(scale > 0.0) || !std::isfinite(scale)) return;
-  const detail::Loss* best = detail::chooseLoss(acc, scale);
-  if (best == nullptr) return;
-  // The chosen loss by reweighting, Σ, ŝ and the accepted set fixed.
-  Eigen::Isometry3d t = out.T_target_source;
-  Eigen::VectorXd w(n);
-  const auto reweight = [&] {
-    for (Eigen::Index i = 0; i < n; ++i) {
-      w(i) = out.weights(i) * best->weight(dist[static_cast<std::size_t>(i)] / scale);
-    }
-  };
-  for (int it = 0; it < 20; ++it) {
-    reweight();
-    Eigen::Isometry3d next;
-    try {
-      next = fitRigid(s, d, w, degeneracy_ratio);
-    } catch (const DegenerateInput&) {
-      return;  // keep least squares on the accepted pairs
-    }
-    const double change = rotationAngle(next, t) + (next.translation() - t.translation()).norm() /
-                                                       std::sqrt(out.covariance.trace());
-    t = next;
-    distances(t, dist);
-    if (change < 1e-10) break;
-  }
-  reweight();
-  if (!(w.maxCoeff() > 0.0)) return;
-  out.weights = w;
-  out.T_target_source = t;
-  out.loss = best->tukey ? FinalLoss::Tukey : FinalLoss::Huber;
-  out.loss_k = best->k;
-}
 
 void validate(const AcceptanceParams& p, double floor) {
   detail::checkAcceptance(p, "kdereg::refitAccepted");
@@ -381,15 +213,9 @@ AcceptanceResult refitAccepted(const Points& source, const Points& target,
   if (!start_covariance.allFinite() || !(start_covariance.trace() > 0.0)) {
     cov0 = detail::densityStartCovariance(source, target, start, weights, params);
   }
-  Flags accepted;
-  AcceptanceResult out = acceptanceLoop(source, target, start, cov0, prior, params, scale_floor,
-                                        degeneracy_ratio, accepted);
-  acceptedWeights(accepted, prior, out.weights);
-  if (params.adaptive_loss && out.rounds > 0 && out.accepted_count >= 6) {
-    adaptiveLossFit(source, target, scale_floor, degeneracy_ratio, accepted, out);
-  }
-  out.accepted = boolsOf(accepted);
-  return out;
+  // The estimator's acceptance stage (src/pipeline.cpp), the one acceptance loop.
+  return detail::acceptOnView(PairView::of(source, target, prior), start, cov0, params,
+                              scale_floor, degeneracy_ratio, "kdereg::refitAccepted");
 }
 
 ConsensusResult consensusStart(const Points& source, const Points& target,
@@ -472,12 +298,12 @@ ConsensusResult consensusStart(const Points& source, const Points& target,
   const auto refine = [&] {
     const Eigen::Matrix3d cov0 =
         Eigen::Matrix3d::Identity() * (best_radius / lo.threshold) * (best_radius / lo.threshold);
-    Flags accepted;
-    const AcceptanceResult loop = acceptanceLoop(source, target, best_raw, cov0, prior, lo,
-                                                 scale_floor, degeneracy_ratio, accepted);
+    AcceptanceResult loop = detail::acceptOnView(PairView::of(source, target, prior), best_raw,
+                                                 cov0, lo, scale_floor, degeneracy_ratio,
+                                                 "kdereg::consensusStart");
     best.T_target_source = loop.T_target_source;
     best.accepted = loop.accepted_count;
-    best.accepted_pairs = boolsOf(accepted);
+    best.accepted_pairs = std::move(loop.accepted);
     best.covariance = loop.covariance;
     const double frac =
         std::min(1.0, static_cast<double>(loop.accepted_count) / static_cast<double>(n));

@@ -176,7 +176,9 @@ struct AcceptanceResult {
 /// squares on the accepted pairs (times `prior`) and re-estimates Σ, until the accepted set
 /// repeats. Mahalanobis
 /// distances make the rule follow anisotropic noise (camera depth) and keep it equivariant under
-/// rotations of either frame.
+/// rotations of either frame. This is the estimator's own acceptance stage (estimate() runs the
+/// same code after its density rounds); pairs with a non-finite coordinate are skipped (never
+/// accepted, weight 0).
 ///
 /// \param[in] source, target 3×n pairs
 /// \param[in] start          transform whose residuals start the rule

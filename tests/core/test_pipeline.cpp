@@ -54,8 +54,9 @@ double targetSpread(const Points& d) {
 
 // Below 2000 pairs the driver's stages are the public steps in order: least squares, the consensus
 // start, the density rounds (bandwidth from the consensus scale), refitAccepted() from the
-// consensus inliers' covariance with the adaptive loss. The driver sums the acceptance's fits in
-// passes, so the transforms agree to round-off, and the decisions exactly.
+// consensus inliers' covariance with the adaptive loss (refitAccepted() is the driver's
+// acceptance stage). The density rounds here sum their fits as fitRigid() does, the driver's in
+// blocks, so the transforms agree to round-off, and the decisions exactly.
 TEST(Pipeline, SmallSetsEqualThePublicStepsInOrder) {
   const Params params;
   for (unsigned seed = 0; seed < 5; ++seed) {

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -97,6 +98,29 @@ TEST(RefitAccepted, RejectsExactlyTheFarOutliersAndEqualsLeastSquaresOnTheRest) 
   EXPECT_TRUE(test::posesNear(a.T_target_source, fitRigid(p.source, p.target, acc), 1e-12, 1e-9));
   // Σ estimates the per-axis noise variance 1.
   EXPECT_NEAR(a.covariance.trace() / 3.0, 1.0, 0.25);
+}
+
+// refitAccepted() is the estimator's acceptance stage: a pair with a non-finite coordinate is
+// skipped (not accepted, weight 0) and the refit on the others equals the refit without it.
+TEST(RefitAccepted, SkipsNonFinitePairsAsTheEstimatorDoes) {
+  const Problem p = makeUniformOutliers(6, 150, 0.2);
+  const Eigen::VectorXd ones = Eigen::VectorXd::Ones(150);
+  Points s = p.source;
+  s(1, 17) = std::numeric_limits<double>::quiet_NaN();
+  const AcceptanceResult a = refitAccepted(s, p.target, p.truth, ones, Eigen::VectorXd(), {}, 1e-7);
+  EXPECT_FALSE(a.accepted[17]);
+  EXPECT_EQ(a.weights(17), 0.0);
+  ASSERT_TRUE(a.T_target_source.matrix().allFinite());
+  Points s2(3, 149), t2(3, 149);
+  for (Eigen::Index i = 0, j = 0; i < 150; ++i) {
+    if (i == 17) continue;
+    s2.col(j) = p.source.col(i);
+    t2.col(j++) = p.target.col(i);
+  }
+  const AcceptanceResult b =
+      refitAccepted(s2, t2, p.truth, Eigen::VectorXd::Ones(149), Eigen::VectorXd(), {}, 1e-7);
+  EXPECT_EQ(a.accepted_count, b.accepted_count);
+  EXPECT_TRUE(test::posesNear(a.T_target_source, b.T_target_source, 1e-12, 1e-9));
 }
 
 // Round 0's Σ from a start covariance of m pairs gets the same small-sample correction as every
