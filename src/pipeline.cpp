@@ -118,14 +118,7 @@ class Driver {
         n_(static_cast<Index>(view.size)) {}
 
   void run() {
-    const Validity valid = passes_.validate(view_);
-    checkPass0<S>(view_, valid, "kdereg::estimate");
-    m_ = static_cast<Index>(valid.count);
-    resetResult(result_, n_);
-    result_.used_pairs = static_cast<std::size_t>(m_);
-    result_.skipped_nonfinite = static_cast<std::size_t>(n_ - m_);
-    p0_ = passes_.p0();
-    q0_ = passes_.q0();
+    const Validity valid = passZero("kdereg::estimate");
     if (!(valid.fit.v[0] > 0.0)) {
       throw DegenerateInput("kdereg::estimate: all prior weights are zero");
     }
@@ -178,14 +171,7 @@ class Driver {
   // regularisation added) and the adaptive loss; the weights are not normalised.
   void runAcceptance(const Eigen::Isometry3d& start, const Eigen::Matrix3d& cov0, double floor,
                      const char* where) {
-    const Validity valid = passes_.validate(view_);
-    checkPass0<S>(view_, valid, where);
-    m_ = static_cast<Index>(valid.count);
-    resetResult(result_, n_);
-    result_.used_pairs = static_cast<std::size_t>(m_);
-    result_.skipped_nonfinite = static_cast<std::size_t>(n_ - m_);
-    p0_ = passes_.p0();
-    q0_ = passes_.q0();
+    passZero(where);
     floor_ = floor;
     t_ = start;
     given_cov0_ = cov0;
@@ -198,6 +184,20 @@ class Driver {
   bool settled() const { return settled_; }
 
  private:
+  // Pass 0 and its checks (InvalidInput messages start with `where`); the result reset, its
+  // counts, the reference pair.
+  Validity passZero(const char* where) {
+    const Validity valid = passes_.validate(view_);
+    checkPass0<S>(view_, valid, where);
+    m_ = static_cast<Index>(valid.count);
+    resetResult(result_, n_);
+    result_.used_pairs = static_cast<std::size_t>(m_);
+    result_.skipped_nonfinite = static_cast<std::size_t>(n_ - m_);
+    p0_ = passes_.p0();
+    q0_ = passes_.q0();
+    return valid;
+  }
+
   Eigen::Isometry3d fit(const detail::Fit& f) const {
     return detail::rigidFromMoments(f.moments(), p0_, q0_, params_.degeneracy_ratio);
   }
