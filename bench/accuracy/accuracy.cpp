@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The accuracy study of docs/ACCURACY.md: the seed paper's simulated eye-to-hand experiment
-// (Table 2, Fig. 3) and a sweep over outlier fraction × outlier kind × n against the robust
-// estimators users would pick instead. Every random draw comes from std::mt19937 seeded by the cell
+// (Table 2, Fig. 3) and a sweep over outlier fraction × outlier kind × n, with isotropic and with
+// depth-camera inlier noise, against the robust estimators users would pick instead. Every random draw comes from std::mt19937 seeded by the cell
 // and seed number, so a run is reproducible; the thread count only changes the wall time.
 //
 //   accuracy [--out DIR] [--seeds N] [--seeds-1000 N] [--paper-seeds N] [--threads T] [--quick]
@@ -41,6 +41,13 @@ using kdereg::Points;
 using Iso = Eigen::Isometry3d;
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kChi3Q99Root = 3.3682;  // sqrt of the 99% quantile of χ²₃: GNC's noise bound / σ
+// Depth-camera noise of the sweep: σ along the camera's viewing axis 3× the lateral σ, with the
+// isotropic cells' total variance 3σ²: lateral σ·sqrt(3/11), depth 3σ·sqrt(3/11).
+const double kDepthLateral = std::sqrt(3.0 / 11.0);
+constexpr double kDepthRatio = 3.0;
+// The 99% quantile of the depth noise's residual norm / σ (the generalised χ² of variances
+// 3/11 · (1, 1, 9); 10⁸ simulated draws, ±0.001): GNC's noise bound there.
+constexpr double kDepthQ99Root = 4.107;
 
 // ---------------------------------------------------------------- data
 struct Trial {
@@ -69,7 +76,9 @@ Eigen::Vector3d randomDirection(std::mt19937& rng) {
   return Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
 }
 
-enum class Kind { Gaussian, Gross, Uniform, Clustered, StudentT3 };
+// The noise and outliers of a cell. The *Depth kinds are Gaussian, Gross and Uniform with the
+// depth camera's inlier noise; appended so that the other kinds' seeds are unchanged.
+enum class Kind { Gaussian, Gross, Uniform, Clustered, StudentT3, Depth, GrossDepth, UniformDepth };
 const char* name(Kind k) {
   switch (k) {
     case Kind::Gaussian: return "gaussian";
@@ -77,8 +86,21 @@ const char* name(Kind k) {
     case Kind::Uniform: return "uniform";
     case Kind::Clustered: return "clustered";
     case Kind::StudentT3: return "student_t3";
+    case Kind::Depth: return "depth";
+    case Kind::GrossDepth: return "gross_depth";
+    case Kind::UniformDepth: return "uniform_depth";
   }
   return "?";
+}
+bool depthNoise(Kind k) { return k == Kind::Depth || k == Kind::GrossDepth || k == Kind::UniformDepth; }
+// The outliers of a kind: Gaussian for none.
+Kind outliersOf(Kind k) {
+  switch (k) {
+    case Kind::Depth: return Kind::Gaussian;
+    case Kind::GrossDepth: return Kind::Gross;
+    case Kind::UniformDepth: return Kind::Uniform;
+    default: return k;
+  }
 }
 
 struct Cell {
@@ -90,6 +112,10 @@ struct Cell {
 // Sweep data: source points uniform in a cube of half-size 100 (mm), a random rigid transform
 // (rotation uniform on SO(3), translation up to 500), target noise σ = 1 per axis; 40 noise-free
 // test pairs from the same cube. Outliers replace a random `fraction` of the targets.
+// Depth-camera noise (the *Depth kinds): the source frame is the camera's, its z axis the viewing
+// axis; the noise is drawn along the camera axes (σ_z = 3 σ_x = 3 σ_y, total variance 3σ²) and
+// rotated into the target frame by the true rotation, which gives the residuals d − T s the same
+// law as that noise on the source points.
 Trial makeSweepTrial(const Cell& cell, std::uint32_t seed) {
   constexpr double kSigma = 1.0, kHalf = 100.0;
   std::seed_seq seq{static_cast<std::uint32_t>(cell.n), static_cast<std::uint32_t>(cell.kind),
@@ -107,7 +133,14 @@ Trial makeSweepTrial(const Cell& cell, std::uint32_t seed) {
   for (int i = 0; i < n; ++i) tr.source.col(i) = Eigen::Vector3d(cube(rng), cube(rng), cube(rng));
   const Points clean = tr.truth * tr.source;
   tr.target = clean;
+  const Eigen::Vector3d depth_sigma(kDepthLateral, kDepthLateral, kDepthRatio * kDepthLateral);
   for (int i = 0; i < n; ++i) {
+    if (depthNoise(cell.kind)) {
+      Eigen::Vector3d e_camera;
+      for (int k = 0; k < 3; ++k) e_camera(k) = depth_sigma(k) * g(rng);
+      tr.target.col(i) += tr.truth.linear() * e_camera;
+      continue;
+    }
     for (int k = 0; k < 3; ++k) tr.target(k, i) += cell.kind == Kind::StudentT3 ? kSigma * t3(rng) : g(rng);
   }
   std::vector<int> idx(static_cast<std::size_t>(n));
@@ -116,11 +149,12 @@ Trial makeSweepTrial(const Cell& cell, std::uint32_t seed) {
   const int m = static_cast<int>(std::lround(cell.fraction * n));
   const Eigen::Vector3d lo = clean.rowwise().minCoeff(), hi = clean.rowwise().maxCoeff();
   const Eigen::Vector3d cluster_offset = mag(rng) * randomDirection(rng);
+  const Kind outliers = outliersOf(cell.kind);
   tr.inlier = Eigen::VectorXd::Ones(n);
   for (int j = 0; j < m; ++j) {
     const int i = idx[static_cast<std::size_t>(j)];
-    if (cell.kind != Kind::StudentT3 && cell.kind != Kind::Gaussian) tr.inlier(i) = 0.0;
-    switch (cell.kind) {
+    if (outliers != Kind::StudentT3 && outliers != Kind::Gaussian) tr.inlier(i) = 0.0;
+    switch (outliers) {
       case Kind::Gross: tr.target.col(i) += mag(rng) * randomDirection(rng); break;
       case Kind::Clustered: tr.target.col(i) += cluster_offset; break;
       case Kind::Uniform:
@@ -134,7 +168,7 @@ Trial makeSweepTrial(const Cell& cell, std::uint32_t seed) {
   tr.test_source.resize(3, 40);
   for (int i = 0; i < 40; ++i) tr.test_source.col(i) = Eigen::Vector3d(cube(rng), cube(rng), cube(rng));
   tr.test_target = tr.truth * tr.test_source;
-  tr.noise_bound = kChi3Q99Root * kSigma;
+  tr.noise_bound = (depthNoise(cell.kind) ? kDepthQ99Root : kChi3Q99Root) * kSigma;
   tr.ransac_threshold = 0.03 * spreadOf(tr.target);
   return tr;
 }
@@ -457,6 +491,10 @@ int main(int argc, char** argv) {
       for (double f : fractions) cells.push_back({n, k, f});
     }
     cells.push_back({n, Kind::StudentT3, 0.0});
+    cells.push_back({n, Kind::Depth, 0.0});
+    for (Kind k : {Kind::GrossDepth, Kind::UniformDepth}) {
+      for (double f : fractions) cells.push_back({n, k, f});
+    }
   }
   std::vector<CellResult> results(cells.size());
   std::vector<std::pair<int, int>> tasks;  // (cell, seed)
@@ -586,12 +624,16 @@ int main(int argc, char** argv) {
          << fmt(paper_mean[idef] / paper_mean[ihorn]) << " × Horn (target ≤ 0.76): "
          << (paper_mean[idef] <= 0.76 * paper_mean[ilse] ? "met" : "NOT met") << "\n\n";
   checks << "| target | n | kind | outliers | metric | default | reference | ratio | met |\n|---|---|---|---|---|---|---|---|---|\n";
-  int met = 0, total = 0;
+  // Counted apart: [0] the isotropic-noise cells, [1] the depth camera's.
+  int met_of[2] = {0, 0}, total_of[2] = {0, 0};
   for (const auto& r : results) {
     if (r.seeds == 0) continue;
-    const bool zero = r.cell.kind == Kind::Gaussian;
-    const bool le50 = (r.cell.kind == Kind::Gross || r.cell.kind == Kind::Uniform ||
-                       r.cell.kind == Kind::StudentT3) && r.cell.fraction <= 0.5;
+    int& met = met_of[depthNoise(r.cell.kind) ? 1 : 0];
+    int& total = total_of[depthNoise(r.cell.kind) ? 1 : 0];
+    const Kind outliers = outliersOf(r.cell.kind);
+    const bool zero = outliers == Kind::Gaussian;
+    const bool le50 = (outliers == Kind::Gross || outliers == Kind::Uniform ||
+                       outliers == Kind::StudentT3) && r.cell.fraction <= 0.5;
     for (int m = 0; m < 3; ++m) {
       const double ours = quantile(metricOf(r.per_method[idef], m), 0.5);
       if (zero) {
@@ -616,10 +658,13 @@ int main(int argc, char** argv) {
                << " | " << fmt(best) << " (" << who << ") | " << fmt(ours / best) << " | " << (ok ? "yes" : "**no**") << " |\n";
       }
     }
-    if (r.cell.kind == Kind::Uniform && r.cell.fraction >= 0.7) {
-      double base = 0;
+    if (outliers == Kind::Uniform && r.cell.fraction >= 0.7) {
+      double base = 0;  // the 0% cell of the same noise
       for (const auto& z : results) {
-        if (z.cell.n == r.cell.n && z.cell.kind == Kind::Gaussian) base = quantile(metricOf(z.per_method[idef], 0), 0.5);
+        if (z.cell.n == r.cell.n && outliersOf(z.cell.kind) == Kind::Gaussian &&
+            depthNoise(z.cell.kind) == depthNoise(r.cell.kind)) {
+          base = quantile(metricOf(z.per_method[idef], 0), 0.5);
+        }
       }
       const double ours = quantile(metricOf(r.per_method[ihigh], 0), 0.5);
       const double floor = quantile(metricOf(r.per_method[iorc], 0), 0.5);
@@ -628,11 +673,12 @@ int main(int argc, char** argv) {
       // The oracle (least squares on the true inliers) bounds what is reachable: with m of n pairs
       // inliers its error grows ~ sqrt(n / m) over the 0% value.
       checks << "| high_breakdown ≤ 2 × default's 0% (oracle: " << fmt(floor / base) << "×) | " << r.cell.n
-             << " | uniform | " << std::lround(100 * r.cell.fraction) << "% | rotation_deg | " << fmt(ours)
+             << " | " << name(r.cell.kind) << " | " << std::lround(100 * r.cell.fraction) << "% | rotation_deg | " << fmt(ours)
              << " | " << fmt(base) << " | " << fmt(ours / base) << " | " << (ok ? "yes" : "**no**") << " |\n";
     }
   }
-  checks << "\n" << met << " of " << total << " cell checks met.\n";
+  checks << "\n" << met_of[0] << " of " << total_of[0] << " cell checks met (isotropic noise).\n\n"
+         << met_of[1] << " of " << total_of[1] << " cell checks met (depth-camera noise).\n";
   md << checks.str();
   std::cout << checks.str();
   if (opt.real_repeats > 0) {
