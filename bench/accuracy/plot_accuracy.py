@@ -31,16 +31,20 @@ for r in csv.DictReader(open(f"{d}/sweep.csv")):
         sweep[(int(r["n"]), r["kind"], r["method"])][float(r["fraction"])] = float(r["median"])
 show = ["lse", "pcl_ransac", "tukey", "gnc_tls*", "welsch_pcl", "kde_paper", "kde_loo", "default",
         "high_breakdown"]
+# (outlier kind, its 0 % cell, title): the depth-camera cells start from their own 0 % cell.
+panels = [("gross", "gaussian", "gross outliers"), ("uniform", "gaussian", "uniform outliers"),
+          ("clustered", "gaussian", "clustered outliers"),
+          ("gross_depth", "depth", "gross, depth noise"), ("uniform_depth", "depth", "uniform, depth noise")]
 for n in sorted({k[0] for k in sweep}):
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4), sharey=True)
-    for ax, kind in zip(axes, ["gross", "uniform", "clustered"]):
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4), sharey=True)
+    for ax, (kind, zero, title) in zip(axes, panels):
         for m in show:
-            pts = dict(sweep.get((n, "gaussian", m), {}))
+            pts = dict(sweep.get((n, zero, m), {}))
             pts.update(sweep.get((n, kind, m), {}))
             xs = sorted(pts)
             ax.plot([100 * x for x in xs], [pts[x] for x in xs], marker=".", label=m)
         ax.set_yscale("log")
-        ax.set_title(f"n = {n}, {kind} outliers")
+        ax.set_title(f"n = {n}, {title}")
         ax.set_xlabel("outlier fraction (%)")
     axes[0].set_ylabel("median rotation error (deg)")
     axes[-1].legend(fontsize=7)
