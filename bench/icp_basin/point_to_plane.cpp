@@ -2,6 +2,7 @@
 // The ICP basin study's point-to-plane rows (point_to_plane.h).
 #include "point_to_plane.h"
 
+#include <pcl/registration/correspondence_rejection_kde.h>
 #include <pcl/registration/icp.h>
 #include <pcl/registration/icp_normals.h>
 
@@ -17,6 +18,17 @@ class CountingIcpWithNormals : public pcl::IterativeClosestPointWithNormals<Norm
   int iterations() const { return nr_iterations_; }
 };
 
+// A row's suffix ":reject=kde": CorrespondenceRejectorKDE after the other rejectors.
+const std::string kRejectKde = ":reject=kde";
+
+// The metric of `spec` (a row without its budget suffix); sets `reject_kde` if it ends in
+// kRejectKde.
+std::string metricOf(const std::string& spec, bool& reject_kde) {
+  const std::size_t n = kRejectKde.size();
+  reject_kde = spec.size() > n && spec.compare(spec.size() - n, n, kRejectKde) == 0;
+  return reject_kde ? spec.substr(0, spec.size() - n) : spec;
+}
+
 }  // namespace
 
 NormalCloud::Ptr withNormals(const Cloud& c, int k) {
@@ -25,17 +37,22 @@ NormalCloud::Ptr withNormals(const Cloud& c, int k) {
 
 bool isPointToPlaneRow(const std::string& row) {
   int budget = 0;
-  const std::string metric = withoutBudget(row, budget);
+  bool reject_kde = false;
+  const std::string metric = metricOf(withoutBudget(row, budget), reject_kde);
   return metric == "lls" || metric == "symmetric";
 }
 
 Outcome runPointToPlane(const Trial& t, const std::string& row, bool rejectors, const Options& o) {
   int budget = o.icp_iterations;
-  const std::string metric = withoutBudget(row, budget);
+  bool reject_kde = false;
+  const std::string metric = metricOf(withoutBudget(row, budget), reject_kde);
   if (metric != "lls" && metric != "symmetric") throw std::invalid_argument("unknown point-to-plane row " + row);
   CountingIcpWithNormals icp;  // TransformationEstimationPointToPlaneLLS unless symmetric
   if (metric == "symmetric") icp.setUseSymmetricObjective(true);
   configureIcp<NormalPoint>(icp, budget, t.diagonal, rejectors, o);
+  if (reject_kde) {
+    icp.addCorrespondenceRejector(pcl::make_shared<pcl::registration::CorrespondenceRejectorKDE>());
+  }
   icp.setInputSource(withNormals(*t.source, o.normals_k));
   icp.setInputTarget(withNormals(*t.target, o.normals_k));
   NormalCloud aligned;

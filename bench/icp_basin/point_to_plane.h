@@ -4,7 +4,9 @@
 /// \brief The ICP basin study's point-to-plane rows: pcl::IterativeClosestPointWithNormals with
 /// PCL's TransformationEstimationPointToPlaneLLS (`lls`) or its symmetric objective
 /// (`symmetric`, TransformationEstimationSymmetricPointToPlaneLLS), on clouds whose normals
-/// pcl::NormalEstimation computes from each cloud itself.
+/// pcl::NormalEstimation computes from each cloud itself; with the suffix `:reject=kde`
+/// (`lls:reject=kde`, `symmetric:reject=kde`) pcl::registration::CorrespondenceRejectorKDE
+/// (kdereg::Params::icp()) runs after the other rejectors.
 
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -25,7 +27,8 @@ using NormalCloud = pcl::PointCloud<NormalPoint>;
 /// estimateNormalsForIcp (icp_normals.h), which kdereg_icp's point-to-plane metrics use too.
 NormalCloud::Ptr withNormals(const Cloud& c, int k);
 
-/// Whether `row` (with its optional ":it=N") names a point-to-plane row: lls or symmetric.
+/// Whether `row` (with its optional ":reject=kde" and ":it=N") names a point-to-plane row: lls or
+/// symmetric.
 bool isPointToPlaneRow(const std::string& row);
 
 /// Runs ICP once for the point-to-plane row `row` on the trial: the source's normals from the
