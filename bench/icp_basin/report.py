@@ -29,7 +29,13 @@ peer; a tie goes to the setting first in the file); it joins every table. A sect
 follows the tables above: success per bin of `lls`, `symmetric` and `o3d:best`, the bins where
 `lls` succeeds in < 90 % of the starts, every Open3D setting's success per cell, each setting
 used for every cell against `o3d:best`, and per cell every row's b/c and verdict against `lls`
-and against `o3d:best` (b = starts where the reference succeeds and the row fails).
+and against `o3d:best` (b = starts where the reference succeeds and the row fails). For the KDE
+point-to-plane rows (`plane_kde...`, and any row `...:reject=kde` with PCL's
+CorrespondenceRejectorKDE) a table "Point-to-plane targets" follows: per cell the targets against
+`lls` (clean and two-scans: never significantly worse, median errors <= lls's where both succeed,
+iterations over all starts <= 1.2 x lls's; errors within ERROR_RESOLUTION count as equal;
+outliers and overlap: significantly better where lls
+succeeds in < 90 %) and against `o3d:best` (outliers and overlap: never significantly worse).
 """
 import csv
 import gzip
@@ -137,26 +143,40 @@ def check(key, rows, est, nbins, budget=DEFAULT_BUDGET):
     """(list of missed targets as text, per-bin verdicts vs svd, per-bin verdicts vs welsch)."""
     _, cond, _ = key
     svd, welsch = reference(rows, est, "svd"), reference(rows, est, "welsch")
-    missed = []
     vs_svd = {b: mcnemar(svd[b], rows[est][b]) for b in range(nbins)} if svd else {}
     vs_welsch = {b: mcnemar(welsch[b], rows[est][b]) for b in range(nbins)} if welsch else {}
-    if cond in CLEAN_LIKE:
-        worse = [b for b, v in vs_svd.items() if v[2] == "worse"]
-        if worse:
-            missed.append("worse than SVD in bin " + ",".join(map(str, worse)))
-        if svd:
-            n = budget_of(est, budget)
-            ms, me = all_starts_iterations(svd, n), all_starts_iterations(rows[est], n)
-            if ms is not None and me is not None and me > 1.5 * ms:
-                missed.append("iterations %g vs %g" % (me, ms))
-    else:
-        need = [b for b in range(nbins) if svd and rate(svd[b]) < 0.9 and vs_svd[b][2] != "better"]
-        if need:
-            missed.append("not better than SVD in bin " + ",".join(map(str, need)))
-        worse = [b for b, v in vs_welsch.items() if v[2] == "worse"]
-        if worse:
-            missed.append("worse than Welsch in bin " + ",".join(map(str, worse)))
+    n = budget_of(est, budget)
+    its = (all_starts_iterations(svd, n), all_starts_iterations(rows[est], n)) if svd else None
+    missed = missed_targets(cond, ("SVD", svd, vs_svd), ("Welsch", vs_welsch), its, 1.5)
     return missed, vs_svd, vs_welsch
+
+
+def missed_targets(cond, ref, peer, its, ratio, both=None):
+    """The targets a row misses in one cell, as text. `ref` = (name, per-bin outcomes, per-bin
+    verdicts against it), `peer` = (name, per-bin verdicts against it), `its` = all-starts iteration
+    medians (reference's, row's) or None, `both` = (starts, reference's, row's medians) where both
+    succeed, or None. Clean-like cells: never significantly worse than the reference, iterations
+    <= ratio x its, with `both` median errors <= its (within ERROR_RESOLUTION); otherwise
+    significantly better than the reference where it succeeds < 90 %, never worse than the peer."""
+    (name, outcomes, vs_ref), (peer_name, vs_peer) = ref, peer
+    missed = []
+    if cond in CLEAN_LIKE:
+        worse = [b for b, v in vs_ref.items() if v[2] == "worse"]
+        if worse:
+            missed.append("worse than %s in bin %s" % (name, ",".join(map(str, worse))))
+        if both and (both[2][0] > both[1][0] + ERROR_RESOLUTION or
+                     both[2][1] > both[1][1] + ERROR_RESOLUTION):
+            missed.append("median error above %s's where both succeed" % name)
+        if its and its[0] is not None and its[1] is not None and its[1] > ratio * its[0]:
+            missed.append("iterations %g vs %g" % (its[1], its[0]))
+    else:
+        need = [b for b in sorted(vs_ref) if rate(outcomes[b]) < 0.9 and vs_ref[b][2] != "better"]
+        if need:
+            missed.append("not better than %s in bin %s" % (name, ",".join(map(str, need))))
+        worse = [b for b, v in vs_peer.items() if v[2] == "worse"]
+        if worse:
+            missed.append("worse than %s in bin %s" % (peer_name, ",".join(map(str, worse))))
+    return missed
 
 
 LLS = "lls"
@@ -296,6 +316,98 @@ def point_to_plane_section(cells, nbins, budget, chosen):
             errors = all_starts_errors(per)
             line += ["%.3g" % errors[0], "%.3g" % errors[1]] if errors else ["", ""]
             line.append("%g" % all_starts_iterations(per, budget_of(est, budget)))
+            print("| " + " | ".join(line) + " |")
+
+
+# Median final errors (° and % of the diagonal) that differ by less than this are equal: PCL's ICP
+# runs in float, and converged poses of two rows differ by round-off of 1e-5 ° and %.
+ERROR_RESOLUTION = 1e-3
+
+
+def is_plane_kde_row(est):
+    """A KDE point-to-plane row with targets: the estimator `plane_kde...` or a row with PCL's
+    CorrespondenceRejectorKDE (`...:reject=kde...`)."""
+    return est.startswith("plane_kde") or ":reject=kde" in est
+
+
+def plane_check(key, rows, est, nbins, budget):
+    """(missed targets as text, per-bin verdicts vs lls, per-bin verdicts vs o3d:best, both-succeed
+    medians (starts, lls's, the row's) or None, all-starts iteration medians (lls's, the row's))."""
+    lls, best = reference(rows, est, LLS), rows.get(O3D_BEST)
+    vs_lls = {b: mcnemar(lls[b], rows[est][b]) for b in range(nbins)} if lls else {}
+    vs_best = {b: mcnemar(best[b], rows[est][b]) for b in range(nbins)} if best else {}
+    both, its = None, None
+    if lls:
+        pairs = both_succeed(lls, rows[est])
+        both = (len(pairs), medians(pairs, 0), medians(pairs, 1)) if pairs else None
+        n = budget_of(est, budget)
+        its = (all_starts_iterations(lls, n), all_starts_iterations(rows[est], n))
+    missed = missed_targets(key[1], (LLS, lls, vs_lls), (O3D_BEST, vs_best), its, 1.2, both)
+    return missed, vs_lls, vs_best, both, its
+
+
+def point_to_plane_targets(cells, nbins, budget):
+    """Per KDE point-to-plane row and cell, the targets against `lls` and `o3d:best`."""
+    names = list(OrderedDict.fromkeys(e for rows in cells.values() for e in rows
+                                      if is_plane_kde_row(e)))
+    if not names:
+        return
+    print("\n### Point-to-plane targets\n")
+    print("Clean and two-scans cells: never significantly worse than `lls` in any bin; median final "
+          "rotation and translation error <= lls's where both succeed (a difference below %g ° or %% "
+          "counts as equal: float round-off); median ICP iterations over "
+          "all starts (a failed start counted at the budget) <= 1.2 x lls's. Outlier and overlap "
+          "cells: significantly better than `lls` in every bin where lls succeeds in < 90 %% of the "
+          "starts; never significantly worse than `o3d:best`. Bins: clean-like bins worse than lls "
+          "/ all clean-like bins; bins where lls < 90 %% that the row wins / all such bins; bins worse "
+          "than o3d:best / all outlier and overlap bins.\n" % ERROR_RESOLUTION)
+    print("| row | cells meeting every target | clean-like: bins worse than lls | lls < 90 %: bins "
+          "better than lls | outliers, overlap: bins worse than o3d:best |")
+    print("|---|---|---|---|---|")
+    for e in names:
+        met = total = worse = clean_bins = low_won = low = vs_best_worse = other_bins = 0
+        for key, rows in cells.items():
+            if e not in rows or LLS not in rows:
+                continue
+            missed, vs_lls, vs_best, _, _ = plane_check(key, rows, e, nbins, budget)
+            total += 1
+            met += not missed
+            if key[1] in CLEAN_LIKE:
+                clean_bins += nbins
+                worse += sum(v[2] == "worse" for v in vs_lls.values())
+            else:
+                other_bins += nbins
+                vs_best_worse += sum(v[2] == "worse" for v in vs_best.values())
+                for b in range(nbins):
+                    if rate(rows[LLS][b]) < 0.9:
+                        low += 1
+                        low_won += vs_lls[b][2] == "better"
+        print("| %s | %d of %d | %d / %d | %d / %d | %d / %d |" % (
+            e, met, total, worse, clean_bins, low_won, low, vs_best_worse, other_bins))
+    for e in names:
+        print("\n#### Targets: %s\n" % e)
+        print("Per bin b/c verdict against `lls` (* where lls succeeds in < 90 %) and against "
+              "`o3d:best`; where both succeed (all bins): starts, median rotation error (°) and "
+              "translation error (% of the diagonal), lls / row; median ICP iterations over all "
+              "starts, lls / row.\n")
+        print("| cell | vs lls | vs o3d:best | both succeed | rotation ° | translation % | "
+              "iterations, all starts | targets |")
+        print("|---|---|---|---|---|---|---|---|")
+        for key, rows in cells.items():
+            if e not in rows or LLS not in rows:
+                continue
+            missed, vs_lls, vs_best, both, its = plane_check(key, rows, e, nbins, budget)
+            per = lambda vs, low: ", ".join("%d/%d %s%s" % (
+                v[0], v[1], MARK[v[2]], "*" if low and rate(rows[LLS][b]) < 0.9 else "")
+                for b, v in sorted(vs.items()))
+            line = [cell_name(key), per(vs_lls, key[1] not in CLEAN_LIKE), per(vs_best, False)]
+            if both:
+                line += ["%d" % both[0], "%.3g / %.3g" % (both[1][0], both[2][0]),
+                         "%.3g / %.3g" % (both[1][1], both[2][1])]
+            else:
+                line += ["0", "", ""]
+            line.append("%g / %g" % its if its else "")
+            line.append("met" if not missed else "; ".join(missed))
             print("| " + " | ".join(line) + " |")
 
 
@@ -439,6 +551,7 @@ def main():
 
     if any(LLS in rows or chosen.get(key) for key, rows in cells.items()):
         point_to_plane_section(cells, nbins, budget, chosen)
+        point_to_plane_targets(cells, nbins, budget)
 
     if plots:
         import matplotlib
