@@ -36,6 +36,8 @@ add_library(kdereg_core
   src/density_grid.cpp
   src/pass_kernels.cpp
   src/pipeline.cpp
+  src/plane_pipeline.cpp
+  src/density_1d.cpp
   src/sample_rounds.cpp
   src/pair_view.cpp
   src/pass_workspace.cpp
@@ -90,6 +92,7 @@ kdereg_set_warnings(kdereg_core)
 if(KDEREG_BUILD_PCL)
   include(KderegFindPCL)
   add_library(kdereg_pcl pcl_plugin/src/transformation_estimation_kde.cpp
+                         pcl_plugin/src/transformation_estimation_point_to_plane_kde.cpp
                          pcl_plugin/src/icp_kde.cpp
                          pcl_plugin/src/correspondence_rejection_kde.cpp
                          pcl_plugin/src/icp_normals.cpp)

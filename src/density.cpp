@@ -232,6 +232,27 @@ Eigen::Vector3d bandwidthOfSample(const Points& sample, Eigen::Index n,
   return ruleBandwidth(sample, n, params, scale_floor, centre_step);
 }
 
+ScalarBandwidth bandwidthOfScalars(std::vector<double>& sample, Eigen::Index n,
+                                   const DensityParams& params, double scale_floor) {
+  checkBandwidthParams(params);
+  if (sample.empty() || n < 1) throw InvalidInput("kdereg: no residuals to choose a bandwidth from");
+  ScalarBandwidth out;
+  out.median = kdereg::median(sample);
+  double mean_abs = 0.0;
+  for (double& x : sample) {
+    x = std::abs(x - out.median);
+    mean_abs += x;
+  }
+  mean_abs /= static_cast<double>(sample.size());
+  double sigma = kMadToSigma * kdereg::median(sample);
+  if (!(sigma > 0.0)) sigma = kMeanAdToSigma * mean_abs;
+  out.sigma = std::max(sigma, scale_floor);
+  out.h = params.bandwidth > 0.0 ? params.bandwidth
+                                 : params.bandwidth_scale * out.sigma *
+                                       std::pow(static_cast<double>(n), -1.0 / 5.0);
+  return out;
+}
+
 }  // namespace detail
 
 Eigen::VectorXd densityWeights(const Points& residuals, const Eigen::Vector3d& h,

@@ -57,6 +57,21 @@ bool roundIsSmall(const Eigen::Isometry3d& next, const Eigen::Isometry3d& t, con
   return dr < p.tolerance && dt <= p.tolerance * target_spread;
 }
 
+void resetResult(Result& result, Eigen::Index n) {
+  Eigen::VectorXd weights = std::move(result.weights), residuals = std::move(result.residuals);
+  std::vector<bool> accepted = std::move(result.accepted);
+  std::vector<Eigen::Vector3d> bandwidths = std::move(result.bandwidths);
+  result = Result{};
+  result.weights = std::move(weights);
+  result.residuals = std::move(residuals);
+  result.accepted = std::move(accepted);
+  result.accepted.clear();
+  result.bandwidths = std::move(bandwidths);
+  result.bandwidths.clear();
+  result.weights.resize(n);
+  result.residuals.resize(n);
+}
+
 void throwAllWeightsZero(int round, const Eigen::Vector3d& h) {
   std::ostringstream msg;
   msg << "kdereg::estimate: all density weights are zero in round " << round << " (bandwidth "

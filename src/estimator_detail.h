@@ -9,6 +9,12 @@
 
 namespace kdereg::detail {
 
+// The stratified sample of the driver's stages (the consensus start, the sampled density rounds,
+// the adaptive loss' statistics; both residual models): all usable pairs below 2 · kSampleHalf,
+// else kSampleHalf to 2 · kSampleHalf − 1 of them (one per window). The consensus start's cost is
+// its samples times this size; the loss' scale from 4096 pairs is within about 2%.
+inline constexpr Eigen::Index kSampleHalf = 4096;
+
 // InvalidInput for out-of-range Params fields, the message starting with `where` (the estimator's
 // "kdereg", the hand-eye solvers' names); the one check of Params for every caller.
 void validateParams(const Params& p, const char* where = "kdereg");
@@ -24,6 +30,9 @@ void validateView(const PairView& v);
 // (rotation < tolerance rad, translation ≤ tolerance × the target spread).
 bool roundIsSmall(const Eigen::Isometry3d& next, const Eigen::Isometry3d& t, const Params& p,
                   double target_spread);
+// Every field of `result` reset for an estimate of n pairs (both residual models' drivers set
+// each one); the per-pair vectors keep their storage when their size matches.
+void resetResult(Result& result, Eigen::Index n);
 // DegenerateInput: every density weight of a round is zero.
 [[noreturn]] void throwAllWeightsZero(int round, const Eigen::Vector3d& h);
 

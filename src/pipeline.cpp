@@ -53,10 +53,7 @@ using detail::Validity;
 // Usable pairs from which the density rounds are passes over the grid (the binned density's own
 // switch point).
 constexpr Index kGridMinPairs = kBinnedDensityMinResiduals;
-// The sample of the consensus start and of the adaptive loss' statistics: all usable pairs below
-// 2 · kSampleHalf, else kSampleHalf to 2 · kSampleHalf − 1 of them (one per window). The consensus
-// start's cost is its samples times this size; the loss' scale from 4096 pairs is within about 2%.
-constexpr Index kSampleHalf = 4096;
+using detail::kSampleHalf;
 
 // Whether the density rounds run on the copied usable pairs: the exact evaluator and weight
 // capping need every residual's density at once, and below kGridMinPairs the grid does not pay.
@@ -90,23 +87,6 @@ void checkPass0(const PairView& view, const Validity& valid) {
   throw InvalidInput(msg.str());
 }
 
-// Every field of `result` is set by the driver; the per-pair vectors keep their storage when
-// their size matches (every entry is written).
-void resetResult(Result& result, Index n) {
-  Eigen::VectorXd weights = std::move(result.weights), residuals = std::move(result.residuals);
-  std::vector<bool> accepted = std::move(result.accepted);
-  std::vector<Eigen::Vector3d> bandwidths = std::move(result.bandwidths);
-  result = Result{};
-  result.weights = std::move(weights);
-  result.residuals = std::move(residuals);
-  result.accepted = std::move(accepted);
-  result.accepted.clear();
-  result.bandwidths = std::move(bandwidths);
-  result.bandwidths.clear();
-  result.weights.resize(n);
-  result.residuals.resize(n);
-}
-
 template <typename S>
 class Driver {
  public:
@@ -118,7 +98,7 @@ class Driver {
     const Validity valid = passes_.validate(view_);
     checkPass0<S>(view_, valid);
     m_ = static_cast<Index>(valid.count);
-    resetResult(result_, n_);
+    detail::resetResult(result_, n_);
     result_.used_pairs = static_cast<std::size_t>(m_);
     result_.skipped_nonfinite = static_cast<std::size_t>(n_ - m_);
     p0_ = passes_.p0();
@@ -307,7 +287,7 @@ class Driver {
   void acceptance() {
     const AcceptanceParams& ap = params_.acceptance;
     const double c2 = ap.threshold * ap.threshold;
-    const double kappa = detail::chi5Cdf(c2) / detail::chi3Cdf(c2);
+    const double kappa = detail::truncatedVariance3(c2);
     const Eigen::Matrix3d reg = floor_ * floor_ * Eigen::Matrix3d::Identity();
     const double md = static_cast<double>(m_);
     Eigen::Matrix3d cov = startCovariance(kappa, reg);

@@ -246,7 +246,7 @@ AcceptanceResult acceptanceLoop(const Points& s, const Points& d, const Eigen::I
                                 Flags& accepted) {
   const Eigen::Index n = s.cols();
   const double c = p.threshold;
-  const double kappa = chi5Cdf(c * c) / chi3Cdf(c * c);
+  const double kappa = detail::truncatedVariance3(c * c);
   const Eigen::Matrix3d reg = floor * floor * Eigen::Matrix3d::Identity();
   AcceptanceResult out;
   out.T_target_source = start;

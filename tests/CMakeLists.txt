@@ -20,7 +20,7 @@ set(KDEREG_TEST_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
 set(_core_tests core/test_rigid_fit.cpp core/test_density.cpp core/test_estimator.cpp
   core/test_table_reader.cpp core/test_handeye.cpp core/test_fast_density.cpp
   core/test_robust_start.cpp core/test_stress.cpp core/test_handeye_target.cpp
-  core/test_icp_probe.cpp core/test_random.cpp core/test_pipeline.cpp)
+  core/test_icp_probe.cpp core/test_random.cpp core/test_pipeline.cpp core/test_point_to_plane.cpp)
 if(NOT KDEREG_BUILD_HANDEYE)
   list(REMOVE_ITEM _core_tests core/test_handeye.cpp core/test_handeye_target.cpp)
 endif()

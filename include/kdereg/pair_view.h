@@ -43,6 +43,12 @@ struct PairView {
   std::ptrdiff_t target_index_stride = 1;
   const void* prior = nullptr;              ///< optional: one weight ≥ 0 per pair
   std::ptrdiff_t prior_stride = 1;
+  /// Optional: the unit normal of each target point, read at target_normals[b · target_normal_stride
+  /// + 0..2] for target point b (same type as the coordinates, one per target point, so
+  /// `target_points` bounds it too). Read by estimatePointToPlane() (point_to_plane.h), which needs
+  /// it; estimate() ignores it. PCL's PointNormal: &cloud[0].normal_x, stride sizeof(PointNormal) / 4.
+  const void* target_normals = nullptr;
+  std::ptrdiff_t target_normal_stride = 3;  ///< elements between consecutive normals (≥ 3)
 
   /// \brief Largest `size` estimate() accepts (8.6·10⁹ pairs, 200 GiB of double coordinates).
   /// The density grid's fixed-point node counts scale with the number of pairs (2³² parts per unit
