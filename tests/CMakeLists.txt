@@ -40,7 +40,7 @@ gtest_discover_tests(kdereg_test_core DISCOVERY_TIMEOUT 60)
 if(KDEREG_BUILD_PCL)
   add_executable(kdereg_test_pcl pcl/test_plugin.cpp pcl/test_icp.cpp pcl/test_sample_consensus.cpp
     pcl/test_custom_point.cpp pcl/test_pcl_icp.cpp pcl/test_icp_kde.cpp
-    pcl/test_correspondence_rejection_kde.cpp)
+    pcl/test_correspondence_rejection_kde.cpp pcl/test_point_to_plane_kde.cpp)
   target_include_directories(kdereg_test_pcl PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(kdereg_test_pcl PRIVATE KDEREG_TEST_DATA_DIR="${KDEREG_TEST_DATA_DIR}")
   target_link_libraries(kdereg_test_pcl PRIVATE kdereg::pcl GTest::gtest_main)
