@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // kdereg_icp: pcl::IterativeClosestPoint between two .pcd files with the kernel-density estimator
-// (TransformationEstimationKDE) or PCL's SVD estimator inside, or point-to-plane ICP with PCL's
-// linear least-squares estimators; optionally with the KDE correspondence rejector. See
+// (TransformationEstimationKDE) or PCL's SVD estimator inside, or point-to-plane ICP with the
+// point-to-plane KDE estimator (TransformationEstimationPointToPlaneKDE) or PCL's linear
+// least-squares estimators; optionally with the KDE correspondence rejector. See
 // docs/TOOLS.md.
 #include <pcl/common/io.h>
 #include <pcl/console/print.h>
@@ -30,10 +31,11 @@ constexpr const char* kUsage =
     "Aligns SOURCE to TARGET with pcl::IterativeClosestPoint and prints the 4x4 T_target_source\n"
     "(maps source points into the target frame) as the last four lines of stdout.\n"
     "Any .pcd point type with x y z fields is accepted; non-finite points are dropped.\n"
-    "--metric point-to-plane and symmetric run PCL's linear least-squares estimators:\n"
-    "a KDE point-to-plane estimator is not available yet (--reject kde works with every metric).";
+    "--metric point-to-plane runs the KDE point-to-plane estimator (--estimator kde, the\n"
+    "default) or PCL's TransformationEstimationPointToPlaneLLS (--estimator svd); --metric\n"
+    "symmetric runs PCL's symmetric LLS (--reject kde works with every metric).";
 
-const char* const kPointToPlaneNote = "a KDE point-to-plane estimator is not available yet";
+const char* const kSymmetricNote = "a KDE symmetric estimator is not available";
 
 // The option combinations --metric, --normals*, --estimator, --two-phase and the KDE settings
 // allow. \throws UsageError
@@ -65,19 +67,19 @@ void checkCombinations(const IcpSettings& s, const NormalOptions& normals,
     throw UsageError("--normals-k and --normals-radius set estimated normals; --normals file "
                      "reads them");
   }
-  if (planes && est.kindGiven()) {
-    const char* lls = s.metric == Metric::Symmetric
-                          ? "TransformationEstimationSymmetricPointToPlaneLLS"
-                          : "TransformationEstimationPointToPlaneLLS";
-    throw UsageError("--estimator " + std::string(est.name()) + " is point-to-point only; " +
-                     metric + " runs PCL's " + lls + " (" + kPointToPlaneNote +
+  const bool symmetric = s.metric == Metric::Symmetric;
+  if (symmetric && est.kindGiven()) {
+    throw UsageError("--estimator " + std::string(est.name()) + " applies to point-to-point and "
+                     "point-to-plane; " + metric + " runs PCL's "
+                     "TransformationEstimationSymmetricPointToPlaneLLS (" + kSymmetricNote +
                      "; add --reject kde to drop gross correspondences)");
   }
   if (planes && s.two_phase) {
-    throw UsageError("--two-phase needs the KDE estimator, which is point-to-point only (" +
-                     std::string(kPointToPlaneNote) + ")");
+    throw UsageError("--two-phase is point-to-point only (pcl::IterativeClosestPointKDE's "
+                     "refinement is point-to-point least squares)");
   }
-  if (planes && !kde_rejector && est.settingsGiven()) {
+  const bool plane_kde = s.metric == Metric::PointToPlane && est.kind() == EstimatorKind::Kde;
+  if (planes && !plane_kde && !kde_rejector && est.settingsGiven()) {
     throw UsageError("the KDE settings (--preset, --kde-iterations, ...) configure the KDE "
                      "estimator and --reject kde; with " + metric +
                      " and no --reject kde nothing uses them");
@@ -126,13 +128,14 @@ int run(int argc, char** argv) {
       ("two-phase", po::bool_switch(&s.two_phase),
        "pcl::IterativeClosestPointKDE: ICP with the KDE estimator, then least squares from its "
        "result within the iterations left, keeping the pose that lands more source points on "
-       "the target (docs/ICP.md); needs a KDE estimator (point-to-point)")
+       "the target (docs/ICP.md); needs a KDE estimator (point-to-point only)")
       ("metric", po::value<std::string>(&s.metric_name)->default_value(s.metric_name),
        "what ICP minimises: point-to-point (the --estimator) | point-to-plane "
-       "(pcl::IterativeClosestPointWithNormals with TransformationEstimationPointToPlaneLLS) | "
-       "symmetric (TransformationEstimationSymmetricPointToPlaneLLS). The point-to-plane metrics "
-       "use PCL's linear least squares: a KDE point-to-plane estimator is not available yet, so "
-       "--estimator and --two-phase are point-to-point only; --reject kde makes them robust")
+       "(pcl::IterativeClosestPointWithNormals with TransformationEstimationPointToPlaneKDE and "
+       "the KDE settings for --estimator kde, TransformationEstimationPointToPlaneLLS for "
+       "--estimator svd) | symmetric (TransformationEstimationSymmetricPointToPlaneLLS; "
+       "no --estimator). --two-phase is point-to-point only; --reject kde works with every "
+       "metric")
       ("normals", po::value<std::string>(&normals.mode)->default_value(normals.mode),
        "point-to-plane metrics: auto (from the .pcd's normal_x normal_y normal_z when it has "
        "them, else estimated) | file | estimate (pcl::NormalEstimation)")
@@ -198,7 +201,7 @@ int run(int argc, char** argv) {
     say("normals in %.1f ms", step.ms());
   }
 
-  const IcpOutcome r = planes ? alignWithNormals(src_n, tgt_n, s, rejectors, guess, say)
+  const IcpOutcome r = planes ? alignWithNormals(src_n, tgt_n, s, est, rejectors, guess, say)
                               : alignPointToPoint(src, tgt, s, est, rejectors, guess, say);
   const Eigen::Isometry3d& T_target_source = r.T_target_source;
 
@@ -209,8 +212,10 @@ int run(int argc, char** argv) {
     saveIntensityCloud(out.weights_pcd, *src, T_target_source, r.weights);
   }
   if (!out.matrix.empty()) writeFileAtomically(out.matrix, matrix_text);
-  const std::string estimator_name =
-      !planes ? est.name() : s.metric == Metric::Symmetric ? "symmetric_lls" : "lls";
+  const bool plane_kde = usesPlaneKde(s, est);
+  const std::string estimator_name = !planes || plane_kde ? est.name()
+                                     : s.metric == Metric::Symmetric ? "symmetric_lls"
+                                                                     : "lls";
   if (!out.json.empty()) {
     nlohmann::json doc;
     stampReport(doc, kTool);
@@ -220,16 +225,17 @@ int run(int argc, char** argv) {
     doc["iterations"] = r.log.size();
     doc["fitness_score"] = r.fitness_score;
     doc["metric"] = metricName(s.metric);
-    if (planes) {
+    if (planes && !plane_kde) {
       doc["estimator"] = {{"name", estimator_name},
                           {"class", s.metric == Metric::Symmetric
                                         ? "TransformationEstimationSymmetricPointToPlaneLLS"
-                                        : "TransformationEstimationPointToPlaneLLS"},
-                          {"note", kPointToPlaneNote}};
-      doc["normals"] = {{"source", src_report.json()}, {"target", tgt_report.json()}};
+                                        : "TransformationEstimationPointToPlaneLLS"}};
+      if (s.metric == Metric::Symmetric) doc["estimator"]["note"] = kSymmetricNote;
     } else {
       doc["estimator"] = est.json();
+      if (planes) doc["estimator"]["class"] = "TransformationEstimationPointToPlaneKDE";
     }
+    if (planes) doc["normals"] = {{"source", src_report.json()}, {"target", tgt_report.json()}};
     if (kdeRejector()) doc["kde_rejector"] = est.settingsJson();
     doc["source"] = cloudJson(source);
     doc["source"]["used"] = src->size();
@@ -260,7 +266,7 @@ int run(int argc, char** argv) {
                           {"time_ms", e.ms}};
       j["bandwidth"] = e.has_kde ? vectorJson(e.bandwidth) : nlohmann::json();
       if (!r.two_phase.is_null()) j["phase"] = e.refinement ? "refinement" : "robust";
-      if (!planes && est.kind() == EstimatorKind::Kde && !e.refinement) {
+      if ((!planes || plane_kde) && est.kind() == EstimatorKind::Kde && !e.refinement) {
         j["kde_rounds"] = e.kde_rounds;
         j["kde_termination"] = e.termination;
         j["kde_step"] = e.step;
@@ -281,7 +287,10 @@ int run(int argc, char** argv) {
   say("outputs written in %.1f ms; total %.1f ms", step.ms(), total.ms());
   if (!r.two_phase_summary.empty()) std::cerr << kTool << ": " << r.two_phase_summary << "\n";
   std::cerr << kTool << ": " << estimator_name;
-  if (planes) std::cerr << " (" << metricName(s.metric) << "; " << kPointToPlaneNote << ")";
+  if (planes) {
+    std::cerr << " (" << metricName(s.metric)
+              << (plane_kde ? ": TransformationEstimationPointToPlaneKDE" : "") << ")";
+  }
   std::cerr << ": " << (r.converged ? "converged" : "did not converge") << " (" << r.convergence
             << ") after " << r.log.size() << " iterations, fitness score " << r.fitness_score
             << "\n";

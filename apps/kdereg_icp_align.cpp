@@ -10,6 +10,7 @@
 #include <pcl/registration/icp.h>
 #include <pcl/registration/icp_kde.h>
 #include <pcl/registration/transformation_estimation_kde.h>
+#include <pcl/registration/transformation_estimation_point_to_plane_kde.h>
 #include <pcl/registration/transformation_estimation_svd.h>
 
 #include <cmath>
@@ -26,12 +27,10 @@ using Criteria = pcl::registration::DefaultConvergenceCriteria<float>;
 using RejectorKde = pcl::registration::CorrespondenceRejectorKDE;
 using Rejectors = std::vector<pcl::registration::CorrespondenceRejector::Ptr>;
 
-// The estimator with a count of its ICP calls, so that the log tells the two phases of
-// --two-phase apart (the refinement's estimator is another object).
-template <typename P>
-class CountedKde : public pcl::registration::TransformationEstimationKDE<P, P> {
-  using Base = pcl::registration::TransformationEstimationKDE<P, P>;
-
+// The estimator (point-to-point or point-to-plane KDE) with a count of its ICP calls, so that the
+// log tells the two phases of --two-phase apart (the refinement's estimator is another object).
+template <typename P, typename Base>
+class Counted : public Base {
  public:
   using Base::Base;
   using Base::estimateRigidTransformation;
@@ -43,6 +42,21 @@ class CountedKde : public pcl::registration::TransformationEstimationKDE<P, P> {
   }
   mutable std::size_t calls = 0;
 };
+template <typename P>
+using CountedKde = Counted<P, pcl::registration::TransformationEstimationKDE<P, P>>;
+template <typename P>
+using CountedPlaneKde = Counted<P, pcl::registration::TransformationEstimationPointToPlaneKDE<P, P>>;
+
+// The step the point-to-point estimator's probe took ("robust" for the point-to-plane one, which
+// has no probe).
+template <typename P>
+std::string stepName(const CountedKde<P>& kde) {
+  return kdereg::toString(kde.getLastStep());
+}
+template <typename P>
+std::string stepName(const CountedPlaneKde<P>&) {
+  return kdereg::toString(kdereg::ProbeStep::Robust);
+}
 
 const char* stateName(Criteria::ConvergenceState s) {
   switch (s) {
@@ -122,12 +136,12 @@ double meanSquaredDistance(const pcl::PointCloud<P>& src, const pcl::Indices& si
 
 // Runs `icp` (configured here with the settings and rejectors) and logs every iteration. `kde` is
 // its KDE estimator if it has one, `two_phase` the object itself if it is IterativeClosestPointKDE.
-template <typename P>
+template <typename P, typename Kde>
 IcpOutcome runIcp(pcl::IterativeClosestPoint<P, P>& icp,
                   const typename pcl::PointCloud<P>::Ptr& src,
                   const typename pcl::PointCloud<P>::Ptr& tgt, const IcpSettings& s,
                   const Rejectors& rejectors, const Eigen::Matrix4d& guess, const Progress& say,
-                  const CountedKde<P>* kde, const pcl::IterativeClosestPointKDE<P, P>* two_phase) {
+                  const Kde* kde, const pcl::IterativeClosestPointKDE<P, P>* two_phase) {
   using PointCloud = pcl::PointCloud<P>;
   Stopwatch step;
   auto tree = pcl::make_shared<pcl::search::KdTree<P>>();
@@ -176,7 +190,7 @@ IcpOutcome runIcp(pcl::IterativeClosestPoint<P, P>& icp,
           const kdereg::Result r = kde->getLastResult();
           entry.kde_rounds = r.iterations;
           entry.termination = kdereg::toString(r.termination);
-          entry.step = kdereg::toString(kde->getLastStep());
+          entry.step = stepName<P>(*kde);
           if (!r.bandwidths.empty()) {
             entry.has_kde = true;
             entry.bandwidth = r.bandwidths.back();
@@ -319,17 +333,29 @@ IcpOutcome alignPointToPoint(const Cloud::Ptr& src, const Cloud::Ptr& tgt, const
     icp->setTransformationEstimation(
         pcl::make_shared<pcl::registration::TransformationEstimationSVD<Point, Point>>());
   }
-  return runIcp<Point>(*icp, src, tgt, s, rejectors, guess, say, kde.get(),
+  return runIcp<Point, CountedKde<Point>>(*icp, src, tgt, s, rejectors, guess, say, kde.get(),
                        dynamic_cast<const IcpKde*>(icp.get()));
 }
 
 IcpOutcome alignWithNormals(const NormalCloud::Ptr& src, const NormalCloud::Ptr& tgt,
-                            const IcpSettings& s, const Rejectors& rejectors,
-                            const Eigen::Matrix4d& guess, const Progress& say) {
-  // TransformationEstimationPointToPlaneLLS, or its symmetric objective (PCL 1.13).
+                            const IcpSettings& s, const EstimatorOptions& est,
+                            const Rejectors& rejectors, const Eigen::Matrix4d& guess,
+                            const Progress& say) {
+  // TransformationEstimationPointToPlaneKDE, TransformationEstimationPointToPlaneLLS or its
+  // symmetric objective (PCL 1.13).
   pcl::IterativeClosestPointWithNormals<NormalPoint, NormalPoint> icp;
   icp.setUseSymmetricObjective(s.metric == Metric::Symmetric);
-  return runIcp<NormalPoint>(icp, src, tgt, s, rejectors, guess, say, nullptr, nullptr);
+  pcl::shared_ptr<CountedPlaneKde<NormalPoint>> kde;
+  if (usesPlaneKde(s, est)) {
+    kde = pcl::make_shared<CountedPlaneKde<NormalPoint>>(est.params());
+    icp.setTransformationEstimation(kde);
+  }
+  return runIcp<NormalPoint, CountedPlaneKde<NormalPoint>>(icp, src, tgt, s, rejectors, guess,
+                                                           say, kde.get(), nullptr);
+}
+
+bool usesPlaneKde(const IcpSettings& s, const EstimatorOptions& est) {
+  return s.metric == Metric::PointToPlane && est.kind() == EstimatorKind::Kde;
 }
 
 }  // namespace kdereg::apps

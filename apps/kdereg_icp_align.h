@@ -2,7 +2,8 @@
 #pragma once
 // kdereg_icp's ICP runs: point-to-point (pcl::IterativeClosestPoint or IterativeClosestPointKDE
 // with the KDE or SVD estimator) and point-to-plane / symmetric
-// (pcl::IterativeClosestPointWithNormals with PCL's linear least-squares estimators), with the
+// (pcl::IterativeClosestPointWithNormals with TransformationEstimationPointToPlaneKDE or PCL's
+// linear least-squares estimators), with the
 // correspondence rejectors of --reject and a log of every iteration. See docs/TOOLS.md.
 
 #include <pcl/point_cloud.h>
@@ -27,7 +28,8 @@ using NormalCloud = pcl::PointCloud<NormalPoint>;
 /// --metric: what ICP minimises.
 enum class Metric {
   PointToPoint,  ///< Σ ‖T s − d‖² (or its KDE-weighted form): --estimator kde | svd
-  PointToPlane,  ///< Σ (n_d · (T s − d))²: TransformationEstimationPointToPlaneLLS
+  PointToPlane,  ///< Σ (n_d · (T s − d))² (or its KDE-weighted form): TransformationEstimation-
+                 ///< PointToPlaneKDE (--estimator kde) | PointToPlaneLLS (--estimator svd)
   Symmetric,  ///< Σ ((n_s + n_d) · (T s − d))²: TransformationEstimationSymmetricPointToPlaneLLS
 };
 /// "point-to-point", "point-to-plane" or "symmetric".
@@ -96,11 +98,17 @@ IcpOutcome alignPointToPoint(
     const std::vector<pcl::registration::CorrespondenceRejector::Ptr>& rejectors,
     const Eigen::Matrix4d& guess, const Progress& say);
 
-/// Point-to-plane or symmetric ICP (s.metric) of `src` to `tgt`, whose normals must be finite.
-/// \throws kdereg::InvalidInput when an iteration finds too few correspondences
+/// Point-to-plane or symmetric ICP (s.metric) of `src` to `tgt`, whose normals must be finite;
+/// point-to-plane with the KDE estimator when usesPlaneKde().
+/// \throws kdereg::InvalidInput when an iteration finds too few correspondences or a KDE estimate
+///         fails
 IcpOutcome alignWithNormals(
     const NormalCloud::Ptr& src, const NormalCloud::Ptr& tgt, const IcpSettings& s,
+    const EstimatorOptions& est,
     const std::vector<pcl::registration::CorrespondenceRejector::Ptr>& rejectors,
     const Eigen::Matrix4d& guess, const Progress& say);
+/// Whether the point-to-plane metric runs TransformationEstimationPointToPlaneKDE (--estimator kde,
+/// the default) rather than PCL's PointToPlaneLLS (--estimator svd: least squares).
+bool usesPlaneKde(const IcpSettings& s, const EstimatorOptions& est);
 
 }  // namespace kdereg::apps

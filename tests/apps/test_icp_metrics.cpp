@@ -73,11 +73,14 @@ class IcpMetrics : public test::ToolTest {
 };
 
 // Every metric recovers the move of bun0 (normals read from both files), and the report names the
-// metric, the estimator and where the normals came from.
+// metric, the estimator (point-to-plane: TransformationEstimationPointToPlaneKDE by default, with a
+// KDE entry in every iteration of the log; PCL's LLS with --estimator svd) and where the normals
+// came from.
 TEST_F(IcpMetrics, EachMetricRecoversAKnownMoveOfBun0) {
   const Moved m = movedBun0(0, true, 0.0, "moved.pcd");
-  for (const char* metric : {"point-to-point", "point-to-plane", "symmetric"}) {
-    const std::string json = path(std::string(metric) + ".json");
+  for (const std::string metric :
+       {"point-to-point", "point-to-plane", "point-to-plane --estimator svd", "symmetric"}) {
+    const std::string json = path("metric.json");
     const ToolRun r = run(kIcp, kBun0 + " " + m.path + distance(m.diagonal) + " --metric " +
                                     metric + " --json " + json);
     ASSERT_EQ(r.code, 0) << metric << ": " << r.err;
@@ -86,17 +89,29 @@ TEST_F(IcpMetrics, EachMetricRecoversAKnownMoveOfBun0) {
     std::printf(
         "[ measured ] kdereg_icp --metric %s, bun0 moved by 3° / 1 %%: error (deg + %% of "
         "diagonal) %.3g after %zu iterations\n",
-        metric, e, j.at("log").size());
+        metric.c_str(), e, j.at("log").size());
     EXPECT_LT(e, 0.05) << metric;
-    EXPECT_EQ(j.at("metric"), metric);
-    if (std::string(metric) == "point-to-point") {
+    EXPECT_EQ(j.at("metric"), metric.substr(0, metric.find(' ')));
+    if (metric == "point-to-point") {
       EXPECT_EQ(j.at("estimator").at("name"), "kde");
       EXPECT_FALSE(j.contains("normals"));
+    } else if (metric == "point-to-plane") {
+      EXPECT_EQ(j.at("estimator").at("name"), "kde");
+      EXPECT_EQ(j.at("estimator").at("class"), "TransformationEstimationPointToPlaneKDE");
+      EXPECT_EQ(j.at("estimator").at("preset"), "icp");
+      for (const auto& entry : j.at("log")) {
+        EXPECT_GE(entry.at("kde_rounds").get<int>(), 1) << entry;
+        EXPECT_TRUE(entry.at("bandwidth").is_array()) << entry;
+      }
+      EXPECT_NE(r.err.find("TransformationEstimationPointToPlaneKDE"), std::string::npos) << r.err;
     } else {
-      EXPECT_EQ(j.at("estimator").at("name"),
-                std::string(metric) == "symmetric" ? "symmetric_lls" : "lls");
-      EXPECT_NE(j.at("estimator").at("note").get<std::string>().find("not available yet"),
-                std::string::npos);
+      EXPECT_EQ(j.at("estimator").at("name"), metric == "symmetric" ? "symmetric_lls" : "lls");
+      EXPECT_EQ(j.at("estimator").at("class"),
+                metric == "symmetric" ? "TransformationEstimationSymmetricPointToPlaneLLS"
+                                      : "TransformationEstimationPointToPlaneLLS");
+      EXPECT_FALSE(j.at("log").at(0).contains("kde_rounds"));
+    }
+    if (metric != "point-to-point") {
       EXPECT_EQ(j.at("normals").at("source").at("from"), "file");
       EXPECT_EQ(j.at("normals").at("target").at("from"), "file");
       EXPECT_NE(r.err.find("normals from the file"), std::string::npos) << r.err;
@@ -161,7 +176,7 @@ TEST_F(IcpMetrics, RejectKdeImprovesEveryMetricOnAClutteredTarget) {
     std::string options;
   };
   const std::vector<Run> runs = {{"point-to-point (svd)", " --estimator svd"},
-                                 {"point-to-plane", " --metric point-to-plane"},
+                                 {"point-to-plane (lls)", " --metric point-to-plane --estimator svd"},
                                  {"symmetric", " --metric symmetric"}};
   for (const Run& run_case : runs) {
     double sum_with = 0.0, sum_without = 0.0;
@@ -193,11 +208,36 @@ TEST_F(IcpMetrics, RejectKdeImprovesEveryMetricOnAClutteredTarget) {
   }
 }
 
+// The same cluttered target: point-to-plane with its default estimator
+// (TransformationEstimationPointToPlaneKDE) against PCL's LLS (--estimator svd).
+TEST_F(IcpMetrics, PointToPlaneKdeBeatsLlsOnAClutteredTarget) {
+  double sum_kde = 0.0, sum_lls = 0.0;
+  for (unsigned seed = 0; seed < 3; ++seed) {
+    const Moved m = movedBun0(seed, false, 0.3, "clutter" + std::to_string(seed) + ".pcd");
+    const std::string base = kBun0 + " " + m.path + distance(m.diagonal) + " --metric point-to-plane";
+    const ToolRun kde = run(kIcp, base);
+    const ToolRun lls = run(kIcp, base + " --estimator svd");
+    ASSERT_EQ(kde.code, 0) << kde.err;
+    ASSERT_EQ(lls.code, 0) << lls.err;
+    const double e_kde = poseError(isometry(lastMatrix(kde.out)), m.truth, m.diagonal);
+    const double e_lls = poseError(isometry(lastMatrix(lls.out)), m.truth, m.diagonal);
+    std::printf(
+        "[ measured ] kdereg_icp --metric point-to-plane, bun0 with 30%% clutter, seed %u: error "
+        "(deg + %% of diagonal) %.4g (KDE), %.4g (--estimator svd: LLS)\n",
+        seed, e_kde, e_lls);
+    EXPECT_LT(e_kde, e_lls) << "seed " << seed;
+    sum_kde += e_kde;
+    sum_lls += e_lls;
+  }
+  EXPECT_LT(sum_kde, 0.5 * sum_lls);
+}
+
 // The real scans at partial overlap (bun4 sees part of bun0): --reject kde brings each metric near
 // the Stanford registration, which each misses by degrees without it.
 TEST_F(IcpMetrics, RejectKdeBringsEveryMetricNearTheStanfordPoseOfBun4) {
   const Eigen::Isometry3d truth = test::stanfordBun4FromBun0();
-  for (const char* metric : {"point-to-point --estimator svd", "point-to-plane", "symmetric"}) {
+  for (const char* metric :
+       {"point-to-point --estimator svd", "point-to-plane --estimator svd", "symmetric"}) {
     const std::string base =
         kBun0 + " " + kBun4 + " --max-correspondence-distance 0.05 --metric " + metric;
     const ToolRun with = run(kIcp, base + " --reject kde");
@@ -216,7 +256,7 @@ TEST_F(IcpMetrics, RejectKdeBringsEveryMetricNearTheStanfordPoseOfBun4) {
   }
 }
 
-TEST_F(IcpMetrics, HelpNamesTheMetricsTheNormalOptionsAndTheMissingKdePointToPlane) {
+TEST_F(IcpMetrics, HelpNamesTheMetricsTheNormalOptionsAndThePointToPlaneEstimators) {
   const ToolRun help = run(kIcp, "--help");
   ASSERT_EQ(help.code, 0);
   // The option texts wrap: compare with every run of blanks and line breaks as one space.
@@ -227,7 +267,8 @@ TEST_F(IcpMetrics, HelpNamesTheMetricsTheNormalOptionsAndTheMissingKdePointToPla
   }
   for (const char* part :
        {"--metric arg (=point-to-point)", "--normals arg (=auto)", "--normals-k arg (=20)",
-        "--normals-radius arg (=0)", "a KDE point-to-plane estimator is not available yet",
+        "--normals-radius arg (=0)",
+        "the KDE settings for --estimator kde", "onPointToPlaneLLS for --estimator svd",
         "| kde (drops the pairs whose residuals the KDE estimate's acceptance"}) {
     EXPECT_NE(text.find(part), std::string::npos) << part << " missing from:\n" << help.out;
   }
@@ -255,13 +296,13 @@ TEST_P(IcpMetricCombinations, ExitNonZeroWithOneLineAndNoOutput) {
 }
 
 const BadCombination kBadCombinations[] = {
-    {"KdeEstimatorWithPointToPlane", "--metric point-to-plane --estimator kde", 2,
-     "a KDE point-to-plane estimator is not available yet"},
+    {"KdeEstimatorWithSymmetric", "--metric symmetric --estimator kde", 2,
+     "a KDE symmetric estimator is not available"},
     {"SvdEstimatorWithSymmetric", "--metric symmetric --estimator svd", 2,
-     "--estimator svd is point-to-point only"},
+     "--estimator svd applies to point-to-point and point-to-plane"},
     {"TwoPhaseWithPointToPlane", "--metric point-to-plane --two-phase", 2,
-     "--two-phase needs the KDE estimator, which is point-to-point only"},
-    {"KdeSettingsWithNothingToUseThem", "--metric point-to-plane --preset paper", 2,
+     "--two-phase is point-to-point only"},
+    {"KdeSettingsWithNothingToUseThem", "--metric symmetric --preset paper", 2,
      "nothing uses them"},
     {"NormalsWithPointToPoint", "--normals-k 10", 2, "applies to --metric point-to-plane"},
     {"NormalsKAndRadius", "--metric point-to-plane --normals-k 10 --normals-radius 0.01", 2,
