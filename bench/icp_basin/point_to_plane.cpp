@@ -4,6 +4,7 @@
 
 #include <pcl/registration/icp.h>
 #include <pcl/registration/icp_normals.h>
+#include <pcl/registration/transformation_estimation_point_to_plane_kde.h>
 
 #include <stdexcept>
 
@@ -26,15 +27,21 @@ NormalCloud::Ptr withNormals(const Cloud& c, int k) {
 bool isPointToPlaneRow(const std::string& row) {
   int budget = 0;
   const std::string metric = withoutBudget(row, budget);
-  return metric == "lls" || metric == "symmetric";
+  return metric == "lls" || metric == "symmetric" || metric == "plane_kde";
 }
 
 Outcome runPointToPlane(const Trial& t, const std::string& row, bool rejectors, const Options& o) {
   int budget = o.icp_iterations;
   const std::string metric = withoutBudget(row, budget);
-  if (metric != "lls" && metric != "symmetric") throw std::invalid_argument("unknown point-to-plane row " + row);
-  CountingIcpWithNormals icp;  // TransformationEstimationPointToPlaneLLS unless symmetric
+  if (!isPointToPlaneRow(metric)) throw std::invalid_argument("unknown point-to-plane row " + row);
+  CountingIcpWithNormals icp;  // TransformationEstimationPointToPlaneLLS unless set below
   if (metric == "symmetric") icp.setUseSymmetricObjective(true);
+  if (metric == "plane_kde") {
+    // kdereg::Params::icp(), the estimator's default.
+    icp.setTransformationEstimation(
+        pcl::make_shared<pcl::registration::TransformationEstimationPointToPlaneKDE<NormalPoint,
+                                                                                   NormalPoint>>());
+  }
   configureIcp<NormalPoint>(icp, budget, t.diagonal, rejectors, o);
   icp.setInputSource(withNormals(*t.source, o.normals_k));
   icp.setInputTarget(withNormals(*t.target, o.normals_k));

@@ -2,9 +2,10 @@
 #pragma once
 /// \file point_to_plane.h
 /// \brief The ICP basin study's point-to-plane rows: pcl::IterativeClosestPointWithNormals with
-/// PCL's TransformationEstimationPointToPlaneLLS (`lls`) or its symmetric objective
-/// (`symmetric`, TransformationEstimationSymmetricPointToPlaneLLS), on clouds whose normals
-/// pcl::NormalEstimation computes from each cloud itself.
+/// PCL's TransformationEstimationPointToPlaneLLS (`lls`), its symmetric objective (`symmetric`,
+/// TransformationEstimationSymmetricPointToPlaneLLS) or kdereg's
+/// TransformationEstimationPointToPlaneKDE with Params::icp() (`plane_kde`), each in the same
+/// configuration, on clouds whose normals pcl::NormalEstimation computes from each cloud itself.
 
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -25,7 +26,8 @@ using NormalCloud = pcl::PointCloud<NormalPoint>;
 /// estimateNormalsForIcp (icp_normals.h), which kdereg_icp's point-to-plane metrics use too.
 NormalCloud::Ptr withNormals(const Cloud& c, int k);
 
-/// Whether `row` (with its optional ":it=N") names a point-to-plane row: lls or symmetric.
+/// Whether `row` (with its optional ":it=N") names a point-to-plane row: lls, symmetric or
+/// plane_kde.
 bool isPointToPlaneRow(const std::string& row);
 
 /// Runs ICP once for the point-to-plane row `row` on the trial: the source's normals from the
