@@ -5,6 +5,7 @@
 #include <pcl/registration/correspondence_rejection_kde.h>
 #include <pcl/registration/icp.h>
 #include <pcl/registration/icp_normals.h>
+#include <pcl/registration/transformation_estimation_point_to_plane_kde.h>
 
 #include <stdexcept>
 
@@ -39,16 +40,22 @@ bool isPointToPlaneRow(const std::string& row) {
   int budget = 0;
   bool reject_kde = false;
   const std::string metric = metricOf(withoutBudget(row, budget), reject_kde);
-  return metric == "lls" || metric == "symmetric";
+  return metric == "lls" || metric == "symmetric" || metric == "plane_kde";
 }
 
 Outcome runPointToPlane(const Trial& t, const std::string& row, bool rejectors, const Options& o) {
   int budget = o.icp_iterations;
   bool reject_kde = false;
   const std::string metric = metricOf(withoutBudget(row, budget), reject_kde);
-  if (metric != "lls" && metric != "symmetric") throw std::invalid_argument("unknown point-to-plane row " + row);
-  CountingIcpWithNormals icp;  // TransformationEstimationPointToPlaneLLS unless symmetric
+  if (!isPointToPlaneRow(metric)) throw std::invalid_argument("unknown point-to-plane row " + row);
+  CountingIcpWithNormals icp;  // TransformationEstimationPointToPlaneLLS unless set below
   if (metric == "symmetric") icp.setUseSymmetricObjective(true);
+  if (metric == "plane_kde") {
+    // kdereg::Params::icp(), the estimator's default.
+    icp.setTransformationEstimation(
+        pcl::make_shared<pcl::registration::TransformationEstimationPointToPlaneKDE<NormalPoint,
+                                                                                   NormalPoint>>());
+  }
   configureIcp<NormalPoint>(icp, budget, t.diagonal, rejectors, o);
   if (reject_kde) {
     icp.addCorrespondenceRejector(pcl::make_shared<pcl::registration::CorrespondenceRejectorKDE>());
