@@ -410,7 +410,7 @@ class PlaneDriver {
           out.sum_r2 += r * r;
           if (acc) {
             out.fit.add(j, r, v_.w(k));
-            out.scatter.add(j, r, 1.0);
+            if (v_.prior) out.scatter.add(j, r, 1.0);
           }
         }
         return out;
@@ -420,7 +420,9 @@ class PlaneDriver {
         a.changed += o.changed;
         a.sum_r2 += o.sum_r2;
       });
-      const double accepted = rule.scatter.count;
+      // Without priors the refit's moments are the scatter's (unit weights).
+      const PlaneMoments& scatter = v_.prior ? rule.scatter : rule.fit;
+      const double accepted = scatter.count;
       result_.accepted_count = static_cast<std::size_t>(accepted);
       result_.residual_covariance = Eigen::Matrix3d::Zero();
       result_.residual_covariance(0, 0) = var;
@@ -437,7 +439,7 @@ class PlaneDriver {
       } catch (const DegenerateInput&) {
         break;
       }
-      var = detail::shrinkVariance(std::max(rule.scatter.after(step), 0.0) / (accepted * kappa),
+      var = detail::shrinkVariance(std::max(scatter.after(step), 0.0) / (accepted * kappa),
                                    static_cast<std::size_t>(accepted), ap) + reg;
       t_ = poseOfStep(step) * t_;
     }

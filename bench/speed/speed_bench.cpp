@@ -18,6 +18,8 @@
 #include <pcl/registration/icp.h>
 #include <pcl/registration/icp_kde.h>
 #include <pcl/registration/transformation_estimation_kde.h>
+#include <pcl/registration/transformation_estimation_point_to_plane_kde.h>
+#include <pcl/registration/transformation_estimation_point_to_plane_lls.h>
 #include <pcl/registration/transformation_estimation_svd.h>
 
 #include <algorithm>
@@ -274,6 +276,59 @@ void BM_Interleaved(benchmark::State& state) {
 BENCHMARK(BM_Interleaved)
     ->Arg(150)->Arg(10000)->Arg(100000)->Arg(1000000)
     ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(5.0);
+
+// ------------------------------------------------------------------ point-to-plane, interleaved
+// One point-to-plane estimate: PCL's TransformationEstimationPointToPlaneLLS against
+// TransformationEstimationPointToPlaneKDE (Params::icp()), called in turn on the same n pairs per
+// iteration (as BM_Interleaved); counters: medians (ms) and kde_x_lls. Pairs: targets uniform in a
+// 2 m cube with random unit normals, sources the truth's preimage of a point up to 5 cm along the
+// target's plane, N(0, 5 mm) along the normal, 10 % gross errors of 5-50 cm along it.
+void BM_PointToPlaneInterleaved(benchmark::State& state) {
+  using NormalCloud = pcl::PointCloud<pcl::PointNormal>;
+  const long n = state.range(0);
+  NormalCloud src(static_cast<std::uint32_t>(n), 1), tgt(static_cast<std::uint32_t>(n), 1);
+  std::mt19937 rng(7);
+  std::normal_distribution<float> g(0.f, 1.f);
+  std::uniform_real_distribution<float> u(-1.f, 1.f), gross(0.05f, 0.5f), pick(0.f, 1.f);
+  const Eigen::Affine3f truth(Eigen::AngleAxisf(0.03f, Eigen::Vector3f(1, 2, 3).normalized()));
+  for (long i = 0; i < n; ++i) {
+    auto& d = tgt[static_cast<std::size_t>(i)];
+    d.getVector3fMap() = Eigen::Vector3f(u(rng), u(rng), u(rng));
+    d.getNormalVector3fMap() = Eigen::Vector3f(g(rng), g(rng), g(rng)).normalized();
+    const Eigen::Vector3f along = d.getNormalVector3fMap().unitOrthogonal();
+    const float off = 0.005f * g(rng) + (pick(rng) < 0.1f ? gross(rng) : 0.f);
+    src[static_cast<std::size_t>(i)].getVector3fMap() =
+        truth.inverse() * (d.getVector3fMap() + 0.05f * u(rng) * along +
+                           off * d.getNormalVector3fMap());
+  }
+  const pcl::registration::TransformationEstimationPointToPlaneLLS<pcl::PointNormal,
+                                                                   pcl::PointNormal> lls;
+  const pcl::registration::TransformationEstimationPointToPlaneKDE<pcl::PointNormal,
+                                                                   pcl::PointNormal> kde;
+  std::vector<double> ms[2];
+  Eigen::Matrix4f t;
+  for (auto _ : state) {
+    for (int k = 0; k < 2; ++k) {
+      const auto t0 = std::chrono::steady_clock::now();
+      if (k == 0) lls.estimateRigidTransformation(src, tgt, t);
+      if (k == 1) kde.estimateRigidTransformation(src, tgt, t);
+      benchmark::DoNotOptimize(t.data());
+      ms[k].push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    }
+  }
+  double med[2];
+  for (int k = 0; k < 2; ++k) {
+    std::nth_element(ms[k].begin(), ms[k].begin() + static_cast<std::ptrdiff_t>(ms[k].size() / 2),
+                     ms[k].end());
+    med[k] = ms[k][ms[k].size() / 2];
+  }
+  state.counters["lls_ms"] = med[0];
+  state.counters["kde_ms"] = med[1];
+  state.counters["kde_x_lls"] = med[1] / med[0];
+}
+BENCHMARK(BM_PointToPlaneInterleaved)
+    ->Arg(10000)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(3.0);
 
 // ------------------------------------------------------------------ hand-eye scale (core API)
 void BM_HandEye150(benchmark::State& state) {
