@@ -95,8 +95,8 @@ TEST(PointToPlane, CleanPairsRecoverTheTruth) {
     EXPECT_LT(rotationError(r.T_target_source, p.truth), 1e-9) << n;
     EXPECT_LT((r.T_target_source.translation() - p.truth.translation()).norm(), 1e-9) << n;
     EXPECT_EQ(r.used_pairs, static_cast<std::size_t>(n));
+    ASSERT_GT(r.iterations, 0);
     ASSERT_EQ(r.bandwidths.size(), static_cast<std::size_t>(r.iterations));
-    EXPECT_GT(r.iterations, 0);
     EXPECT_EQ(r.bandwidths.front()(1), 0.0);
     EXPECT_DOUBLE_EQ(r.weights.maxCoeff(), 1.0);
   }
@@ -127,6 +127,7 @@ TEST(PointToPlane, GrossErrorsAlongNormals) {
     EXPECT_LT(err, 3.0 * oracle_err + 1e-6) << n << " oracle " << oracle_err;
     EXPECT_GT(lls_err, 10.0 * err) << n;
     // The rule rejects the gross errors (all of them are beyond 12 σ).
+    ASSERT_EQ(r.accepted.size(), p.inlier.size());
     std::size_t wrong = 0;
     for (std::size_t i = 0; i < p.inlier.size(); ++i) wrong += r.accepted[i] != p.inlier[i];
     EXPECT_LT(static_cast<double>(wrong), 0.01 * static_cast<double>(n)) << n;
@@ -184,6 +185,7 @@ TEST(PointToPlane, NonFiniteNormalsAreSkippedAndCounted) {
   EXPECT_EQ(r.used_pairs, 2000u - 21u);
   EXPECT_TRUE(std::isnan(r.residuals(5)));
   EXPECT_EQ(r.weights(100), 0.0);
+  ASSERT_EQ(r.accepted.size(), 2000u);
   EXPECT_FALSE(r.accepted[100]);
   EXPECT_LT(poseError(r.T_target_source, p.truth), 1e-9);
 }
