@@ -256,6 +256,26 @@ TEST_F(IcpMetrics, RejectKdeBringsEveryMetricNearTheStanfordPoseOfBun4) {
   }
 }
 
+// The same scans with point-to-plane's default estimator (TransformationEstimationPointToPlaneKDE),
+// without a rejector: nearer the Stanford registration than PCL's LLS.
+TEST_F(IcpMetrics, PointToPlaneKdeNearerTheStanfordPoseOfBun4ThanLls) {
+  const Eigen::Isometry3d truth = test::stanfordBun4FromBun0();
+  const std::string base =
+      kBun0 + " " + kBun4 + " --max-correspondence-distance 0.05 --metric point-to-plane";
+  const ToolRun kde = run(kIcp, base);
+  const ToolRun lls = run(kIcp, base + " --estimator svd");
+  ASSERT_EQ(kde.code, 0) << kde.err;
+  ASSERT_EQ(lls.code, 0) << lls.err;
+  const auto degrees = [&](const ToolRun& r) {
+    return rotationAngle(isometry(lastMatrix(r.out)), truth) * 180.0 / M_PI;
+  };
+  std::printf(
+      "[ measured ] kdereg_icp --metric point-to-plane bun0 -> bun4: rotation error to the "
+      "Stanford registration %.2f deg (KDE), %.2f (--estimator svd: LLS)\n",
+      degrees(kde), degrees(lls));
+  EXPECT_LT(2.0 * degrees(kde), degrees(lls));
+}
+
 TEST_F(IcpMetrics, HelpNamesTheMetricsTheNormalOptionsAndThePointToPlaneEstimators) {
   const ToolRun help = run(kIcp, "--help");
   ASSERT_EQ(help.code, 0);
