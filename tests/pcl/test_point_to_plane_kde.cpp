@@ -15,6 +15,8 @@
 #include <cstdio>
 #include <numeric>
 #include <random>
+#include <string>
+#include <type_traits>
 #include <vector>
 
 #include "pcl/pcl_test_utils.h"
@@ -183,6 +185,46 @@ TEST(PointToPlaneKde, NoRoundsIsPclsLls) {
     EXPECT_LT((m - expected).cwiseAbs().maxCoeff(), 1e-5) << m << "\n" << expected;
   }
   EXPECT_EQ(kde.getLastResult().termination, kdereg::Termination::LeastSquares);
+}
+
+// Every precompiled point type with normals (same type both sides), Scalar float and double: the
+// same estimate as PointNormal's on the same pairs, and max_iterations = 0 equal to PCL's LLS.
+template <typename P>
+class PointToPlaneKdeTypes : public ::testing::Test {};
+using NormalTypes = ::testing::Types<pcl::PointNormal, pcl::PointXYZRGBNormal, pcl::PointXYZINormal>;
+class NormalTypeNames {
+ public:
+  template <typename T>
+  static std::string GetName(int) {
+    if (std::is_same<T, pcl::PointNormal>::value) return "PointNormal";
+    if (std::is_same<T, pcl::PointXYZRGBNormal>::value) return "PointXYZRGBNormal";
+    return "PointXYZINormal";
+  }
+};
+TYPED_TEST_SUITE(PointToPlaneKdeTypes, NormalTypes, NormalTypeNames);
+
+TYPED_TEST(PointToPlaneKdeTypes, SameEstimateAsPointNormalAndNoRoundsIsLls) {
+  using P = TypeParam;
+  const Scene s = makeScene(7, 0.3);
+  pcl::PointCloud<P> src, tgt;
+  pcl::copyPointCloud(*s.source, src);
+  pcl::copyPointCloud(*s.target, tgt);
+  Eigen::Matrix4f reference, got;
+  PlaneKde().estimateRigidTransformation(*s.source, *s.target, reference);
+  pcl::registration::TransformationEstimationPointToPlaneKDE<P, P> kde;
+  kde.estimateRigidTransformation(src, tgt, got);
+  EXPECT_TRUE(kde.lastEstimateSucceeded()) << kde.getLastError();
+  EXPECT_LT((got - reference).cwiseAbs().maxCoeff(), 1e-6);
+  Eigen::Matrix4d got_d;
+  pcl::registration::TransformationEstimationPointToPlaneKDE<P, P, double> kde_d;
+  kde_d.estimateRigidTransformation(src, tgt, got_d);
+  EXPECT_LT((got_d.cast<float>() - reference).cwiseAbs().maxCoeff(), 1e-6);
+  kde.setMaximumIterations(0);
+  kde.estimateRigidTransformation(src, tgt, got);
+  Eigen::Matrix4f lls;
+  pcl::registration::TransformationEstimationPointToPlaneLLS<P, P>().estimateRigidTransformation(
+      src, tgt, lls);
+  EXPECT_LT((got - lls).cwiseAbs().maxCoeff(), 1e-5);
 }
 
 TEST(PointToPlaneKde, BadInputIsIdentityAndAnError) {
