@@ -47,17 +47,6 @@ using CountedKde = Counted<P, pcl::registration::TransformationEstimationKDE<P, 
 template <typename P>
 using CountedPlaneKde = Counted<P, pcl::registration::TransformationEstimationPointToPlaneKDE<P, P>>;
 
-// The step the point-to-point estimator's probe took ("robust" for the point-to-plane one, which
-// has no probe).
-template <typename P>
-std::string stepName(const CountedKde<P>& kde) {
-  return kdereg::toString(kde.getLastStep());
-}
-template <typename P>
-std::string stepName(const CountedPlaneKde<P>&) {
-  return kdereg::toString(kdereg::ProbeStep::Robust);
-}
-
 const char* stateName(Criteria::ConvergenceState s) {
   switch (s) {
     case Criteria::CONVERGENCE_CRITERIA_NOT_CONVERGED: return "not_converged";
@@ -190,7 +179,7 @@ IcpOutcome runIcp(pcl::IterativeClosestPoint<P, P>& icp,
           const kdereg::Result r = kde->getLastResult();
           entry.kde_rounds = r.iterations;
           entry.termination = kdereg::toString(r.termination);
-          entry.step = stepName<P>(*kde);
+          entry.step = kdereg::toString(kde->getLastStep());
           if (!r.bandwidths.empty()) {
             entry.has_kde = true;
             entry.bandwidth = r.bandwidths.back();

@@ -6,11 +6,13 @@
 #include <cstdint>
 #include <limits>
 #include <sstream>
+#include <string>
 #include <utility>
 #include <vector>
 
 #include "estimator_detail.h"
 #include "kdereg/errors.h"
+#include "kdereg/point_to_plane.h"
 #include "kdereg/rigid_fit.h"
 
 namespace kdereg {
@@ -37,6 +39,31 @@ void forFinitePairsTyped(const PairView& v, F&& f) {
     const S* b = tgt + j * v.target_stride;
     const Eigen::Vector3d s(a[0], a[1], a[2]), d(b[0], b[1], b[2]);
     if (s.allFinite() && d.allFinite()) f(s, d);
+  }
+}
+
+// forFinitePairsTyped() with the target normal: f(s, d, n) for the pairs whose normal is finite
+// too (the indices were checked by a forFinitePairs() pass of the same call).
+template <typename S, typename F>
+void forFinitePairsNormalTyped(const PairView& v, F&& f) {
+  for (std::size_t k = 0; k < v.size; ++k) {
+    const auto kk = static_cast<std::ptrdiff_t>(k);
+    const std::ptrdiff_t i = v.source_index ? v.source_index[kk * v.source_index_stride] : kk;
+    const std::ptrdiff_t j = v.target_index ? v.target_index[kk * v.target_index_stride] : kk;
+    const S* a = static_cast<const S*>(v.source) + i * v.source_stride;
+    const S* b = static_cast<const S*>(v.target) + j * v.target_stride;
+    const S* c = static_cast<const S*>(v.target_normals) + j * v.target_normal_stride;
+    const Eigen::Vector3d s(a[0], a[1], a[2]), d(b[0], b[1], b[2]), n(c[0], c[1], c[2]);
+    if (s.allFinite() && d.allFinite() && n.allFinite()) f(s, d, n);
+  }
+}
+
+template <typename F>
+void forFinitePairsNormal(const PairView& v, F&& f) {
+  if (v.type == PairView::Type::Float) {
+    forFinitePairsNormalTyped<float>(v, std::forward<F>(f));
+  } else {
+    forFinitePairsNormalTyped<double>(v, std::forward<F>(f));
   }
 }
 
@@ -75,6 +102,13 @@ double displacement(const PairView& v, const Eigen::Isometry3d& x) {
 std::vector<double> distances(const PairView& v) {
   std::vector<double> r;
   r.reserve(v.size);
+  if (v.target_normals != nullptr) {
+    // Point-to-plane: the distance along the target normal (the indices checked first).
+    forFinitePairs(v, [](const Eigen::Vector3d&, const Eigen::Vector3d&) {});
+    forFinitePairsNormal(v, [&](const Eigen::Vector3d& s, const Eigen::Vector3d& d,
+                                const Eigen::Vector3d& n) { r.push_back(std::abs(n.dot(s - d))); });
+    return r;
+  }
   forFinitePairs(v, [&](const Eigen::Vector3d& s, const Eigen::Vector3d& d) {
     r.push_back((s - d).norm());
   });
@@ -127,10 +161,25 @@ void IcpProbe::reset() {
   delta_ = 0.0;
 }
 
+namespace {
+// The estimate of the registration's model: point-to-plane when the view carries target normals.
+void fitOf(const PairView& pairs, const Params& params, Result& result) {
+  if (pairs.target_normals != nullptr) {
+    estimatePointToPlane(pairs, params, result);
+  } else {
+    estimate(pairs, params, result);
+  }
+}
+}  // namespace
+
 Eigen::Isometry3d IcpProbe::step(const PairView& pairs, std::size_t source_points,
                                  const Params& params, Result& result) {
   // The probe reads the pairs itself (scores, spreads) before estimate() would check them.
   detail::validateView(pairs);
+  if (pairs.target_normals != nullptr && pairs.target_normal_stride < 3) {
+    throw InvalidInput("kdereg::IcpProbe::step: target normal stride " +
+                       std::to_string(pairs.target_normal_stride) + " must be at least 3");
+  }
   const double points = static_cast<double>(std::max<std::size_t>(1, source_points));
   const auto score = [&](const std::vector<double>& r) {
     const double inv = 1.0 / (2.0 * delta_ * delta_);
@@ -148,7 +197,7 @@ Eigen::Isometry3d IcpProbe::step(const PairView& pairs, std::size_t source_point
   Eigen::Isometry3d increment;
   if (phase_ == ProbePhase::Probing) {
     const double now = score(distances(pairs));
-    estimate(pairs, Params::leastSquares(), result);
+    fitOf(pairs, Params::leastSquares(), result);
     const bool ls_settled = rotationSettled(result.T_target_source) &&
                             translationSettled(result.T_target_source, sourceSpread(pairs));
     last_score_ = now;
@@ -161,7 +210,7 @@ Eigen::Isometry3d IcpProbe::step(const PairView& pairs, std::size_t source_point
       last_step_ = ProbeStep::LeastSquares;
     }
   } else {
-    estimate(pairs, params, result);
+    fitOf(pairs, params, result);
     increment = result.T_target_source;
     last_step_ = ProbeStep::Robust;
     // Least squares is a candidate only for an estimator that starts from it: with the
@@ -171,7 +220,7 @@ Eigen::Isometry3d IcpProbe::step(const PairView& pairs, std::size_t source_point
         !params.consensus.enabled && (!params_.settled_trigger || rotationSettled(increment))) {
       const double spread = sourceSpread(pairs);
       if (!params_.settled_trigger || translationSettled(increment, spread)) {
-        estimate(pairs, Params::leastSquares(), scratch_);
+        fitOf(pairs, Params::leastSquares(), scratch_);
         if (displacement(pairs, increment) <
             params_.trigger_ratio * displacement(pairs, scratch_.T_target_source)) {
           std::vector<double> r = distances(pairs);

@@ -73,6 +73,13 @@ const char* toString(ProbePhase p);
 /// Alignment score of a pose: s = (1/m) Σ_i exp(−r_i² / (2 δ²)) over the finite pairs, r_i the
 /// pair's distance, m the number of source points of the registration (`source_points`; a point
 /// without a pair scores 0), δ the median r_i at the kept pose (at least 1e-9 × the spread).
+/// The estimates are point-to-point (estimate()) unless the pairs carry target normals
+/// (PairView::target_normals): then every estimate, robust and least squares alike, is
+/// estimatePointToPlane() (point_to_plane.h) and r_i in the score is the distance along the
+/// target normal, |nᵀ(s − d)| (pairs with a non-finite normal score 0): in a dense cloud the point
+/// distances of nearest neighbours stay near the point spacing at any small misalignment, so they
+/// do not tell two poses apart (measured on cturtle onto itself: the score moved by 1–6 % while
+/// least squares converged, and the probe returned to the worse kept pose).
 /// Deterministic; not thread-safe (one object per registration).
 class IcpProbe {
  public:

@@ -114,7 +114,7 @@ TEST(PointToPlaneKde, InIcpWithNormalsMatchesLlsOnCleanData) {
     EXPECT_LT(poseError(t_lls, s.truth, s.diagonal), 0.15) << seed;
     EXPECT_LT(poseError(t_kde, t_lls, s.diagonal), 0.02) << seed;
     EXPECT_EQ(kde->getWeights().size(), kde->getLastResult().residuals.size());
-    EXPECT_GT(kde->getLastResult().accepted_count, 0u);
+    EXPECT_GT(kde->getLastResult().used_pairs, 0u);
   }
 }
 
@@ -137,6 +137,45 @@ TEST(PointToPlaneKde, InIcpWithNormalsConvergesWithSourceClutterWhereLlsDoesNot)
     sum_lls += e_lls;
   }
   EXPECT_LT(5.0 * sum_kde, sum_lls);
+}
+
+// A clean scan onto itself (cturtle_subset, 4020 points, from a 3° / 1 % start): most pairs lie on
+// planes that already agree along their normals, so the robust steps alone stop short; the
+// least-squares probe (on by default) follows LLS to its pose. Disabled, the estimator stops early.
+TEST(PointToPlaneKde, ProbeFollowsLlsOnACleanScanOntoItself) {
+  const auto xyz = kdereg::test::loadTestCloud<pcl::PointXYZ>("cturtle_subset.pcd");
+  Scene s;
+  s.diagonal = diagonalOf(*xyz);
+  s.source = s.target = pcl::registration::estimateNormalsForIcp(*xyz);
+  s.truth = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d start = Eigen::Isometry3d::Identity();
+  start.linear() =
+      Eigen::AngleAxisd(3.0 * M_PI / 180.0, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  start.translation() = Eigen::Vector3d(0.6, -0.5, 0.4).normalized() * 0.01 * s.diagonal;
+  const auto run = [&](const pcl::registration::TransformationEstimation<Point, Point>::Ptr& e) {
+    pcl::IterativeClosestPointWithNormals<Point, Point> icp;
+    if (e) icp.setTransformationEstimation(e);
+    icp.setInputSource(s.source);
+    icp.setInputTarget(s.target);
+    icp.setMaximumIterations(50);
+    icp.setTransformationEpsilon(1e-8);
+    icp.setMaxCorrespondenceDistance(0.1 * s.diagonal);
+    Cloud aligned;
+    icp.align(aligned, start.matrix().cast<float>());
+    return poseError(kdereg::test::toIsometry(icp.getFinalTransformation()), s.truth, s.diagonal);
+  };
+  const auto kde = pcl::make_shared<PlaneKde>();
+  const double e_kde = run(kde);
+  const auto no_probe = pcl::make_shared<PlaneKde>();
+  kdereg::ProbeParams off;
+  off.enabled = false;
+  no_probe->setProbe(off);
+  const double e_off = run(no_probe);
+  const double e_lls = run(nullptr);
+  std::printf("[ measured ] cturtle_subset onto itself from 3 deg / 1 %%: error (deg + %% of "
+              "diagonal) KDE %.4g, KDE without the probe %.4g, LLS %.4g\n", e_kde, e_off, e_lls);
+  EXPECT_LT(e_kde, 1.5 * e_lls + 0.01);
+  EXPECT_GT(e_off, 2.0 * e_kde);
 }
 
 // The robust phase of the two-phase ICP (refinement off: its default refinement estimator is the

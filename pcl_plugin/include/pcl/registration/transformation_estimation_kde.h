@@ -9,6 +9,7 @@
 #include <pcl/pcl_macros.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
+#include <pcl/registration/kde_icp_registration.h>
 #include <pcl/registration/kde_point_types.h>
 #include <pcl/registration/transformation_estimation.h>
 
@@ -159,21 +160,7 @@ class TransformationEstimationKDE
   void fail(const std::string& message, Matrix4& transformation_matrix,
             bool degenerate = false) const;
 
-  // One thread's registration: the probe, and what the next call's clouds must be to continue it
-  // (sizes, the target's address, up to 8 source points where the returned transform moved them).
-  struct Registration {
-    kdereg::IcpProbe probe;
-    bool valid = false;
-    const void* target = nullptr;
-    std::size_t source_size = 0, target_size = 0;
-    int samples = 0;
-    std::array<std::size_t, 8> at{};
-    std::array<Eigen::Vector3f, 8> next{};
-    bool continues(const pcl::PointCloud<PointSource>& src,
-                   const pcl::PointCloud<PointTarget>& tgt) const;
-    void remember(const pcl::PointCloud<PointSource>& src, const pcl::PointCloud<PointTarget>& tgt,
-                  const Eigen::Isometry3d& moved);
-  };
+  using Registration = detail_kde::IcpRegistration<PointSource, PointTarget>;
 
   kdereg::Params params_ = kdereg::Params::icp();
   bool use_correspondence_weights_ = false;

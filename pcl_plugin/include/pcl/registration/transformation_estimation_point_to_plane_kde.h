@@ -10,14 +10,18 @@
 #include <pcl/pcl_macros.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
+#include <pcl/registration/kde_icp_registration.h>
 #include <pcl/registration/kde_point_types.h>
 #include <pcl/registration/transformation_estimation.h>
 
 #include <Eigen/Core>
+#include <map>
 #include <mutex>
 #include <string>
+#include <thread>
 
 #include "kdereg/estimator.h"
+#include "kdereg/icp_probe.h"
 #include "kdereg/point_to_plane.h"
 
 /// The (source, target) point-type pairs kdereg::pcl precompiles the point-to-plane estimator for:
@@ -47,8 +51,14 @@ namespace registration {
 ///   in getLastResult().skipped_nonfinite), as PCL's LLS skips them.
 /// - Errors as TransformationEstimationKDE: PCL_ERROR (PCL_WARN for degenerate geometry, e.g. one
 ///   plane), identity output, lastEstimateSucceeded() false, getLastError() the message.
-/// - Every call is independent: unlike the point-to-point estimator there is no least-squares
-///   probe across ICP's calls (kdereg::IcpProbe is point-to-point).
+/// - **Inside ICP** (the correspondence overload) it follows the registration with a
+///   kdereg::IcpProbe, as TransformationEstimationKDE does: once the robust step has settled while
+///   least squares (PointToPlaneLLS's step) on the same pairs would still move, it follows least
+///   squares and returns to the kept pose if fewer source points land on the target. Point-to-plane
+///   residuals on clean scans are mostly tiny (pairs on planes that already agree along their
+///   normals), so without it the pairs that carry the sliding get low weights and ICP stops early.
+///   setProbe() with ProbeParams::enabled = false makes every call independent; reset() forgets
+///   every thread's registration. The other overloads never keep state.
 /// - Works in pcl::IterativeClosestPointWithNormals (setTransformationEstimation(); with the
 ///   symmetric objective off) and in pcl::IterativeClosestPointKDE (its robust phase).
 /// - Thread safety as TransformationEstimationKDE: const estimates, the last result under a mutex.
@@ -66,11 +76,13 @@ class TransformationEstimationPointToPlaneKDE
       : params_(params) {}
   /// Copies the options, not the last-result record.
   TransformationEstimationPointToPlaneKDE(const TransformationEstimationPointToPlaneKDE& other)
-      : params_(other.params_), use_correspondence_weights_(other.use_correspondence_weights_) {}
+      : params_(other.params_), use_correspondence_weights_(other.use_correspondence_weights_),
+        probe_(other.probe_) {}
   TransformationEstimationPointToPlaneKDE& operator=(
       const TransformationEstimationPointToPlaneKDE& other) {
     params_ = other.params_;
     use_correspondence_weights_ = other.use_correspondence_weights_;
+    probe_ = other.probe_;
     return *this;
   }
   ~TransformationEstimationPointToPlaneKDE() override = default;
@@ -108,6 +120,15 @@ class TransformationEstimationPointToPlaneKDE
   /// All options at once (kdereg::estimatePointToPlane() says which fields it reads).
   void setParams(const kdereg::Params& params) { params_ = params; }
   const kdereg::Params& getParams() const { return params_; }
+  /// Options of the least-squares probe inside ICP (default on); forgets every registration.
+  /// \throws kdereg::InvalidInput for options outside their ranges.
+  void setProbe(const kdereg::ProbeParams& probe);
+  const kdereg::ProbeParams& getProbe() const { return probe_; }
+  /// Forget the registration state of every thread. Not to be called while an estimate runs.
+  void reset();
+  /// Which step the last correspondence call returned, and the calling thread's probe phase.
+  kdereg::ProbeStep getLastStep() const;
+  kdereg::ProbePhase getProbePhase() const;
 
   /// One weight per pair of the last estimate, in input order (max 1; 0 for skipped pairs).
   Eigen::VectorXd getWeights() const;
@@ -123,17 +144,22 @@ class TransformationEstimationPointToPlaneKDE
  private:
   void run(kdereg::PairView view, const pcl::PointCloud<PointSource>& cloud_src,
            const pcl::PointCloud<PointTarget>& cloud_tgt, Matrix4& transformation_matrix,
-           const char* overload) const;
+           const char* overload, bool registration = false) const;
   void fail(const std::string& message, Matrix4& transformation_matrix,
             bool degenerate = false) const;
 
+  using Registration = detail_kde::IcpRegistration<PointSource, PointTarget>;
+
   kdereg::Params params_ = kdereg::Params::icp();
   bool use_correspondence_weights_ = false;
+  kdereg::ProbeParams probe_;
 
   mutable std::mutex mutex_;
   mutable kdereg::Result last_;
   mutable bool last_ok_ = false;
   mutable std::string last_error_;
+  mutable kdereg::ProbeStep last_step_ = kdereg::ProbeStep::Robust;
+  mutable std::map<std::thread::id, Registration> registrations_;
 };
 
 }  // namespace registration

@@ -23,48 +23,6 @@ static_assert(std::is_same<pcl::index_t, std::int32_t>::value,
               "TransformationEstimationKDE reads PCL's indices in place as 32-bit integers");
 
 template <typename PointSource, typename PointTarget, typename Scalar>
-bool TransformationEstimationKDE<PointSource, PointTarget, Scalar>::Registration::continues(
-    const pcl::PointCloud<PointSource>& src, const pcl::PointCloud<PointTarget>& tgt) const {
-  if (!valid || src.size() != source_size || tgt.size() != target_size ||
-      static_cast<const void*>(&tgt) != target) {
-    return false;
-  }
-  for (int k = 0; k < samples; ++k) {
-    const PointSource& p = src[at[static_cast<std::size_t>(k)]];
-    const Eigen::Vector3f q(p.x, p.y, p.z);
-    const Eigen::Vector3f& e = next[static_cast<std::size_t>(k)];
-    if (!q.allFinite() || !e.allFinite()) {
-      if (q.allFinite() != e.allFinite()) return false;
-      continue;
-    }
-    // PCL moves the cloud in float: allow its rounding, relative to the coordinates' size.
-    if ((q - e).norm() > 1e-5f * (e.norm() + q.norm() + 1e-6f)) return false;
-  }
-  return true;
-}
-
-template <typename PointSource, typename PointTarget, typename Scalar>
-void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::Registration::remember(
-    const pcl::PointCloud<PointSource>& src, const pcl::PointCloud<PointTarget>& tgt,
-    const Eigen::Isometry3d& moved) {
-  valid = true;
-  target = &tgt;
-  source_size = src.size();
-  target_size = tgt.size();
-  samples = static_cast<int>(std::min<std::size_t>(8, src.size()));
-  const Eigen::Matrix4f m = moved.matrix().cast<float>();
-  for (int k = 0; k < samples; ++k) {
-    const std::size_t i = samples > 1 ? static_cast<std::size_t>(k) * (src.size() - 1) /
-                                            static_cast<std::size_t>(samples - 1)
-                                      : 0;
-    at[static_cast<std::size_t>(k)] = i;
-    const PointSource& p = src[i];
-    next[static_cast<std::size_t>(k)] =
-        m.topLeftCorner<3, 3>() * Eigen::Vector3f(p.x, p.y, p.z) + m.topRightCorner<3, 1>();
-  }
-}
-
-template <typename PointSource, typename PointTarget, typename Scalar>
 void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::setProbe(
     const kdereg::ProbeParams& probe) {
   const kdereg::IcpProbe check(probe);  // validates

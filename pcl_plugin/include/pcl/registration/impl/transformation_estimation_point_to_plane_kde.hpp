@@ -57,7 +57,8 @@ template <typename PointSource, typename PointTarget, typename Scalar>
 void TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::run(
     kdereg::PairView view, const pcl::PointCloud<PointSource>& cloud_src,
     const pcl::PointCloud<PointTarget>& cloud_tgt, Matrix4& transformation_matrix,
-    const char* overload) const {
+    const char* overload, bool registration) const {
+  Registration* reg = nullptr;
   try {
     std::vector<float> src_copy, tgt_copy, normal_copy;
     const float* src = nullptr;
@@ -82,19 +83,71 @@ void TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::
       // pairs); a concurrent estimate on the same object gets fresh storage.
       const std::lock_guard<std::mutex> lock(mutex_);
       std::swap(result, last_);
+      if (registration && probe_.enabled && params_.max_iterations > 0) {
+        // std::map keeps its nodes in place: the thread's entry stays valid outside the lock.
+        const std::thread::id self = std::this_thread::get_id();
+        auto it = registrations_.find(self);
+        if (it == registrations_.end()) {
+          it = registrations_.emplace(self, Registration{kdereg::IcpProbe(probe_)}).first;
+        }
+        reg = &it->second;
+      }
     }
-    kdereg::estimatePointToPlane(view, params_, result);
-    transformation_matrix = result.T_target_source.matrix().template cast<Scalar>();
+    Eigen::Isometry3d step;
+    kdereg::ProbeStep kind = kdereg::ProbeStep::Robust;
+    if (reg) {
+      if (!reg->continues(cloud_src, cloud_tgt)) reg->probe.reset();
+      reg->valid = false;  // until this call succeeds
+      step = reg->probe.step(view, cloud_src.size(), params_, result);
+      kind = reg->probe.lastStep();
+      reg->remember(cloud_src, cloud_tgt, step);
+    } else {
+      kdereg::estimatePointToPlane(view, params_, result);
+      step = result.T_target_source;
+    }
+    transformation_matrix = step.matrix().template cast<Scalar>();
     const std::lock_guard<std::mutex> lock(mutex_);
     last_ = std::move(result);
     last_ok_ = true;
     last_error_.clear();
+    last_step_ = kind;
   } catch (const std::exception& e) {
     const bool degenerate = dynamic_cast<const kdereg::DegenerateInput*>(&e) != nullptr;
     fail(std::string("[pcl::TransformationEstimationPointToPlaneKDE::estimateRigidTransformation") +
              overload + "] " + e.what(),
          transformation_matrix, degenerate);
   }
+}
+
+template <typename PointSource, typename PointTarget, typename Scalar>
+void TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::setProbe(
+    const kdereg::ProbeParams& probe) {
+  const kdereg::IcpProbe check(probe);  // validates
+  probe_ = probe;
+  reset();
+}
+
+template <typename PointSource, typename PointTarget, typename Scalar>
+void TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::reset() {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  registrations_.clear();
+  last_step_ = kdereg::ProbeStep::Robust;
+}
+
+template <typename PointSource, typename PointTarget, typename Scalar>
+kdereg::ProbeStep
+TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::getLastStep() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return last_step_;
+}
+
+template <typename PointSource, typename PointTarget, typename Scalar>
+kdereg::ProbePhase
+TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::getProbePhase() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  const auto it = registrations_.find(std::this_thread::get_id());
+  return it == registrations_.end() || !it->second.valid ? kdereg::ProbePhase::Robust
+                                                          : it->second.probe.phase();
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
@@ -226,7 +279,7 @@ void TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::
       view.prior_stride = words;
     }
   }
-  run(view, cloud_src, cloud_tgt, transformation_matrix, "(correspondences)");
+  run(view, cloud_src, cloud_tgt, transformation_matrix, "(correspondences)", true);
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
