@@ -12,8 +12,12 @@
 #include <algorithm>
 #include <array>
 #include <cstddef>
+#include <map>
+#include <thread>
 
+#include "kdereg/estimator.h"
 #include "kdereg/icp_probe.h"
+#include "kdereg/pair_view.h"
 
 namespace pcl {
 namespace registration {
@@ -73,6 +77,40 @@ struct IcpRegistration {
     }
   }
 };
+
+/// The calling thread's registration in `registrations`, created with the `probe` options on its
+/// first call; the caller holds the lock that guards the map. std::map keeps its nodes in place,
+/// so the entry stays valid outside the lock; only this thread uses it.
+template <typename PointSource, typename PointTarget>
+IcpRegistration<PointSource, PointTarget>* threadRegistration(
+    std::map<std::thread::id, IcpRegistration<PointSource, PointTarget>>& registrations,
+    const kdereg::ProbeParams& probe) {
+  const std::thread::id self = std::this_thread::get_id();
+  auto it = registrations.find(self);
+  if (it == registrations.end()) {
+    it = registrations.emplace(self, IcpRegistration<PointSource, PointTarget>{kdereg::IcpProbe(probe)})
+             .first;
+  }
+  return &it->second;
+}
+
+/// One ICP call through the thread's registration `reg`: a new registration unless the clouds
+/// continue it, the probe's step on `view` (into `result`), the clouds remembered; returns the
+/// increment and sets `kind` to the probe's step.
+template <typename PointSource, typename PointTarget>
+Eigen::Isometry3d probeStep(IcpRegistration<PointSource, PointTarget>& reg,
+                            const kdereg::PairView& view,
+                            const pcl::PointCloud<PointSource>& cloud_src,
+                            const pcl::PointCloud<PointTarget>& cloud_tgt,
+                            const kdereg::Params& params, kdereg::Result& result,
+                            kdereg::ProbeStep& kind) {
+  if (!reg.continues(cloud_src, cloud_tgt)) reg.probe.reset();
+  reg.valid = false;  // until this call succeeds
+  const Eigen::Isometry3d step = reg.probe.step(view, cloud_src.size(), params, result);
+  kind = reg.probe.lastStep();
+  reg.remember(cloud_src, cloud_tgt, step);
+  return step;
+}
 
 }  // namespace detail_kde
 }  // namespace registration

@@ -84,23 +84,13 @@ void TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::
       const std::lock_guard<std::mutex> lock(mutex_);
       std::swap(result, last_);
       if (registration && probe_.enabled && params_.max_iterations > 0) {
-        // std::map keeps its nodes in place: the thread's entry stays valid outside the lock.
-        const std::thread::id self = std::this_thread::get_id();
-        auto it = registrations_.find(self);
-        if (it == registrations_.end()) {
-          it = registrations_.emplace(self, Registration{kdereg::IcpProbe(probe_)}).first;
-        }
-        reg = &it->second;
+        reg = detail_kde::threadRegistration(registrations_, probe_);
       }
     }
     Eigen::Isometry3d step;
     kdereg::ProbeStep kind = kdereg::ProbeStep::Robust;
     if (reg) {
-      if (!reg->continues(cloud_src, cloud_tgt)) reg->probe.reset();
-      reg->valid = false;  // until this call succeeds
-      step = reg->probe.step(view, cloud_src.size(), params_, result);
-      kind = reg->probe.lastStep();
-      reg->remember(cloud_src, cloud_tgt, step);
+      step = detail_kde::probeStep(*reg, view, cloud_src, cloud_tgt, params_, result, kind);
     } else {
       kdereg::estimatePointToPlane(view, params_, result);
       step = result.T_target_source;
