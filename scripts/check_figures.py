@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 # SPDX-License-Identifier: BSD-3-Clause
-"""Fails when the README or a document quotes a measured figure that differs from its source.
+r"""Fails when the README or a document quotes a measured figure that differs from its source.
 
 A figure copied from a generated table is written between two HTML comments, which GitHub does
 not render:
@@ -15,6 +15,13 @@ containing B after the first line containing A; a part that starts with "#" must
 heading line. The anchor's line is the figure's source: a table row alone, any other line together
 with the lines after it up to the next blank line. Every number in the quoted figure must be a
 number of its source (167,198 = 167198; 2.50 = 2.5).
+
+Inside a Markdown table row (a line starting with "|") GitHub splits cells at every "|", comments
+included, so there the marker escapes each of its own "|" as "\|", the separator and the anchor's:
+
+    | kde | <!-- figure: docs/icp_basin_tables.md \| \| kde \| 26 / -->26 / 72 / 4<!-- /figure --> |
+
+The checker reads "\|" as "|" in both places; outside tables the plain form is the usual one.
 
 Besides, README.md may write a ratio (0.99×) or a duration (20 min) only inside such a marker,
 and no document but docs/RELIABILITY.md may write a CI time ("40 min 2 s") outside one, so that a
@@ -32,7 +39,8 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 # Where figures are quoted. CHANGELOG.md is history: it keeps the figures of its time.
 QUOTING = ["README.md", "docs/*.md", "docs/**/*.md"]
-MARKER = re.compile(r"<!--\s*figure:\s*(?P<source>\S+)\s*\|\s*(?P<anchor>.*?)\s*-->"
+# The separator and an anchor's own "|" may be written "\|" (needed inside a Markdown table row).
+MARKER = re.compile(r"<!--\s*figure:\s*(?P<source>[^\s|\\]+)\s*\\?\|\s*(?P<anchor>.*?)\s*-->"
                     r"(?P<figure>.*?)<!--\s*/figure\s*-->", re.S)
 NUMBER = re.compile(r"\d[\d,]*(?:\.\d+)?(?:[eE][+-]?\d+)?")
 # Figures that must come with a source: (files, pattern, what).
@@ -105,9 +113,10 @@ def main(argv):
                 errors.append(f"{where}: source {src} does not exist")
                 continue
             lines = cache.setdefault(src, src_path.read_text(encoding="utf-8").splitlines())
-            src_line, src_text = source_text(lines, m["anchor"])
+            anchor = m["anchor"].replace("\\|", "|")
+            src_line, src_text = source_text(lines, anchor)
             if src_line is None:
-                errors.append(f"{where}: {src}: {src_text} (anchor {m['anchor']!r})")
+                errors.append(f"{where}: {src}: {src_text} (anchor {anchor!r})")
                 continue
             quoted = numbers(m["figure"])
             if not quoted:
