@@ -107,6 +107,8 @@ def main():
     nofault, cmd_nofault = bench(a.build, "BM_Interleaved/",
                                  os.path.join(jd, "speed_nofault.json"), NOFAULT)
     icp, cmd_icp = bench(a.build, "BM_IcpPaired", os.path.join(jd, "speed_icp.json"))
+    plane, cmd_plane = bench(a.build, "BM_PointToPlaneInterleaved/",
+                             os.path.join(jd, "speed_point_to_plane.json"), NOFAULT)
     times, iters, ratios = tool_icp(a.build, a.tool_reps)
     wexe = os.path.join(ROOT, a.build, "bench", "weights_vs_exact")
     weights = subprocess.run([wexe], check=True, capture_output=True, text=True).stdout.strip()
@@ -158,6 +160,18 @@ def main():
     million = icp["BM_IcpPairedMillion"]
     two = icp["BM_IcpPairedTwoPhase"]
 
+    # The rounds' fixed costs at 10⁴ pairs from the profile (rank selections, convolution, spatial
+    # median, bandwidth rule), as a time: their share of the default's no-fault time.
+    fixed = ("valueOfRank", "convolveRows", "convolveLine", "spatialMedian", "ruleBandwidth")
+    line4 = next((l for l in profile.splitlines() if l.startswith("- 10000 pairs")), "")
+    share4 = sum(float(m.group(2)) for m in re.finditer(r"`([^`]+)` ([0-9.]+)%", line4)
+                 if m.group(1) in fixed) / 100.0
+    n4 = nofault["BM_Interleaved/10000"]
+    fixed_ms = share4 * n4["icp_ms"]
+    plane_rows = "\n".join(
+        f"| {n:,} | {plane[f'BM_PointToPlaneInterleaved/{n}']['lls_ms']:.3g} ms | "
+        f"{plane[f'BM_PointToPlaneInterleaved/{n}']['kde_ms']:.3g} ms | "
+        f"{plane[f'BM_PointToPlaneInterleaved/{n}']['kde_x_lls']:.2f}× |" for n in (10000, 1000000))
     doc = f"""# Benchmarks
 
 What the estimator costs against PCL's `TransformationEstimationSVD`, measured with the commands
@@ -245,6 +259,16 @@ is the drop-in's (robust) or least squares' (refinement), see docs/ICP.md.
 
 Median of the paired ratios: {statistics.median(ratios):.2f}× (range {min(ratios):.2f}–{max(ratios):.2f}).
 
+## One point-to-plane estimate
+
+`{cmd_plane}`: PCL's `TransformationEstimationPointToPlaneLLS` against
+`TransformationEstimationPointToPlaneKDE` (`Params::icp()`) on the same n correspondences with
+target normals, called in turn (median time per call; no page faults, as the last table above):
+
+| n | PCL LLS | KDE | ratio KDE / LLS |
+|---|---|---|---|
+{plane_rows}
+
 ## Sampled density rounds
 
 `{os.path.relpath(sexe, ROOT)}`: with the acceptance refit (`Params::icp()`, `Params{{}}`) and at
@@ -303,10 +327,14 @@ samples, symbols above 2 %):
 {profile}
 
 At 10⁴ pairs the rank selections of the bandwidth rule and the grid's box (`valueOfRank`), the
-convolution and the spatial median are fixed costs of the three rounds; at 100 pairs the exact
-kernel sums and the spatial median are more than half of the time. Each of the three rounds needs
-at least one bandwidth from order statistics of its residuals and one density of every residual,
-so these costs are per round, not per pair.
+convolution, the spatial median and the bandwidth rule are fixed costs of the three rounds:
+{100 * share4:.0f} % of the one-thread profile, so about {fixed_ms:.2f} ms of the default's time in the no-fault setting, where 3× PCL's
+SVD is {3 * n4['svd_ms']:.2f} ms and the two least-squares passes take {n4['ls_ms']:.3f} ms: these
+alone use {100 * (fixed_ms + n4['ls_ms']) / (3 * n4['svd_ms']):.0f} % of a 3× budget, before the
+rounds' passes, the acceptance and the page faults. At 100 pairs the exact kernel sums and the
+spatial median are more than half of the time. Each of the three rounds needs at least one
+bandwidth from order statistics of its residuals and one density of every residual, so these costs
+are per round, not per pair; only fewer or cheaper rounds (a different estimator) would remove them.
 """
     with open(os.path.join(ROOT, "docs", "BENCHMARKS.md"), "w") as f:
         f.write(doc)
