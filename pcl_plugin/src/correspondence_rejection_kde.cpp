@@ -114,16 +114,8 @@ void CorrespondenceRejectorKDE::getRemainingCorrespondences(const pcl::Correspon
   std::size_t src_size = 0, tgt_size = 0;
   source_.layout(source_.cloud.get(), src_copy, src, src_stride, src_size);
   target_.layout(target_.cloud.get(), tgt_copy, tgt, tgt_stride, tgt_size);
-  for (std::size_t i = 0; i < original.size(); ++i) {
-    const auto& c = original[i];
-    if (c.index_query < 0 || static_cast<std::size_t>(c.index_query) >= src_size ||
-        c.index_match < 0 || static_cast<std::size_t>(c.index_match) >= tgt_size) {
-      std::ostringstream msg;
-      msg << where << "correspondence " << i << " (" << c.index_query << " -> " << c.index_match
-          << ") is outside the clouds of " << src_size << " and " << tgt_size << " points";
-      throw kdereg::InvalidInput(msg.str());
-    }
-  }
+  const std::string error = detail_kde::correspondencesError(original, src_size, tgt_size);
+  if (!error.empty()) throw kdereg::InvalidInput(where + error);
   const std::size_t minimum = static_cast<std::size_t>(std::max(3, params_.min_pairs_for_density));
   if (original.size() < minimum) {
     std::ostringstream msg;

@@ -1,12 +1,17 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /// \file kde_point_types.h
-/// \brief The point types kdereg::pcl precompiles, and how the plugin reads their x, y, z in place.
+/// \brief The point types kdereg::pcl precompiles, how the plugin reads their x, y, z in place, and
+/// the index checks both estimators make before reading pairs through indices.
 
+#include <pcl/correspondence.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
+#include <pcl/types.h>
 
 #include <cstddef>
+#include <sstream>
+#include <string>
 #include <vector>
 
 /// The point types kdereg::pcl precompiles, each as both source and target: M(type) per type.
@@ -36,6 +41,72 @@ void xyzLayout(const pcl::PointCloud<PointT>& cloud, std::vector<float>& copy, c
   }
   base = copy.data();
   stride = 4;
+}
+
+/// The first index of `indices` outside [0, points), or -1.
+inline std::ptrdiff_t firstOutside(const pcl::Indices& indices, std::size_t points) {
+  for (std::size_t i = 0; i < indices.size(); ++i) {
+    if (indices[i] < 0 || static_cast<std::size_t>(indices[i]) >= points) {
+      return static_cast<std::ptrdiff_t>(i);
+    }
+  }
+  return -1;
+}
+
+/// What is wrong with source indices paired with the target cloud in order, or "".
+inline std::string indicesError(const pcl::Indices& indices_src, std::size_t source_points,
+                                std::size_t target_points) {
+  std::ostringstream msg;
+  const std::ptrdiff_t bad = firstOutside(indices_src, source_points);
+  if (indices_src.size() != target_points) {
+    msg << indices_src.size() << " source indices but " << target_points
+        << " target points; they must be equal";
+  } else if (bad >= 0) {
+    msg << "source index " << indices_src[static_cast<std::size_t>(bad)] << " at position " << bad
+        << " is outside the cloud of " << source_points << " points";
+  }
+  return msg.str();
+}
+
+/// What is wrong with source and target indices paired position by position, or "".
+inline std::string indexPairsError(const pcl::Indices& indices_src, const pcl::Indices& indices_tgt,
+                                   std::size_t source_points, std::size_t target_points) {
+  std::ostringstream msg;
+  if (indices_src.size() != indices_tgt.size()) {
+    msg << indices_src.size() << " source indices but " << indices_tgt.size()
+        << " target indices; they must be equal";
+    return msg.str();
+  }
+  for (std::size_t i = 0; i < indices_src.size(); ++i) {
+    const bool bad_src =
+        indices_src[i] < 0 || static_cast<std::size_t>(indices_src[i]) >= source_points;
+    const bool bad_tgt =
+        indices_tgt[i] < 0 || static_cast<std::size_t>(indices_tgt[i]) >= target_points;
+    if (bad_src || bad_tgt) {
+      msg << "index pair " << i << " (" << indices_src[i] << ", " << indices_tgt[i]
+          << ") is outside the clouds of " << source_points << " and " << target_points
+          << " points";
+      break;
+    }
+  }
+  return msg.str();
+}
+
+/// What is wrong with correspondences into the two clouds (the first outside them), or "".
+inline std::string correspondencesError(const pcl::Correspondences& correspondences,
+                                        std::size_t source_points, std::size_t target_points) {
+  std::ostringstream msg;
+  for (std::size_t i = 0; i < correspondences.size(); ++i) {
+    const auto& c = correspondences[i];
+    if (c.index_query < 0 || static_cast<std::size_t>(c.index_query) >= source_points ||
+        c.index_match < 0 || static_cast<std::size_t>(c.index_match) >= target_points) {
+      msg << "correspondence " << i << " (" << c.index_query << " -> " << c.index_match
+          << ") is outside the clouds of " << source_points << " and " << target_points
+          << " points";
+      break;
+    }
+  }
+  return msg.str();
 }
 
 }  // namespace detail_kde

@@ -143,23 +143,11 @@ template <typename PointSource, typename PointTarget, typename Scalar>
 void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::estimateRigidTransformation(
     const pcl::PointCloud<PointSource>& cloud_src, const pcl::Indices& indices_src,
     const pcl::PointCloud<PointTarget>& cloud_tgt, Matrix4& transformation_matrix) const {
-  std::ostringstream msg;
-  if (indices_src.size() != cloud_tgt.size()) {
-    msg << "[pcl::TransformationEstimationKDE::estimateRigidTransformation] "
-        << indices_src.size() << " source indices but " << cloud_tgt.size()
-        << " target points; they must be equal";
-  } else {
-    for (std::size_t i = 0; i < indices_src.size(); ++i) {
-      if (indices_src[i] < 0 || static_cast<std::size_t>(indices_src[i]) >= cloud_src.size()) {
-        msg << "[pcl::TransformationEstimationKDE::estimateRigidTransformation] source index "
-            << indices_src[i] << " at position " << i << " is outside the cloud of "
-            << cloud_src.size() << " points";
-        break;
-      }
-    }
-  }
-  if (!msg.str().empty()) {
-    fail(msg.str(), transformation_matrix);
+  const std::string error =
+      detail_kde::indicesError(indices_src, cloud_src.size(), cloud_tgt.size());
+  if (!error.empty()) {
+    fail("[pcl::TransformationEstimationKDE::estimateRigidTransformation] " + error,
+         transformation_matrix);
     return;
   }
   kdereg::PairView view;
@@ -173,28 +161,11 @@ void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::estimateRigi
     const pcl::PointCloud<PointSource>& cloud_src, const pcl::Indices& indices_src,
     const pcl::PointCloud<PointTarget>& cloud_tgt, const pcl::Indices& indices_tgt,
     Matrix4& transformation_matrix) const {
-  std::ostringstream msg;
-  if (indices_src.size() != indices_tgt.size()) {
-    msg << "[pcl::TransformationEstimationKDE::estimateRigidTransformation] "
-        << indices_src.size() << " source indices but " << indices_tgt.size()
-        << " target indices; they must be equal";
-  } else {
-    for (std::size_t i = 0; i < indices_src.size(); ++i) {
-      const bool bad_src =
-          indices_src[i] < 0 || static_cast<std::size_t>(indices_src[i]) >= cloud_src.size();
-      const bool bad_tgt =
-          indices_tgt[i] < 0 || static_cast<std::size_t>(indices_tgt[i]) >= cloud_tgt.size();
-      if (bad_src || bad_tgt) {
-        msg << "[pcl::TransformationEstimationKDE::estimateRigidTransformation] index pair "
-            << i << " (" << indices_src[i] << ", " << indices_tgt[i]
-            << ") is outside the clouds of " << cloud_src.size() << " and " << cloud_tgt.size()
-            << " points";
-        break;
-      }
-    }
-  }
-  if (!msg.str().empty()) {
-    fail(msg.str(), transformation_matrix);
+  const std::string error =
+      detail_kde::indexPairsError(indices_src, indices_tgt, cloud_src.size(), cloud_tgt.size());
+  if (!error.empty()) {
+    fail("[pcl::TransformationEstimationKDE::estimateRigidTransformation] " + error,
+         transformation_matrix);
     return;
   }
   kdereg::PairView view;
@@ -208,18 +179,12 @@ template <typename PointSource, typename PointTarget, typename Scalar>
 void TransformationEstimationKDE<PointSource, PointTarget, Scalar>::estimateRigidTransformation(
     const pcl::PointCloud<PointSource>& cloud_src, const pcl::PointCloud<PointTarget>& cloud_tgt,
     const pcl::Correspondences& correspondences, Matrix4& transformation_matrix) const {
-  for (std::size_t i = 0; i < correspondences.size(); ++i) {
-    const auto& c = correspondences[i];
-    if (c.index_query < 0 || static_cast<std::size_t>(c.index_query) >= cloud_src.size() ||
-        c.index_match < 0 || static_cast<std::size_t>(c.index_match) >= cloud_tgt.size()) {
-      std::ostringstream msg;
-      msg << "[pcl::TransformationEstimationKDE::estimateRigidTransformation] correspondence "
-          << i << " (" << c.index_query << " -> " << c.index_match
-          << ") is outside the clouds of " << cloud_src.size() << " and " << cloud_tgt.size()
-          << " points";
-      fail(msg.str(), transformation_matrix);
-      return;
-    }
+  const std::string error =
+      detail_kde::correspondencesError(correspondences, cloud_src.size(), cloud_tgt.size());
+  if (!error.empty()) {
+    fail("[pcl::TransformationEstimationKDE::estimateRigidTransformation] " + error,
+         transformation_matrix);
+    return;
   }
   // Indices and weights read in place: the fields sit at a fixed stride in the vector.
   static_assert(sizeof(pcl::Correspondence) % sizeof(std::int32_t) == 0 &&

@@ -41,16 +41,6 @@ void normalLayout(const pcl::PointCloud<PointT>& cloud, std::vector<float>& copy
   stride = 4;
 }
 
-/// The first index of `indices` outside [0, points), or -1.
-inline std::ptrdiff_t firstOutside(const pcl::Indices& indices, std::size_t points) {
-  for (std::size_t i = 0; i < indices.size(); ++i) {
-    if (indices[i] < 0 || static_cast<std::size_t>(indices[i]) >= points) {
-      return static_cast<std::ptrdiff_t>(i);
-    }
-  }
-  return -1;
-}
-
 }  // namespace detail_kde
 
 template <typename PointSource, typename PointTarget, typename Scalar>
@@ -179,18 +169,10 @@ void TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::
                                 const pcl::Indices& indices_src,
                                 const pcl::PointCloud<PointTarget>& cloud_tgt,
                                 Matrix4& transformation_matrix) const {
-  std::ostringstream msg;
-  const std::ptrdiff_t bad = detail_kde::firstOutside(indices_src, cloud_src.size());
-  if (indices_src.size() != cloud_tgt.size()) {
-    msg << indices_src.size() << " source indices but " << cloud_tgt.size()
-        << " target points; they must be equal";
-  } else if (bad >= 0) {
-    msg << "source index " << indices_src[static_cast<std::size_t>(bad)] << " at position " << bad
-        << " is outside the cloud of " << cloud_src.size() << " points";
-  }
-  if (!msg.str().empty()) {
-    fail("[pcl::TransformationEstimationPointToPlaneKDE::estimateRigidTransformation] " +
-             msg.str(),
+  const std::string error =
+      detail_kde::indicesError(indices_src, cloud_src.size(), cloud_tgt.size());
+  if (!error.empty()) {
+    fail("[pcl::TransformationEstimationPointToPlaneKDE::estimateRigidTransformation] " + error,
          transformation_matrix);
     return;
   }
@@ -207,22 +189,10 @@ void TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::
                                 const pcl::PointCloud<PointTarget>& cloud_tgt,
                                 const pcl::Indices& indices_tgt,
                                 Matrix4& transformation_matrix) const {
-  std::ostringstream msg;
-  const std::ptrdiff_t bad_src = detail_kde::firstOutside(indices_src, cloud_src.size());
-  const std::ptrdiff_t bad_tgt = detail_kde::firstOutside(indices_tgt, cloud_tgt.size());
-  if (indices_src.size() != indices_tgt.size()) {
-    msg << indices_src.size() << " source indices but " << indices_tgt.size()
-        << " target indices; they must be equal";
-  } else if (bad_src >= 0 || bad_tgt >= 0) {
-    const auto i = static_cast<std::size_t>(
-        bad_src < 0 ? bad_tgt : (bad_tgt < 0 ? bad_src : std::min(bad_src, bad_tgt)));
-    msg << "index pair " << i << " (" << indices_src[i] << ", " << indices_tgt[i]
-        << ") is outside the clouds of " << cloud_src.size() << " and " << cloud_tgt.size()
-        << " points";
-  }
-  if (!msg.str().empty()) {
-    fail("[pcl::TransformationEstimationPointToPlaneKDE::estimateRigidTransformation] " +
-             msg.str(),
+  const std::string error =
+      detail_kde::indexPairsError(indices_src, indices_tgt, cloud_src.size(), cloud_tgt.size());
+  if (!error.empty()) {
+    fail("[pcl::TransformationEstimationPointToPlaneKDE::estimateRigidTransformation] " + error,
          transformation_matrix);
     return;
   }
@@ -239,18 +209,12 @@ void TransformationEstimationPointToPlaneKDE<PointSource, PointTarget, Scalar>::
                                 const pcl::PointCloud<PointTarget>& cloud_tgt,
                                 const pcl::Correspondences& correspondences,
                                 Matrix4& transformation_matrix) const {
-  for (std::size_t i = 0; i < correspondences.size(); ++i) {
-    const auto& c = correspondences[i];
-    if (c.index_query < 0 || static_cast<std::size_t>(c.index_query) >= cloud_src.size() ||
-        c.index_match < 0 || static_cast<std::size_t>(c.index_match) >= cloud_tgt.size()) {
-      std::ostringstream msg;
-      msg << "[pcl::TransformationEstimationPointToPlaneKDE::estimateRigidTransformation] "
-          << "correspondence " << i << " (" << c.index_query << " -> " << c.index_match
-          << ") is outside the clouds of " << cloud_src.size() << " and " << cloud_tgt.size()
-          << " points";
-      fail(msg.str(), transformation_matrix);
-      return;
-    }
+  const std::string error =
+      detail_kde::correspondencesError(correspondences, cloud_src.size(), cloud_tgt.size());
+  if (!error.empty()) {
+    fail("[pcl::TransformationEstimationPointToPlaneKDE::estimateRigidTransformation] " + error,
+         transformation_matrix);
+    return;
   }
   static_assert(sizeof(pcl::Correspondence) % sizeof(std::int32_t) == 0 &&
                     std::is_same<pcl::index_t, std::int32_t>::value,
