@@ -34,6 +34,17 @@ AcceptanceResult acceptOnView(const PairView& pairs, const Eigen::Isometry3d& st
                               const Eigen::Matrix3d& cov0, const AcceptanceParams& ap,
                               double scale_floor, double degeneracy_ratio, const char* where);
 
+// Whether density rounds run on m usable pairs (max_iterations > 0 and m ≥ min_pairs_for_density),
+// and the termination an estimate reports before any round (LeastSquares, TooFewPairs or
+// MaxIterations) into `termination`; both drivers start from it.
+inline bool roundsRun(const Params& p, Eigen::Index m, Termination& termination) {
+  const bool rounds = p.max_iterations > 0 && m >= p.min_pairs_for_density;
+  termination = p.max_iterations == 0
+                    ? Termination::LeastSquares
+                    : (rounds ? Termination::MaxIterations : Termination::TooFewPairs);
+  return rounds;
+}
+
 // Whether a reweighting round that moved the transform from `t` to `next` is below the tolerance
 // (rotation < tolerance rad, translation ≤ tolerance × the target spread).
 bool roundIsSmall(const Eigen::Isometry3d& next, const Eigen::Isometry3d& t, const Params& p,

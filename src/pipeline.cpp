@@ -108,10 +108,7 @@ class Driver {
     spread_ = std::sqrt(std::max(valid.sqq / md - mean_q.squaredNorm(), 0.0));
     floor_ = 1e-9 * spread_;
 
-    const bool rounds = params_.max_iterations > 0 && m_ >= params_.min_pairs_for_density;
-    result_.termination = params_.max_iterations == 0
-                              ? Termination::LeastSquares
-                              : (rounds ? Termination::MaxIterations : Termination::TooFewPairs);
+    const bool rounds = detail::roundsRun(params_, m_, result_.termination);
     result_.converged = !rounds;
     accept_ = params_.acceptance.enabled && rounds;
     if (rounds) {
