@@ -38,7 +38,6 @@ add_library(kdereg_core
   src/pipeline.cpp
   src/plane_pipeline.cpp
   src/density_1d.cpp
-  src/sample_rounds.cpp
   src/pair_view.cpp
   src/pass_workspace.cpp
   src/robust_start.cpp

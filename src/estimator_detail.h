@@ -1,8 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The parameter check of Params (every caller's: the estimator, the hand-eye solvers) and the
-// pieces of the estimator's rounds shared by its driver (pipeline.cpp) and the density rounds on
-// copied pairs (sample_rounds.cpp). Private to src/.
+// pieces of the estimator's stages its driver (pipeline.h) and the refits outside it share.
+// Private to src/.
 #include <Eigen/Core>
 
 #include "kdereg/estimator.h"
@@ -36,7 +36,7 @@ AcceptanceResult acceptOnView(const PairView& pairs, const Eigen::Isometry3d& st
 
 // Whether density rounds run on m usable pairs (max_iterations > 0 and m ≥ min_pairs_for_density),
 // and the termination an estimate reports before any round (LeastSquares, TooFewPairs or
-// MaxIterations) into `termination`; both drivers start from it.
+// MaxIterations) into `termination`; the driver starts from it.
 inline bool roundsRun(const Params& p, Eigen::Index m, Termination& termination) {
   const bool rounds = p.max_iterations > 0 && m >= p.min_pairs_for_density;
   termination = p.max_iterations == 0
@@ -49,7 +49,7 @@ inline bool roundsRun(const Params& p, Eigen::Index m, Termination& termination)
 // (rotation < tolerance rad, translation ≤ tolerance × the target spread).
 bool roundIsSmall(const Eigen::Isometry3d& next, const Eigen::Isometry3d& t, const Params& p,
                   double target_spread);
-// Every field of `result` reset for an estimate of n pairs (both residual models' drivers set
+// Every field of `result` reset for an estimate of n pairs (the driver sets
 // each one); the per-pair vectors keep their storage when their size matches.
 void resetResult(Result& result, Eigen::Index n);
 // DegenerateInput: every density weight of a round is zero.

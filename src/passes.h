@@ -101,6 +101,7 @@ struct Validity {
   double max_prior = 0.0;
   Index bad_index = -1;          // first pair with an index out of range
   Index bad_prior = -1;          // first usable pair with a negative or non-finite prior
+  double weight() const { return fit.v[0]; }  // Σ prior over usable pairs
   void add(const Validity& o) {
     fit.add(o.fit);
     count += o.count;
