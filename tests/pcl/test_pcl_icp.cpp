@@ -2,13 +2,27 @@
 // PCL's own ICP tests (test/registration/test_registration.cpp: ICP_translated,
 // IterativeClosestPoint, IterativeClosestPointWithRejectors) with TransformationEstimationKDE
 // injected (and the last two also with pcl::IterativeClosestPointKDE in place of
-// pcl::IterativeClosestPoint), same data, settings and tolerances. Differences from PCL, all deliberate:
+// pcl::IterativeClosestPoint), and IterativeClosestPointWithNormals with
+// TransformationEstimationPointToPlaneKDE injected; same data, settings and tolerances.
+// Differences from PCL, all deliberate:
 // - random numbers come from a seeded std::mt19937 instead of rand() (newer PCL calls srand(0) in
 //   sampleRandomTransform, so all its 10 rejector cases are one and the same transform);
 // - IterativeClosestPoint: PCL's reference matrix is what least squares converges to on bun0 → bun4,
 //   biased by the parts of bun0 that bun4 does not see. The KDE estimator is checked against the
 //   Stanford registration of the two scans instead, and against PCL's reference only where the two
 //   coincide (cloud size, the SVD oracle); see docs/ICP.md.
+// - IterativeClosestPointWithNormals: PCL 1.13's test only sets and reads back the
+//   symmetric-objective flag; PCL's master (after 1.13.1) adds the alignment,
+//   runICPWithNormals<Scalar>: bun0 → bun4 as PointNormal with NormalEstimation's normals (k = 10), 50 iterations, epsilon 1e-8, max distance
+//   0.05, then size, hasConverged() and fitness < 0.001, for float and double. Ported is that
+//   alignment with TransformationEstimationPointToPlaneKDE injected, for both scalars. Not ported:
+//   the symmetric objective, which has no KDE counterpart (setUseSymmetricObjective(true) installs
+//   PCL's SymmetricPointToPlaneLLS in place of any injected estimator), so only the non-symmetric
+//   case runs. The normals come from estimateNormalsForIcp (PCL's NormalEstimation, k = 10, on the
+//   same points), which keeps pcl/features out of this file. PCL's checks alone also pass with an
+//   estimator that returns the identity (fitness 0.00082 < 0.001 without moving: 34° from the
+//   pose), so the test also asserts the pose, within 1.5° and 2.4 mm of Stanford's registration as
+//   the point-to-point case above (measured: 0.72°, 0.28 mm; PCL's LLS 3.7°, 3.1 mm).
 #include <gtest/gtest.h>
 #include <pcl/common/transforms.h>
 #include <pcl/io/pcd_io.h>
@@ -16,7 +30,9 @@
 #include <pcl/registration/correspondence_rejection_sample_consensus.h>
 #include <pcl/registration/icp.h>
 #include <pcl/registration/icp_kde.h>
+#include <pcl/registration/icp_normals.h>
 #include <pcl/registration/transformation_estimation_kde.h>
+#include <pcl/registration/transformation_estimation_point_to_plane_kde.h>
 
 #include <memory>
 #include <random>
@@ -175,6 +191,62 @@ void rejectorCases(const kdereg::Params& params, unsigned seed, bool two_phase =
 TEST(PclIcpWithKde, IterativeClosestPointWithRejectors) { rejectorCases(KDE().getParams(), 0); }
 TEST(PclIcpWithKde, IterativeClosestPointKdeSubclassWithRejectors) {
   rejectorCases(KDE().getParams(), 0, true);
+}
+
+// PCL (master, after 1.13.1): runICPWithNormals<Scalar> in TEST(PCL,
+// IterativeClosestPointWithNormals), with PCL's own settings and checks; the pose against
+// Stanford's is ours (header comment).
+using NormalPoint = pcl::PointNormal;
+using NormalCloud = pcl::PointCloud<NormalPoint>;
+template <typename Scalar>
+using NormalEstimator =
+    pcl::registration::TransformationEstimation<NormalPoint, NormalPoint, Scalar>;
+
+template <typename Scalar>
+Eigen::Isometry3d runBunnyIcpWithNormals(const typename NormalEstimator<Scalar>::Ptr& est) {
+  const pcl::registration::NormalSearch k10{10, 0.0};
+  const Cloud::Ptr bun0 = loadBunny("bun0.pcd");
+  const NormalCloud::Ptr src = pcl::registration::estimateNormalsForIcp(*bun0, k10);
+  const NormalCloud::Ptr tgt =
+      pcl::registration::estimateNormalsForIcp(*loadBunny("bun4.pcd"), k10);
+  pcl::IterativeClosestPointWithNormals<NormalPoint, NormalPoint, Scalar> reg;
+  if (est) reg.setTransformationEstimation(est);
+  reg.setInputSource(src);
+  reg.setInputTarget(tgt);
+  reg.setMaximumIterations(50);
+  reg.setTransformationEpsilon(1e-8);
+  reg.setMaxCorrespondenceDistance(0.05);
+  NormalCloud output;
+  reg.align(output);
+  EXPECT_EQ(output.size(), bun0->size());
+  EXPECT_TRUE(reg.hasConverged());
+  EXPECT_LT(reg.getFitnessScore(), 0.001);
+  const Eigen::Isometry3d t = toIsometry(reg.getFinalTransformation());
+  const Eigen::Isometry3d truth = kdereg::test::stanfordBun4FromBun0();
+  std::printf("[ measured ] bun0->bun4 point-to-plane (%s, %s): fitness %.3g, vs"
+              " Stanford %.3f deg %.2f mm\n",
+              est ? "KDE" : "PCL's LLS", sizeof(Scalar) == 4 ? "float" : "double",
+              reg.getFitnessScore(),
+              kdereg::rotationAngle(t, truth) * 180 / M_PI,
+              1e3 * kdereg::test::translationError(t, truth));
+  return t;
+}
+
+template <typename Scalar>
+void bunnyWithNormalsCase() {
+  using PlaneKde =
+      pcl::registration::TransformationEstimationPointToPlaneKDE<NormalPoint, NormalPoint, Scalar>;
+  const auto kde = pcl::make_shared<PlaneKde>();
+  const Eigen::Isometry3d t = runBunnyIcpWithNormals<Scalar>(kde);
+  EXPECT_TRUE(kde->lastEstimateSucceeded()) << kde->getLastError();
+  EXPECT_TRUE(kdereg::test::posesNear(t, kdereg::test::stanfordBun4FromBun0(), 1.5 * M_PI / 180.0,
+                                      0.0024));
+}
+TEST(PclIcpWithKde, IterativeClosestPointWithNormalsFloat) { bunnyWithNormalsCase<float>(); }
+TEST(PclIcpWithKde, IterativeClosestPointWithNormalsDouble) { bunnyWithNormalsCase<double>(); }
+// PCL's LLS under the same harness (the oracle: PCL's own checks pass).
+TEST(PclIcpWithKde, IterativeClosestPointWithNormalsLlsPassesPclsChecks) {
+  runBunnyIcpWithNormals<float>(nullptr);
 }
 
 }  // namespace
