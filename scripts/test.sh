@@ -30,7 +30,7 @@ cmake --install "$build_dir" --prefix "$prefix/install" >/dev/null
 cmake -S examples/consumer -B "$prefix/consumer" -DCMAKE_PREFIX_PATH="$prefix/install" >/dev/null
 cmake --build "$prefix/consumer" -j"$(nproc)" >/dev/null
 "$prefix/consumer/icp_with_kdereg" data/pcl/bun0.pcd data/pcl/bun4.pcd
-echo "consumer: built against the installed kdereg package and ran ICP: OK"
+echo "consumer: built against the installed kdereg package and ran ICP (point-to-point, point-to-plane): OK"
 
 # The .deb (CPack, CMakeLists.txt): the same consumer against its contents, found under the scratch
 # root through CMAKE_PREFIX_PATH (the package config is relocatable).
@@ -45,7 +45,7 @@ grep -q "^kdereg_DIR:PATH=$prefix/deb-root/usr/" "$prefix/consumer-deb/CMakeCach
 cmake --build "$prefix/consumer-deb" -j"$(nproc)" >/dev/null
 "$prefix/consumer-deb/icp_with_kdereg" data/pcl/bun0.pcd data/pcl/bun4.pcd
 "$prefix/deb-root/usr/bin/kdereg_handeye" --version
-echo "consumer: built against $(basename "$deb") unpacked with dpkg-deb -x and ran ICP: OK"
+echo "consumer: built against $(basename "$deb") unpacked with dpkg-deb -x and ran ICP (point-to-point, point-to-plane): OK"
 stage_end
 
 # ---------------------------------------------------------------- Python module (python/)

@@ -1,10 +1,16 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// ICP with TransformationEstimationKDE as a drop-in estimator, and pcl::IterativeClosestPointKDE
-// (robust phase + least-squares refinement), built against the installed package.
+// ICP with TransformationEstimationKDE as a drop-in estimator, pcl::IterativeClosestPointKDE
+// (robust phase + least-squares refinement), and point-to-plane ICP
+// (pcl::IterativeClosestPointWithNormals) with TransformationEstimationPointToPlaneKDE, built
+// against the installed package.
+#include <pcl/common/io.h>
+#include <pcl/features/normal_3d.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/registration/icp.h>
 #include <pcl/registration/icp_kde.h>
 #include <pcl/registration/transformation_estimation_kde.h>
+#include <pcl/registration/transformation_estimation_point_to_plane_kde.h>
+#include <pcl/search/kdtree.h>
 
 #include <iostream>
 
@@ -49,5 +55,39 @@ int main(int argc, char** argv) {
   std::cout << "IterativeClosestPointKDE (" << two_phase.getFinalNumIterations() << " iterations, "
             << (two_phase.getChosenPhase() == decltype(two_phase)::Phase::Refined ? "refined" : "robust")
             << " pose kept):\n" << two_phase.getFinalTransformation() << "\n";
+
+  // Point-to-plane: both clouds need normals (PCL's NormalEstimation, 10 neighbours); the estimator
+  // reads the target's.
+  using NormalCloud = pcl::PointCloud<pcl::PointNormal>;
+  NormalCloud::Ptr src_n(new NormalCloud), tgt_n(new NormalCloud);
+  pcl::copyPointCloud(*src, *src_n);
+  pcl::copyPointCloud(*tgt, *tgt_n);
+  pcl::NormalEstimation<pcl::PointNormal, pcl::PointNormal> normals;
+  normals.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointNormal>>());
+  normals.setKSearch(10);
+  for (const NormalCloud::Ptr& cloud : {src_n, tgt_n}) {
+    normals.setInputCloud(cloud);
+    normals.compute(*cloud);
+  }
+  pcl::IterativeClosestPointWithNormals<pcl::PointNormal, pcl::PointNormal> plane_icp;
+  using PlaneKde =
+      pcl::registration::TransformationEstimationPointToPlaneKDE<pcl::PointNormal, pcl::PointNormal>;
+  auto plane_kde = pcl::make_shared<PlaneKde>();
+  plane_icp.setTransformationEstimation(plane_kde);  // after setUseSymmetricObjective, if called
+  plane_icp.setInputSource(src_n);
+  plane_icp.setInputTarget(tgt_n);
+  plane_icp.setMaxCorrespondenceDistance(0.05);
+  plane_icp.setMaximumIterations(50);
+  plane_icp.setTransformationEpsilon(1e-8);
+  NormalCloud aligned_n;
+  plane_icp.align(aligned_n);
+  if (!plane_icp.hasConverged() || !plane_kde->lastEstimateSucceeded()) {
+    std::cerr << "icp_with_kdereg: point-to-plane ICP failed: "
+              << (plane_icp.hasConverged() ? plane_kde->getLastError() : "did not converge")
+              << "\n";
+    return 1;
+  }
+  std::cout << "point-to-plane ICP with TransformationEstimationPointToPlaneKDE (fitness "
+            << plane_icp.getFitnessScore() << "):\n" << plane_icp.getFinalTransformation() << "\n";
   return 0;
 }
