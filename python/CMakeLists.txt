@@ -7,7 +7,7 @@
 
 # NO_EXTRAS: no link-time optimisation (the module only converts; the work is in kdereg_core, which
 # is not LTO-compiled) -- it made every link a minute of serial LTO on 2 cores.
-pybind11_add_module(kdereg_python MODULE NO_EXTRAS kdereg_module.cpp)
+pybind11_add_module(kdereg_python MODULE NO_EXTRAS kdereg_module.cpp bind_estimate.cpp convert.cpp)
 set_target_properties(kdereg_python PROPERTIES OUTPUT_NAME kdereg
                       LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/site)
 target_link_libraries(kdereg_python PRIVATE kdereg::core)

@@ -3,7 +3,9 @@
 // vectors N×3, as cv2.calibrateHandEye takes them), kdereg::core called, numpy arrays out. The
 // binding has no mathematics of its own: every pose is read by kdereg::poseFromValues (which
 // checks it) and every result comes from the core; the only arithmetic here is inverting a pose
-// whose OpenCV name is the inverse of the core's. docs/PYTHON.md describes the API.
+// whose OpenCV name is the inverse of the core's. This file holds the module, its exceptions, the
+// options and hand-eye calibration; bind_estimate.cpp the estimators on point pairs, convert.h the
+// conversions both use. docs/PYTHON.md describes the API.
 
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
@@ -18,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "convert.h"
 #include "kdereg/errors.h"
 #include "kdereg/estimator.h"
 #include "kdereg/handeye.h"
@@ -29,74 +32,13 @@ namespace py = pybind11;
 using namespace py::literals;
 
 namespace kdereg::python {
+
+/// kdereg.Result, estimate, estimate_point_to_plane (bind_estimate.cpp).
+void bindEstimators(py::module_& m);
+
 namespace {
 
-using Doubles = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
 // ---------------------------------------------------------------- numpy -> core
-
-std::string shapeOf(const py::array& a) {
-  std::string s = "(";
-  for (py::ssize_t k = 0; k < a.ndim(); ++k) s += (k ? ", " : "") + std::to_string(a.shape(k));
-  return s + (a.ndim() == 1 ? ",)" : ")");
-}
-
-// Any array-like (list, tuple, array of any numeric dtype) as C-contiguous doubles.
-Doubles doubles(const py::handle& obj, const std::string& name) {
-  try {
-    return Doubles(py::reinterpret_borrow<py::object>(obj));
-  } catch (const py::error_already_set&) {
-    throw InvalidInput(name + ": expected an array of numbers");
-  }
-}
-
-// N×3 rows (a list of 3-vectors or an array) as the core's 3×N columns.
-Points rowsToPoints(const py::handle& obj, const std::string& name) {
-  const Doubles a = doubles(obj, name);
-  if (a.ndim() != 2 || a.shape(1) != 3) {
-    throw InvalidInput(name + ": expected N x 3 rows (one point per row), got shape " + shapeOf(a));
-  }
-  // C-contiguous N×3 doubles are a column-major 3×N matrix.
-  return Eigen::Map<const Points>(a.data(), 3, a.shape(0));
-}
-
-// Points read in place by the core's PairView when both arrays are float32 or float64 with
-// contiguous rows; otherwise copied once into doubles.
-struct PointRows {
-  py::array array;  // keeps the memory the view points at alive
-  PairView::Type type = PairView::Type::Double;
-  std::ptrdiff_t stride = 3;
-  std::size_t rows = 0;
-};
-
-std::optional<PointRows> inPlace(const py::handle& obj) {
-  if (!py::isinstance<py::array>(obj)) return std::nullopt;
-  const auto a = py::reinterpret_borrow<py::array>(obj);
-  const bool f32 = a.dtype().is(py::dtype::of<float>());
-  const bool f64 = a.dtype().is(py::dtype::of<double>());
-  const auto item = static_cast<py::ssize_t>(a.itemsize());
-  if (!(f32 || f64) || a.ndim() != 2 || a.shape(1) != 3 || a.strides(1) != item ||
-      a.strides(0) % item != 0 || a.strides(0) < 0) {
-    return std::nullopt;
-  }
-  PointRows r;
-  r.array = a;
-  r.type = f32 ? PairView::Type::Float : PairView::Type::Double;
-  r.stride = a.shape(0) > 1 ? a.strides(0) / item : 3;
-  r.rows = static_cast<std::size_t>(a.shape(0));
-  return r;
-}
-
-PointRows copiedRows(const py::handle& obj, const std::string& name) {
-  const Doubles a = doubles(obj, name);
-  if (a.ndim() != 2 || a.shape(1) != 3) {
-    throw InvalidInput(name + ": expected N x 3 rows (one point per row), got shape " + shapeOf(a));
-  }
-  PointRows r;
-  r.array = a;
-  r.rows = static_cast<std::size_t>(a.shape(0));
-  return r;
-}
 
 // Rotations: N×3×3 matrices, or N rotation vectors as N×3, N×3×1 or N×1×3 (a list of 3×3, 3×1 or
 // (3,) arrays stacks to these). Translations: N×3, N×3×1 or N×1×3.
@@ -171,35 +113,7 @@ Mounting mountingOf(const std::string& name) {
   throw InvalidInput("mounting must be 'eye-in-hand' or 'eye-to-hand', not '" + name + "'");
 }
 
-// The preset (or `params`), then each keyword override set as an attribute of the Params object,
-// so an unknown name or a wrong type fails as it would on kdereg.Params.
-Params paramsOf(const std::string& preset, const py::object& params, const py::kwargs& overrides) {
-  py::object p = params.is_none() ? py::cast(Params::preset(preset)) : py::cast(params.cast<Params>());
-  for (const auto& [key, value] : overrides) {
-    const auto name = key.cast<std::string>();
-    if (!py::hasattr(p, name.c_str()) || name.rfind('_', 0) == 0) {
-      throw InvalidInput("unknown option '" + name + "': the keyword options are the fields of "
-                         "kdereg.Params (max_iterations, tolerance, density, consensus, acceptance, ...)");
-    }
-    py::setattr(p, name.c_str(), value);
-  }
-  return p.cast<Params>();
-}
-
 // ---------------------------------------------------------------- core -> numpy
-
-py::array_t<bool> boolArray(const std::vector<bool>& v) {
-  py::array_t<bool> a(static_cast<py::ssize_t>(v.size()));
-  auto m = a.mutable_unchecked<1>();
-  for (std::size_t k = 0; k < v.size(); ++k) m(static_cast<py::ssize_t>(k)) = v[k];
-  return a;
-}
-
-Eigen::MatrixX3d rowsOf(const std::vector<Eigen::Vector3d>& v) {
-  Eigen::MatrixX3d m(static_cast<Eigen::Index>(v.size()), 3);
-  for (std::size_t k = 0; k < v.size(); ++k) m.row(static_cast<Eigen::Index>(k)) = v[k].transpose();
-  return m;
-}
 
 Eigen::Vector3d column(const Eigen::Vector3d& v) { return v; }
 
@@ -214,14 +128,6 @@ py::dict uncertaintyDict(const Uncertainty& u) {
   return py::dict("replicates"_a = u.replicates, "failed"_a = u.failed,
                   "rotation_deg"_a = u.rotation_deg, "translation"_a = column(u.translation),
                   "translation_norm"_a = u.translation_norm, "marker_offsets"_a = offsets);
-}
-
-// The outlier flags of every report: rejected by the estimator's acceptance rule (weight 0); none
-// when the rule did not run (least squares and the paper preset reject nothing).
-std::vector<bool> rejected(const std::vector<bool>& accepted, std::size_t n) {
-  std::vector<bool> out(n, false);
-  for (std::size_t k = 0; k < accepted.size() && k < n; ++k) out[k] = !accepted[k];
-  return out;
 }
 
 // ---------------------------------------------------------------- reports
@@ -368,6 +274,7 @@ board, OpenCV's "world" in calibrateRobotWorldHandEye).
 
 Functions:
   estimate(source, target, *, preset="default", **overrides)      point pairs -> T_target_source
+  estimate_point_to_plane(source, target, normals, *, preset="icp")  pairs + target normals -> T_target_source
   calibrate_hand_eye(R_gripper2base, t_gripper2base, R_target2cam, t_target2cam, mounting=...)
   calibrate_robot_world_hand_eye(R_world2cam, t_world2cam, R_base2gripper, t_base2gripper)
   calibrate_markers(R_gripper2base, t_gripper2base, points_cam, pose_index, marker_id, *, mounting=...)
@@ -376,22 +283,6 @@ Functions:
 Errors raise kdereg.InvalidInput (malformed input) or kdereg.DegenerateInput (input that does not
 determine the result), both kdereg.Error, a ValueError, with the core's message.
 Presets (kdereg.PRESETS): default, paper, least-squares, icp, high-breakdown. See docs/PYTHON.md.)";
-
-constexpr const char* kEstimateDoc = R"(estimate(source, target, *, preset="default", params=None, prior=None, **overrides) -> Result
-
-Robust rigid transform from point pairs: source[i] (source frame) <-> target[i] (target frame),
-target[i] ~ R source[i] + t, by kernel-density weighting of the residuals (kdereg::estimate).
-
-source, target: N x 3 arrays (rows = points), float32 or float64 read in place when both have
-    the same dtype and contiguous rows; other array-likes are copied into float64. Pairs with a
-    NaN or infinite coordinate are skipped and counted (Result.skipped_nonfinite).
-preset: "default" | "paper" | "least-squares" | "icp" | "high-breakdown" (kdereg.Params.preset).
-params: a kdereg.Params used instead of the preset.
-prior: optional N weights >= 0 multiplied into every round.
-**overrides: fields of kdereg.Params set on the preset, e.g. max_iterations=5, tolerance=1e-12.
-
-Returns a kdereg.Result: T_target_source (4x4), R, t, weights, accepted, residuals, iterations, ...
-The GIL is released during the computation.)";
 
 constexpr const char* kHandEyeDoc = R"(calibrate_hand_eye(R_gripper2base, t_gripper2base, R_target2cam, t_target2cam, *, mounting="eye-in-hand", preset="default", params=None, rotation_scale=0.0, cv=0, bootstrap=0, seed=1, **overrides) -> (R, t, report)
 
@@ -540,79 +431,7 @@ PYBIND11_MODULE(kdereg, m) {
       .def_readwrite("weight_cap", &Params::weight_cap)
       .def_readwrite("sampled_rounds", &Params::sampled_rounds);
 
-  // ------------------------------------------------------------ estimate
-  py::class_<Result>(m, "Result", "What estimate() found (kdereg::Result); per-pair arrays in input order.")
-      .def_property_readonly("T_target_source", [](const Result& r) { return Eigen::Matrix4d(r.T_target_source.matrix()); },
-                             "4x4: target ~ T_target_source @ [source, 1]")
-      .def_property_readonly("R", [](const Result& r) { return Eigen::Matrix3d(r.T_target_source.linear()); })
-      .def_property_readonly("t", [](const Result& r) { return Eigen::Vector3d(r.T_target_source.translation()); })
-      .def_readonly("weights", &Result::weights, "final weight of each pair, largest 1; 0 for rejected and skipped pairs")
-      .def_property_readonly("accepted", [](const Result& r) { return boolArray(r.accepted); },
-                             "acceptance rule's decision per pair (empty when the rule did not run)")
-      .def_property_readonly("outlier", [](const Result& r) {
-            return boolArray(rejected(r.accepted, static_cast<std::size_t>(r.weights.size())));
-          }, "rejected by the acceptance rule (all False when it did not run)")
-      .def_readonly("residuals", &Result::residuals, "|T s_i - d_i| (NaN for skipped pairs)")
-      .def_property_readonly("bandwidths", [](const Result& r) { return rowsOf(r.bandwidths); },
-                             "k x 3: bandwidth of each round")
-      .def_readonly("iterations", &Result::iterations)
-      .def_readonly("converged", &Result::converged)
-      .def_property_readonly("termination", [](const Result& r) { return std::string(toString(r.termination)); })
-      .def_readonly("rms", &Result::rms)
-      .def_readonly("weighted_rms", &Result::weighted_rms)
-      .def_readonly("skipped_nonfinite", &Result::skipped_nonfinite)
-      .def_readonly("used_pairs", &Result::used_pairs)
-      .def_readonly("accepted_count", &Result::accepted_count)
-      .def_readonly("residual_covariance", &Result::residual_covariance)
-      .def_property_readonly("final_loss", [](const Result& r) { return std::string(toString(r.final_loss)); })
-      .def_readonly("final_loss_k", &Result::final_loss_k)
-      .def_readonly("consensus_samples", &Result::consensus_samples)
-      .def("__repr__", [](const Result& r) {
-        return "<kdereg.Result " + std::to_string(r.used_pairs) + " pairs, " +
-               std::to_string(r.accepted_count) + " accepted, " + std::to_string(r.iterations) +
-               " rounds, " + toString(r.termination) + ", rms " + std::to_string(r.rms) + ">";
-      });
-
-  m.def("estimate",
-        [](const py::handle& source, const py::handle& target, const std::string& preset,
-           const py::object& params, const py::object& prior, const py::kwargs& overrides) {
-          const Params p = paramsOf(preset, params, overrides);
-          std::optional<PointRows> s = inPlace(source), d = inPlace(target);
-          if (!s || !d || s->type != d->type) {
-            s = copiedRows(source, "source");
-            d = copiedRows(target, "target");
-          }
-          if (s->rows != d->rows) {
-            throw InvalidInput("target: " + std::to_string(d->rows) + " points, but source has " +
-                               std::to_string(s->rows) + "; row i of one pairs with row i of the other");
-          }
-          py::array w;
-          PairView view;
-          view.type = s->type;
-          view.size = s->rows;
-          view.source = s->array.data();
-          view.target = d->array.data();
-          view.source_stride = s->stride;
-          view.target_stride = d->stride;
-          view.source_points = s->rows;
-          view.target_points = d->rows;
-          if (!prior.is_none()) {
-            if (view.type == PairView::Type::Float) {
-              w = py::array_t<float, py::array::c_style | py::array::forcecast>(prior);
-            } else {
-              w = py::array_t<double, py::array::c_style | py::array::forcecast>(prior);
-            }
-            if (w.ndim() != 1 || static_cast<std::size_t>(w.shape(0)) != view.size) {
-              throw InvalidInput("prior: expected " + std::to_string(view.size) +
-                                 " weights (one per pair), got shape " + shapeOf(w));
-            }
-            view.prior = w.data();
-          }
-          py::gil_scoped_release release;
-          return estimate(view, p);
-        },
-        kEstimateDoc, "source"_a, "target"_a, py::kw_only(), "preset"_a = "default",
-        "params"_a = py::none(), "prior"_a = py::none());
+  bindEstimators(m);
 
   // ------------------------------------------------------------ hand-eye reports
   py::class_<TargetReport> target_report(m, "HandEyeReport",
