@@ -76,6 +76,18 @@ void translatedCase(int n, unsigned seed) {
 TEST(PclIcpWithKde, ICP_translated) { translatedCase(5, 0); }
 TEST(PclIcpWithKde, ICP_translatedWith200Points) { translatedCase(200, 1); }
 
+// PCL's settings of its two bun0 → bun4 tests (IterativeClosestPoint, runICPWithNormals).
+template <typename Registration, typename EstimatorPtr, typename CloudPtr>
+void setUpAsPcl(Registration& reg, const EstimatorPtr& est, const CloudPtr& source,
+                const CloudPtr& target) {
+  if (est) reg.setTransformationEstimation(est);
+  reg.setInputSource(source);
+  reg.setInputTarget(target);
+  reg.setMaximumIterations(50);
+  reg.setTransformationEpsilon(1e-8);
+  reg.setMaxCorrespondenceDistance(0.05);
+}
+
 Eigen::Matrix4f runBunnyIcp(const pcl::registration::TransformationEstimation<Point, Point>::Ptr& est,
                             std::size_t* aligned_size, bool two_phase = false) {
   const Cloud::Ptr source = loadBunny("bun0.pcd");
@@ -83,12 +95,7 @@ Eigen::Matrix4f runBunnyIcp(const pcl::registration::TransformationEstimation<Po
       two_phase ? std::make_unique<pcl::IterativeClosestPointKDE<Point, Point>>()
                 : std::make_unique<pcl::IterativeClosestPoint<Point, Point>>();
   pcl::IterativeClosestPoint<Point, Point>& reg = *icp;
-  if (est) reg.setTransformationEstimation(est);
-  reg.setInputSource(source);
-  reg.setInputTarget(loadBunny("bun4.pcd"));
-  reg.setMaximumIterations(50);
-  reg.setTransformationEpsilon(1e-8);
-  reg.setMaxCorrespondenceDistance(0.05);
+  setUpAsPcl(reg, est, source, loadBunny("bun4.pcd"));
   Cloud aligned;
   reg.align(aligned);
   *aligned_size = aligned.size();
@@ -210,12 +217,7 @@ Eigen::Isometry3d runBunnyIcpWithNormals(const typename NormalEstimator<Scalar>:
   const NormalCloud::Ptr tgt =
       pcl::registration::estimateNormalsForIcp(*loadBunny("bun4.pcd"), k10);
   pcl::IterativeClosestPointWithNormals<NormalPoint, NormalPoint, Scalar> reg;
-  if (est) reg.setTransformationEstimation(est);
-  reg.setInputSource(src);
-  reg.setInputTarget(tgt);
-  reg.setMaximumIterations(50);
-  reg.setTransformationEpsilon(1e-8);
-  reg.setMaxCorrespondenceDistance(0.05);
+  setUpAsPcl(reg, est, src, tgt);
   NormalCloud output;
   reg.align(output);
   EXPECT_EQ(output.size(), bun0->size());
