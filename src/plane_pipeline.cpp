@@ -28,6 +28,7 @@
 #include "kdereg/fast_density.h"
 #include "kdereg/point_to_plane.h"
 #include "pipeline.h"
+#include "robust_stats.h"
 #include "sampling.h"
 
 namespace kdereg {
@@ -141,8 +142,9 @@ class PlaneModel {
   struct Round {
     Eigen::Vector3d h = Eigen::Vector3d::Zero();
     double max_weight = 0.0;
-    PlaneMoments fit, selected;
+    PlaneMoments fit;
     std::vector<double> weights;
+    std::vector<Index> selected;  // with the acceptance refit: the pairs at or above the cut
   };
   struct Rule {
     PlaneMoments fit, scatter;
@@ -243,39 +245,47 @@ class PlaneModel {
     }
     out.max_weight = wmax;
     if (!(wmax > 0.0) || !std::isfinite(wmax)) return out;
-    const double cut_weight = cut * wmax;
-    const bool select = st_.accept;
-    struct Sums {
-      PlaneMoments fit, selected;
-    };
-    const Sums sums = blocks(k, [&](Index, Index b, Index e) {
-      Sums o;
+    out.fit = blocks(k, [&](Index, Index b, Index e) {
+      PlaneMoments o;
       double j[6];
       for (Index i = b; i < e; ++i) {
         const double w = f[static_cast<std::size_t>(i)];
         const double ri = residual(set_[static_cast<std::size_t>(i)], x, j);
-        if (w > 0.0) o.fit.add(j, ri, w);
-        if (select && w > 0.0 && w >= cut_weight) o.selected.add(j, ri, 1.0);
+        if (w > 0.0) o.add(j, ri, w);
       }
       return o;
-    }, [](Sums& a, const Sums& o) {
-      a.fit.add(o.fit);
-      a.selected.add(o.selected);
-    });
-    out.fit = sums.fit;
-    out.selected = sums.selected;
+    }, [](PlaneMoments& a, const PlaneMoments& o) { a.add(o); });
+    if (st_.accept) {
+      const double cut_weight = cut * wmax;
+      for (Index i = 0; i < k; ++i) {
+        const double w = f[static_cast<std::size_t>(i)];
+        if (w > 0.0 && w >= cut_weight) out.selected.push_back(i);
+      }
+    }
     return out;
   }
   Step solveRound(const Round& round, const Eigen::Isometry3d& t) const {
     return solve(round.fit, t);
   }
-  // The kept round: the acceptance start (the selected pairs' variance under the step,
-  // linearised); its weights without the acceptance refit.
+  // The kept round: its weights without the acceptance refit; with it, the acceptance start:
+  // the robust variance (1.4826 · median |r|)² of the selected pairs' residuals under the step.
+  // Robust, not their mean square: in one dimension a gross error with another one close by
+  // reaches the cut, and a few of them at 100 σ would make σ² accept every pair.
   void keep(Round& round, const Step& step) {
-    selected_ = round.selected.count;
-    selected_var_ =
-        selected_ > 0.0 ? std::max(round.selected.after(step.x), 0.0) / selected_ : 0.0;
-    if (!st_.accept) last_weights_ = std::move(round.weights);
+    if (!st_.accept) {
+      last_weights_ = std::move(round.weights);
+      return;
+    }
+    selected_ = static_cast<double>(round.selected.size());
+    if (round.selected.empty()) return;
+    const PassPose x(step.pose);
+    std::vector<double> r(round.selected.size());
+    double j[6];
+    for (std::size_t i = 0; i < r.size(); ++i) {
+      r[i] = std::abs(residual(set_[static_cast<std::size_t>(round.selected[i])], x, j));
+    }
+    const double sigma = detail::kMadToSigma * detail::median(r, kWhere);
+    selected_var_ = sigma * sigma;
   }
   void lastWeights(Eigen::VectorXd& weights) const {
     weights.setZero();
@@ -283,10 +293,10 @@ class PlaneModel {
   }
 
   static double kappa(double c2) { return detail::truncatedVariance1(c2); }
-  Spread startSpread(double kappa) const {
+  Spread startSpread(double) const {
     const double reg = st_.floor * st_.floor;
     if (selected_ >= 6.0) {
-      return detail::shrinkVariance(selected_var_ / kappa, static_cast<std::size_t>(selected_),
+      return detail::shrinkVariance(selected_var_, static_cast<std::size_t>(selected_),
                                     st_.params.acceptance) + reg;
     }
     const double wide = 100.0 * st_.result.bandwidths.back()(0);

@@ -38,7 +38,7 @@ def linearised_lls(source, target, normals):
 
 
 def test_recovers_the_transform_where_least_squares_is_pulled_away():
-    source, target, normals, T, bad = plane_pairs(1)
+    source, target, normals, T, bad = plane_pairs(1, outliers=0.3)
     r = kdereg.estimate_point_to_plane(source, target, normals)
     lls = linearised_lls(source, target, normals)
     kde_deg, lls_deg = rotation_angle_deg(r.R, T[:3, :3]), rotation_angle_deg(lls[:3, :3], T[:3, :3])

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include "density_1d.h"
@@ -111,26 +112,30 @@ TEST(PointToPlane, NoisyCleanPairsMatchTheOracle) {
   EXPECT_LT(poseError(r.T_target_source, p.truth), 1e-3);
 }
 
-// 30 % one-sided gross errors along the normals: within 3× the inlier oracle's error, while
-// least squares (one linearised step, as PCL's PointToPlaneLLS) is at least 10× worse. Both the
-// rounds over all pairs (3000) and on the stratified sample (20000, Params::sampled_rounds).
+// 30 and 40 % one-sided gross errors along the normals: within 3× the inlier oracle's error, while
+// least squares (one linearised step, as PCL's PointToPlaneLLS) is at least 10× worse; the rule
+// keeps the inliers. The rounds over all pairs (300) and on the stratified sample (3000, 20000,
+// Params::sampled_rounds). In one dimension a gross error with a neighbour reaches the rounds'
+// cut, so the acceptance start must be robust to a few of them (the selected pairs' mean square
+// made the rule accept every pair at 300 and 3000).
 TEST(PointToPlane, GrossErrorsAlongNormals) {
   std::mt19937 rng(13);
-  for (const Eigen::Index n : {3000, 20000}) {
-    const PlanePairs p = makePairs(rng, n, 0.002, 0.3);
+  for (const auto& [n, outliers] : {std::pair<Eigen::Index, double>{300, 0.3}, {300, 0.4},
+                                    {3000, 0.3}, {3000, 0.4}, {20000, 0.3}}) {
+    const PlanePairs p = makePairs(rng, n, 0.002, outliers);
     const Eigen::Isometry3d oracle = inlierOracle(p);
     const double oracle_err = poseError(oracle, p.truth);
     const Result r = estimatePointToPlane(p.source, p.target, p.normals, Params::icp());
     const Result lls = estimatePointToPlane(p.source, p.target, p.normals, Params::leastSquares());
     const double err = poseError(r.T_target_source, p.truth);
     const double lls_err = poseError(lls.T_target_source, p.truth);
-    EXPECT_LT(err, 3.0 * oracle_err + 1e-6) << n << " oracle " << oracle_err;
-    EXPECT_GT(lls_err, 10.0 * err) << n;
+    EXPECT_LT(err, 3.0 * oracle_err + 1e-6) << n << " " << outliers << " oracle " << oracle_err;
+    EXPECT_GT(lls_err, 10.0 * err) << n << " " << outliers;
     // The rule rejects the gross errors (all of them are beyond 12 σ).
     ASSERT_EQ(r.accepted.size(), p.inlier.size());
     std::size_t wrong = 0;
     for (std::size_t i = 0; i < p.inlier.size(); ++i) wrong += r.accepted[i] != p.inlier[i];
-    EXPECT_LT(static_cast<double>(wrong), 0.01 * static_cast<double>(n)) << n;
+    EXPECT_LT(static_cast<double>(wrong), 0.01 * static_cast<double>(n)) << n << " " << outliers;
   }
 }
 
