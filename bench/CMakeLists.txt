@@ -53,6 +53,10 @@ if(KDEREG_BUILD_PCL)
     target_compile_definitions(icp_replay PRIVATE
       KDEREG_SPEED_DATA_DIR="${PROJECT_SOURCE_DIR}/data/pcl")
     kdereg_set_warnings(icp_replay)
+    # The stratified sample's size against the final estimate (bench/speed/sample_size.sh).
+    add_executable(sample_size_study speed/sample_size_study.cpp)
+    target_link_libraries(sample_size_study PRIVATE kdereg::core)
+    kdereg_set_warnings(sample_size_study)
     # The large-n passes' density against the exact sum (docs/BENCHMARKS.md).
     add_executable(weights_vs_exact speed/weights_vs_exact.cpp)
     target_link_libraries(weights_vs_exact PRIVATE kdereg::core)

@@ -11,9 +11,16 @@ namespace kdereg::detail {
 
 // The stratified sample of the driver's stages (the consensus start, the sampled density rounds,
 // the adaptive loss' statistics; both residual models): all usable pairs below 2 · kSampleHalf,
-// else kSampleHalf to 2 · kSampleHalf − 1 of them (one per window). The consensus start's cost is
-// its samples times this size; the loss' scale from 4096 pairs is within about 2%.
-inline constexpr Eigen::Index kSampleHalf = 4096;
+// else kSampleHalf to 2 · kSampleHalf − 1 of them (one per window). The consensus start's and the
+// rounds' fixed costs grow with this size; the loss' scale from 1024 pairs is within about 3%.
+// Chosen by measurement (docs/BENCHMARKS.md, "The sample's size"): with 1024 the final estimates
+// fail as often as with 4096 (554 against 553 of 1920 hard cases), with 512 more often (566: the
+// density rounds from least squares lose the mode at 50 % outliers).
+// KDEREG_SAMPLE_HALF overrides it at build time for that study only (bench/speed/sample_size.sh).
+#ifndef KDEREG_SAMPLE_HALF
+#define KDEREG_SAMPLE_HALF 1024
+#endif
+inline constexpr Eigen::Index kSampleHalf = KDEREG_SAMPLE_HALF;
 
 // InvalidInput for out-of-range Params fields, the message starting with `where` (the estimator's
 // "kdereg", the hand-eye solvers' names); the one check of Params for every caller.

@@ -5,10 +5,10 @@
 //   pass 0       validity of each pair, least-squares moments, target spread → T⁰ (Kabsch);
 //   preparation  the usable pairs copied into 3×k doubles when a stage needs them: all of them
 //                for the density rounds on copied pairs, else a deterministic stratified sample
-//                of 4096–8191 (all below 8192) for the consensus start, the sampled rounds and
+//                of 1024–2047 (all below 2048) for the consensus start, the sampled rounds and
 //                the adaptive loss' statistics; the start: least squares, or consensusStart() on
 //                the sample;
-//   rounds       with the acceptance refit from 8192 usable pairs on, passes over the stratified
+//   rounds       with the acceptance refit from 2048 usable pairs on, passes over the stratified
 //                sample (Params::sampled_rounds); else passes over all pairs (the grid: pass A
 //                bins, pass B interpolates and sums the weighted fit's moments) from
 //                kBinnedDensityMinResiduals usable pairs on; else, and for the exact evaluator and
@@ -227,7 +227,7 @@ class PointModel {
   }
 
   // The adaptive final loss (AcceptanceParams::adaptive_loss): the loss chosen from the whitened
-  // norms of the sample's accepted pairs (all accepted pairs below 8192 usable ones), then fitted
+  // norms of the sample's accepted pairs (all accepted pairs below 2048 usable ones), then fitted
   // by reweighting over all pairs, the accepted set, Σ and ŝ fixed. Returns the largest weight.
   double finalLoss(double wmax) {
     Result& res = st_.result;

@@ -7,7 +7,7 @@
 //   pass 0       usable pairs (finite point, target point and normal, index in range, valid
 //                prior), the moments at the identity → T⁰ (PCL's PointToPlaneLLS);
 //   preparation  the rounds' pairs: the stratified sample when the acceptance refit follows and
-//                8192 or more pairs are usable, else every usable pair;
+//                2048 or more pairs are usable, else every usable pair;
 //   rounds       r of the rounds' pairs, h, f(r) · prior, one weighted step;
 //   acceptance   over all pairs, one pass per round: r² ≤ c² σ², the step on the accepted pairs,
 //                their variance under it (from the moments: the linearised residuals); the refit
@@ -212,7 +212,7 @@ class PlaneModel {
     return {poseOfStep(x) * about, x};
   }
 
-  // The rounds' pairs: the stratified sample with the acceptance refit from 8192 usable pairs,
+  // The rounds' pairs: the stratified sample with the acceptance refit from 2048 usable pairs,
   // else all usable pairs.
   void prepareRounds(const Validity&) {
     const Params& p = st_.params;

@@ -272,7 +272,7 @@ target normals, called in turn (median time per call; no page faults, as the las
 ## Sampled density rounds
 
 `{os.path.relpath(sexe, ROOT)}`: with the acceptance refit (`Params::icp()`, `Params{{}}`) and at
-least 8192 usable pairs the density rounds run on the driver's stratified sample of 4096–8191 pairs
+least 2048 usable pairs the density rounds run on the driver's stratified sample of 1024–2047 pairs
 (`Params::sampled_rounds`, the default), and the acceptance rule, its refits and the adaptive loss
 over all pairs; against rounds over all pairs (`sampled_rounds = false`) on the same pairs (σ = 0.5,
 points in a 200-unit cube, uniform outliers; times: median of 5 calls each, called in turn):
@@ -307,7 +307,7 @@ From 2000 pairs on, the estimator reads the PCL clouds in place and makes one pa
 per step (docs/ARCHITECTURE.md, "Large-n passes"): a least-squares pass; the density rounds, two
 passes each (binning; interpolation fused with the weighted fit's moments); one pass per
 acceptance round (rule, refit moments and residual scatter together); for `Params{{}}` one pass per
-reweighting of the adaptive loss. With the acceptance refit and from 8192 usable pairs the rounds'
+reweighting of the adaptive loss. With the acceptance refit and from 2048 usable pairs the rounds'
 passes run over the stratified sample, not over all pairs, so at 10⁶ pairs with 10 % outliers the
 default makes 1 pass for least squares, 3 over all pairs for the acceptance, the residual norms,
 and the rounds' fixed cost on about 8000 pairs; the floor makes 7 over all pairs on a fixed 64³

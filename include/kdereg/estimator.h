@@ -45,8 +45,8 @@ struct Params {
   /// subset. Off by default: in the ICP convergence study (docs/ICP.md) c = 0.2 was no better
   /// overall than uncapped weights (better on the cturtle scene, worse on bun0 → bun4). Must be ≥ 0.
   double weight_cap = 0.0;
-  /// With the acceptance refit and at least 8192 usable pairs, the density rounds run on a
-  /// deterministic stratified sample of 4096–8191 of them (the consensus start's sample); the
+  /// With the acceptance refit and at least 2048 usable pairs, the density rounds run on a
+  /// deterministic stratified sample of 1024–2047 of them (the consensus start's sample); the
   /// acceptance rule, its refits and the final loss then run over all pairs, so the estimate keeps
   /// least squares' efficiency on the accepted set at a fixed cost for the rounds. false: every
   /// round is a pass over all pairs. Without the acceptance refit (Params::paper()) the rounds'
@@ -163,7 +163,7 @@ Result estimate(const Points& source, const Points& target, const Params& params
 /// (the per-pair outputs of Result and one state byte) plus the density grid. The density there is
 /// evaluated with trilinear interpolation, and residuals outside the grid only meet each other
 /// ("Large-n passes"). The consensus start and the adaptive loss' choice work on a copy of the
-/// usable pairs: all of them below 8192, else a deterministic stratified sample of 4096–8191; with
+/// usable pairs: all of them below 2048, else a deterministic stratified sample of 1024–2047; with
 /// the acceptance refit the density rounds run on that sample too (Params::sampled_rounds), the
 /// acceptance over all pairs; the density rounds take a copy of all usable pairs below 2000 of
 /// them, with DensityEvaluator::Exact and with weight capping.

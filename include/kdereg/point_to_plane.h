@@ -25,7 +25,7 @@ namespace kdereg {
 ///
 /// The same Params as estimate() (Params::icp() is the preset for ICP) and the same stages:
 /// parameter check, least-squares start, density rounds on the deterministic stratified sample
-/// when the acceptance refit follows (Params::sampled_rounds, from 8192 usable pairs), early
+/// when the acceptance refit follows (Params::sampled_rounds, from 2048 usable pairs), early
 /// stop, acceptance rule, Termination. Point-to-point only, and not used here: the consensus
 /// start (this estimator starts from least squares, as ICP supplies the initial pose), the
 /// adaptive final loss (the refit on the accepted pairs is least squares), the bandwidth rule's

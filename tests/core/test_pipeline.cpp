@@ -115,7 +115,7 @@ TEST(Pipeline, DefaultOnTheGridAgreesWithTheExactDensity) {
   EXPECT_TRUE(posesNear(grid.T_target_source, p.truth, 1e-3, 0.1));
 }
 
-// Above 8192 pairs the consensus start works on a stratified sample of them. With 60% uniform
+// Above 2048 pairs the consensus start works on a stratified sample of them. With 60% uniform
 // outliers least squares (and Params::icp(), which starts from it) is far off; the consensus on
 // the sample finds the inliers, and the rule over all pairs separates them.
 TEST(Pipeline, ConsensusOnTheSampleSurvivesMostlyOutliersAtLargeN) {
@@ -163,10 +163,10 @@ TEST(Pipeline, AdaptiveLossIsFittedOverAllPairsAtLargeN) {
 }
 
 // Params::sampled_rounds: with the acceptance refit, the density rounds on the stratified sample
-// of 4096–8191 pairs and the acceptance over all pairs give the transform of rounds over all
+// of 1024–2047 pairs and the acceptance over all pairs give the transform of rounds over all
 // pairs within 1e-5 rad and 1e-3 of the noise scale, at 10⁴ and 10⁶ pairs, 0 % and 30 % gross
 // errors, for the plugin's preset and the defaults. The sample's fit alone, without the acceptance
-// over all pairs, is several times further off at 10⁶ (its n is 120× smaller).
+// over all pairs, is several times further off at 10⁶ (its n is about 1000× smaller).
 TEST(Pipeline, SampledRoundsAgreeWithRoundsOverAllPairs) {
   const double sigma = 0.5;
   for (const Eigen::Index n : {Eigen::Index(10000), Eigen::Index(1000000)}) {
