@@ -228,7 +228,9 @@ TEST(AccuracyRegression, AdaptiveLossHelpsHeavyTailsAndKeepsGaussianEfficiency) 
     // whose support ends inside the acceptance radius.
     for (Eigen::Index i = 0; i < 150; ++i) {
       if (a.accepted[static_cast<std::size_t>(i)]) {
-        if (a.final_loss != FinalLoss::Tukey) EXPECT_GT(a.weights(i), 0.0);
+        if (a.final_loss != FinalLoss::Tukey) {
+          EXPECT_GT(a.weights(i), 0.0);
+        }
         EXPECT_GE(a.weights(i), 0.0);
         EXPECT_LE(a.weights(i), 1.0);
       } else {
