@@ -105,8 +105,12 @@ DensityGrid gridFor(const Points& sample, const Eigen::Vector3d& h, Index m) {
     for (std::size_t j = 0; j < v.size(); ++j) v[j] = sample(k, static_cast<Index>(j) * step);
     constexpr const char* kWhere = "kdereg::estimate";
     const double med = detail::upperMedian(v, kWhere);
-    const double lo_q = detail::lowerQuantile(v, kGrowTail, kWhere);
-    const double hi_q = detail::lowerQuantile(v, 1.0 - kGrowTail, kWhere);
+    // The tails' quantiles on their side of the median only (the same values).
+    const std::size_t mid = v.size() / 2;
+    const double lo_q =
+        detail::valueOfRankBeside(v, detail::lowerQuantileRank(v.size(), kGrowTail), mid);
+    const double hi_q =
+        detail::valueOfRankBeside(v, detail::lowerQuantileRank(v.size(), 1.0 - kGrowTail), mid);
     for (double& x : v) x = std::abs(x - med);
     const double sigma = std::max(detail::kMadToSigma * detail::upperMedian(v, kWhere), h(k));
     box[0][k] = med - kBulkExtent * sigma;

@@ -32,6 +32,24 @@ inline double valueOfRank(std::vector<double>& v, std::size_t r, const char* wha
   return *at;
 }
 
+/// The value of rank r of v after valueOfRank(v, mid, ...) partitioned it about rank mid: the
+/// selection runs on the side of mid that holds rank r only (the same value, less work).
+inline double valueOfRankBeside(std::vector<double>& v, std::size_t r, std::size_t mid) {
+  const auto b = v.begin();
+  if (r < mid) {
+    std::nth_element(b, b + static_cast<std::ptrdiff_t>(r), b + static_cast<std::ptrdiff_t>(mid));
+  } else if (r > mid) {
+    std::nth_element(b + static_cast<std::ptrdiff_t>(mid) + 1, b + static_cast<std::ptrdiff_t>(r),
+                     v.end());
+  }
+  return v[r];
+}
+
+/// The rank ⌊q (n − 1)⌋ of lowerQuantile(), q in [0, 1].
+inline std::size_t lowerQuantileRank(std::size_t n, double q) {
+  return static_cast<std::size_t>(std::floor(q * (n == 0 ? 0.0 : static_cast<double>(n - 1))));
+}
+
 /// The upper median: the value of rank ⌊n / 2⌋ (the middle one for odd n, the larger of the two
 /// middle ones for even n). v is reordered.
 inline double upperMedian(std::vector<double>& v, const char* what) {
@@ -55,8 +73,7 @@ inline double medianOrNaN(std::vector<double> v) {
 
 /// The value of rank ⌊q (n − 1)⌋, q in [0, 1]. v is reordered.
 inline double lowerQuantile(std::vector<double>& v, double q, const char* what) {
-  const double last = v.empty() ? 0.0 : static_cast<double>(v.size() - 1);
-  return valueOfRank(v, static_cast<std::size_t>(std::floor(q * last)), what);
+  return valueOfRank(v, lowerQuantileRank(v.size(), q), what);
 }
 
 /// The value of rank ⌈q (n − 1)⌉, q in [0, 1]. v is reordered.
