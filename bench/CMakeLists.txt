@@ -35,11 +35,12 @@ endif()
 # ---------------------------------------------------------------- speed_bench: the speed suite
 # Google Benchmark: PCL's SVD vs kdereg (interleaved calls of PCL's SVD, the floor, least squares,
 # Params::icp() and Params{}; hand-eye scale, density evaluators, ICP end to end on cturtle and on a
-# 10⁶-point cloud); bench/speed/run_speed.py runs it and writes docs/BENCHMARKS.md.
+# 10⁶-point cloud; one point-to-plane ICP iteration with PCL's LLS and with KDE in
+# icp_iteration_bench.cpp); bench/speed/run_speed.py runs it and writes docs/BENCHMARKS.md.
 if(KDEREG_BUILD_PCL)
   find_package(benchmark QUIET)
   if(benchmark_FOUND)
-    add_executable(speed_bench speed/speed_bench.cpp)
+    add_executable(speed_bench speed/speed_bench.cpp speed/icp_iteration_bench.cpp)
     target_link_libraries(speed_bench PRIVATE kdereg::pcl benchmark::benchmark)
     if(KDEREG_USE_OPENMP AND OpenMP_CXX_FOUND)  # the floor reference uses both cores too
       target_link_libraries(speed_bench PRIVATE OpenMP::OpenMP_CXX)

@@ -106,6 +106,7 @@ using Point = pcl::PointXYZ;
 using Cloud = pcl::PointCloud<Point>;
 using SVD = pcl::registration::TransformationEstimationSVD<Point, Point, float>;
 using KDE = pcl::registration::TransformationEstimationKDE<Point, Point, float>;
+using kdereg_bench::rotationErrorDeg;
 
 struct Data {
   Cloud source, target;
@@ -143,11 +144,6 @@ long minorFaults() {
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
   return u.ru_minflt;
-}
-
-double rotationErrorDeg(const Eigen::Matrix4f& a, const Eigen::Matrix4f& b) {
-  const Eigen::Matrix3d r = (a.topLeftCorner<3, 3>() * b.topLeftCorner<3, 3>().transpose()).cast<double>();
-  return Eigen::AngleAxisd(r).angle() * 180.0 / M_PI;
 }
 
 template <typename Estimator>
@@ -392,31 +388,10 @@ BENCHMARK(BM_DensityBinned)->Apply([](auto* b) { densitySizes(b, 1000000); });
 // 3 cm. Forced to exactly kdereg_bench::kIcpIterations iterations (icp_setup.h, no epsilon stop),
 // same settings for both estimators; `iterations` counts the estimator calls.
 
-const Cloud& turtle() {
-  static Cloud cloud;
-  if (cloud.empty()) {
-    if (pcl::io::loadPCDFile<Point>(KDEREG_SPEED_DATA_DIR "/cturtle.pcd", cloud) < 0) {
-      std::abort();
-    }
-  }
-  return cloud;
-}
-
-template <typename Base>
-class Counting : public Base {
- public:
-  using Base::Base;
-  mutable int calls = 0;
-  void estimateRigidTransformation(const Cloud& s, const Cloud& t,
-                                   const pcl::Correspondences& c,
-                                   typename Base::Matrix4& m) const override {
-    ++calls;
-    Base::estimateRigidTransformation(s, t, c, m);
-  }
-  using Base::estimateRigidTransformation;
-};
-
 using kdereg_bench::configureIcp;
+using kdereg_bench::Counting;
+using kdereg_bench::turtle;
+using kdereg_bench::turtleMillion;
 const Eigen::Affine3f kIcpMove = kdereg_bench::icpMove();
 
 template <typename Estimator>
@@ -486,29 +461,9 @@ void BM_IcpPaired(benchmark::State& state) {
 }
 BENCHMARK(BM_IcpPaired)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(5);
 
-// ICP on a cloud of 1,003,188 points made from cturtle: every point and five copies of it moved
-// by N(0, 3 mm) per axis (std::mt19937 seed 1), so the nearest neighbours stay on the scanned
-// surface. Same move and settings as on cturtle; SVD and the plugin's default alternate, and
-// `ratio` is the KDE run's time over the SVD run's; `svd_iterations` / `kde_iterations` count the
-// estimator calls.
-const Cloud& turtleMillion() {
-  static Cloud cloud;
-  if (cloud.empty()) {
-    const Cloud& base = turtle();
-    std::mt19937 rng(1);
-    std::normal_distribution<float> jitter(0.0f, 0.003f);
-    cloud.reserve(6 * base.size());
-    for (const Point& p : base) {
-      cloud.push_back(p);
-      for (int k = 0; k < 5; ++k) {
-        Point q = p;
-        q.x += jitter(rng), q.y += jitter(rng), q.z += jitter(rng);
-        cloud.push_back(q);
-      }
-    }
-  }
-  return cloud;
-}
+// ICP on the cloud of 1,003,188 points made from cturtle (turtleMillion, icp_setup.h). Same move
+// and settings as on cturtle; SVD and the plugin's default alternate, and `ratio` is the KDE run's
+// time over the SVD run's; `svd_iterations` / `kde_iterations` count the estimator calls.
 void BM_IcpPairedMillion(benchmark::State& state) {
   const Cloud& target = turtleMillion();
   Cloud::Ptr src(new Cloud), tgt(new Cloud(target));
