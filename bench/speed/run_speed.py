@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Runs the speed suite and writes docs/BENCHMARKS.md.
 
-Usage: bench/speed/run_speed.py [--build build] [--json-dir DIR]
+Usage: bench/speed/run_speed.py [--build build] [--json-dir DIR] [--only SECTION ...]
 
 Needs a build with -DKDEREG_BUILD_BENCH=ON (speed_bench) and the tools (kdereg_icp). Three parts,
 each a single run in which the compared estimators alternate, so that every ratio compares calls
@@ -17,7 +17,14 @@ made under the same machine conditions:
      (IterativeClosestPointKDE, to convergence) and BM_IcpPairedMillion (a 1e6-point
      cloud made from cturtle): SVD and KDE ICP runs alternated, median ratio.
   3. kdereg_icp on cturtle with the docs/TOOLS.md command, --estimator svd and kde alternated five
-     times each: ICP time (the tool's -v line) and ICP iterations.
+     times each: ICP time (the tool's -v line) and ICP iterations; the same with --voxel-leaf 0.025
+     (about 10^4 points), with the time per iteration.
+  4. speed_bench BM_PointToPlaneInterleaved (one point-to-plane estimate, PCL's LLS against KDE)
+     and BM_PointToPlaneIcpIteration (one point-to-plane ICP iteration with each, 10^4 and 10^6
+     correspondences; once with the default threads, once with OMP_NUM_THREADS=1).
+--only SECTION reruns one section of SECTIONS below (the heading's text, e.g. "One point-to-plane
+ICP iteration") and replaces it in docs/BENCHMARKS.md (a missing one goes after the section it
+follows), leaving the rest of the file as it is; such a section names its own host, date and load.
 Command lines in the report are relative to the repository; the host is read from /proc/cpuinfo.
 """
 import argparse
@@ -50,14 +57,17 @@ def cpu_model():
     return platform.processor() or "unknown"
 
 
-def bench(build, flt, out, tunables=""):
+def bench(build, flt, out, tunables="", threads=None):
     exe = os.path.join(ROOT, build, "bench", "speed_bench")
     cmd = [exe, f"--benchmark_filter={flt}", "--benchmark_out_format=json",
            f"--benchmark_out={out}"]
     env = dict(os.environ)
     if tunables:
         env["GLIBC_TUNABLES"] = tunables
-    shown = (f"GLIBC_TUNABLES={tunables} " if tunables else "") + " ".join(
+    if threads:
+        env["OMP_NUM_THREADS"] = str(threads)
+    shown = (f"OMP_NUM_THREADS={threads} " if threads else "") + (
+        f"GLIBC_TUNABLES={tunables} " if tunables else "") + " ".join(
         [os.path.relpath(exe, ROOT)] + cmd[1:3])
     print("running:", shown, file=sys.stderr)
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
@@ -69,24 +79,173 @@ def bench(build, flt, out, tunables=""):
     return {key(b["name"]): b for b in data["benchmarks"]}, shown
 
 
-def tool_icp(build, reps):
+def tool_icp(build, reps, extra=(), threads=None):
+    """kdereg_icp with svd and kde alternated: ICP seconds, the set of iteration counts and the
+    paired time ratios per estimator, the iterations per run, and the tool's -v text of one run."""
     exe = os.path.join(ROOT, build, "apps", "kdereg_icp")
     cloud = os.path.join(ROOT, "data", "pcl", "cturtle.pcd")
     times = {"svd": [], "kde": []}
     iters = {"svd": set(), "kde": set()}
+    runs = {"svd": [], "kde": []}
+    env = dict(os.environ, **({"OMP_NUM_THREADS": str(threads)} if threads else {}))
     for _ in range(reps):
         for est in ("svd", "kde"):
             cmd = [exe, cloud, cloud, "--initial-guess", TOOLS_GUESS,
-                   "--max-correspondence-distance", "0.1", "-v", "--estimator", est]
-            r = subprocess.run(cmd, check=True, capture_output=True, text=True)
+                   "--max-correspondence-distance", "0.1", *extra, "-v", "--estimator", est]
+            r = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env)
             text = r.stdout + r.stderr
             m = re.search(r"ICP (\d+) iterations in ([0-9.]+) ms", text)
             if not m:
                 raise SystemExit("kdereg_icp -v printed no ICP time:\n" + text)
             times[est].append(float(m.group(2)) * 1e-3)
             iters[est].add(int(m.group(1)))
+            runs[est].append(int(m.group(1)))
     ratios = [k / s for k, s in zip(times["kde"], times["svd"])]
-    return times, iters, ratios
+    return times, iters, ratios, runs, text
+
+
+def host_line():
+    load = os.getloadavg()[0]
+    return (f"{cpu_model()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d %H:%M')}, load "
+            f"average {load:.1f} at the start (other jobs on the machine count)")
+
+
+# ------------------------------------------------------------------ sections that run on their own
+# Each returns its whole section, heading to the blank line before the next one.
+
+def section_plane_estimate(a, jd):
+    plane, cmd_plane = bench(a.build, "BM_PointToPlaneInterleaved/",
+                             os.path.join(jd, "speed_point_to_plane.json"), NOFAULT)
+    plane_rows = "\n".join(
+        f"| {n:,} | {plane[f'BM_PointToPlaneInterleaved/{n}']['lls_ms']:.3g} ms | "
+        f"{plane[f'BM_PointToPlaneInterleaved/{n}']['kde_ms']:.3g} ms | "
+        f"{plane[f'BM_PointToPlaneInterleaved/{n}']['kde_x_lls']:.2f}× |" for n in (10000, 1000000))
+    return f"""## One point-to-plane estimate
+
+`{cmd_plane}`: PCL's `TransformationEstimationPointToPlaneLLS` against
+`TransformationEstimationPointToPlaneKDE` (`Params::icp()`) on the same n correspondences with
+target normals, called in turn (median time per call; no page faults, as the last table above):
+
+| n | PCL LLS | KDE | ratio KDE / LLS |
+|---|---|---|---|
+{plane_rows}
+
+"""
+
+
+def section_plane_icp(a, jd):
+    host = host_line()
+    runs = []
+    for threads in (None, 1):
+        name = "speed_point_to_plane_icp" + (f"_{threads}thread" if threads else "") + ".json"
+        res, shown = bench(a.build, "BM_PointToPlaneIcpIteration/", os.path.join(jd, name),
+                           NOFAULT, threads)
+        runs.append((threads, res, shown))
+    rows = []
+    for n in (10000, 1000000):
+        for threads, res, _ in runs:
+            c = res[f"BM_PointToPlaneIcpIteration/{n}"]
+            rows.append(
+                f"| {c['pairs']:,.0f} | {threads or 'default'} | {c['lls_iter_ms']:.3g} ms | "
+                f"{c['kde_iter_ms']:.3g} ms | {c['kde_x_lls']:.2f}× | {c['lls_est_ms']:.3g} ms "
+                f"({100 * c['lls_est_share']:.1f} %) | {c['kde_est_ms']:.3g} ms "
+                f"({100 * c['kde_est_share']:.1f} %) |")
+    iters = {f"{c['iterations']:.0f}" for _, res, _ in runs for c in res.values()}
+    errors = "; ".join(
+        f"{c['points']:,.0f} points: LLS {c['lls_err_deg']:.2f}°, KDE {c['kde_err_deg']:.2f}°"
+        for c in (runs[0][1][f"BM_PointToPlaneIcpIteration/{n}"] for n in (10000, 1000000)))
+    worst = max(res[f"BM_PointToPlaneIcpIteration/{n}"]["kde_x_lls"]
+                for _, res, _ in runs for n in (10000, 1000000))
+    return f"""## One point-to-plane ICP iteration
+
+`{runs[0][2]}` and `{runs[1][2]}` (this section alone:
+`/usr/bin/python3 bench/speed/run_speed.py --only "One point-to-plane ICP iteration"`):
+`pcl::IterativeClosestPointWithNormals` with PCL's `TransformationEstimationPointToPlaneLLS` and
+with `TransformationEstimationPointToPlaneKDE` (`Params::icp()`), runs alternated on the same
+clouds, each exactly {', '.join(sorted(iters))} iterations (every run checked: estimator calls and PCL's
+convergence state; no epsilon can stop it), max correspondence distance 0.1 m. Source = target
+moved by 3° and 3 cm; target: cturtle voxel-downsampled with a 2.5 cm leaf, and the 1,003,188-point
+cloud of `BM_IcpPairedMillion`; normals by `pcl::NormalEstimation` (20 nearest neighbours, 10 for
+the large cloud) and the target's k-d tree, both once outside the timing. An iteration is the
+correspondence search, the distance rejection, the estimate and the move of the source with its
+normals: run time / iterations, median over the runs (21 at 10⁴, 3 at 10⁶), ratio = median of the
+paired runs' ratios. Estimate = the estimator's time per call inside ICP (a forwarding wrapper times
+each call) and its share of the run. No page faults, as the last table of the first section.
+
+Host: {host}.
+
+| correspondences | OpenMP threads | LLS iteration | KDE iteration | ratio KDE / LLS | LLS estimate (share) | KDE estimate (share) |
+|---|---|---|---|---|---|---|
+{chr(10).join(rows)}
+
+Target: one KDE iteration ≤ 1.2× one LLS iteration at 10⁴ and 10⁶ correspondences; largest ratio
+above {worst:.2f}× ({'met' if worst <= 1.2 else 'not met'}). Rotation error after the iterations (3° at the
+start; default threads): {errors}.
+
+"""
+
+
+def section_voxel_icp(a, jd):
+    host = host_line()
+    rows, paired, points = [], [], 0
+    for threads in (None, 1):
+        times, iters, ratios, runs, text = tool_icp(a.build, a.tool_reps,
+                                                    ("--voxel-leaf", "0.025"), threads)
+        m = re.search(r"voxel leaf [0-9.]+: source \d+ -> (\d+)", text)
+        points = int(m.group(1)) if m else 0
+        per = {e: [t / i for t, i in zip(times[e], runs[e])] for e in times}
+        per_ratio = [k / s for k, s in zip(per["kde"], per["svd"])]
+        for e, name in (("svd", "svd"), ("kde", "kde (default)")):
+            rows.append(f"| {name} | {threads or 'default'} | {statistics.median(times[e]):.3g} s | "
+                        f"{', '.join(map(str, sorted(iters[e])))} | "
+                        f"{1e3 * statistics.median(per[e]):.3g} ms |")
+        paired.append(
+            f"- {'`OMP_NUM_THREADS=' + str(threads) + '`' if threads else 'default threads'}: ICP "
+            f"time {statistics.median(ratios):.2f}× (range {min(ratios):.2f}–{max(ratios):.2f}), "
+            f"time per iteration {statistics.median(per_ratio):.2f}× "
+            f"(range {min(per_ratio):.2f}–{max(per_ratio):.2f})")
+    return f"""## Point-to-point ICP on 10⁴ points
+
+`kdereg_icp` with the docs/TOOLS.md command and `--voxel-leaf 0.025` on cturtle (both clouds
+downsampled to {points:,} points), `--estimator svd` and kde alternated {a.tool_reps} times, each
+run to PCL's convergence (ICP time and iterations from `-v`), then the same with
+`OMP_NUM_THREADS=1`; this section alone:
+`/usr/bin/python3 bench/speed/run_speed.py --only "Point-to-point ICP on 10⁴ points"`.
+
+Host: {host}.
+
+| estimator | OpenMP threads | ICP time (median) | ICP iterations | time per iteration (median) |
+|---|---|---|---|---|
+{chr(10).join(rows)}
+
+Median of the paired ratios KDE / SVD:
+{chr(10).join(paired)}
+
+"""
+
+
+# (heading, section, the heading it follows), in the order of docs/BENCHMARKS.md.
+SECTIONS = [
+    ("Point-to-point ICP on 10⁴ points", section_voxel_icp, "ICP end to end"),
+    ("One point-to-plane estimate", section_plane_estimate, "Point-to-point ICP on 10⁴ points"),
+    ("One point-to-plane ICP iteration", section_plane_icp, "One point-to-plane estimate"),
+]
+
+
+def splice(doc, title, text, after):
+    """doc with its section `title` replaced by text, or text put after section `after`."""
+    start = doc.find(f"\n## {title}\n")
+    if start < 0:
+        start = doc.find(f"\n## {after}\n")
+        if start < 0:
+            raise SystemExit(f"docs/BENCHMARKS.md has neither '## {title}' nor '## {after}'")
+        end = doc.find("\n## ", start + 1)
+        start = end = len(doc) if end < 0 else end + 1
+    else:
+        start += 1
+        end = doc.find("\n## ", start)
+        end = len(doc) if end < 0 else end + 1
+    return doc[:start] + text + doc[end:]
 
 
 def slope(x0, y0, x1, y1):
@@ -98,8 +257,21 @@ def main():
     ap.add_argument("--build", default="build")
     ap.add_argument("--json-dir", default=None, help="where to keep the raw JSON (default: build)")
     ap.add_argument("--tool-reps", type=int, default=5)
+    ap.add_argument("--only", action="append", choices=[t for t, _, _ in SECTIONS],
+                    help="rerun this section alone and replace it in docs/BENCHMARKS.md")
     a = ap.parse_args()
     jd = a.json_dir or os.path.join(ROOT, a.build)
+    path = os.path.join(ROOT, "docs", "BENCHMARKS.md")
+    if a.only:
+        with open(path) as f:
+            doc = f.read()
+        for title, run, after in SECTIONS:
+            if title in a.only:
+                doc = splice(doc, title, run(a, jd), after)
+        with open(path, "w") as f:
+            f.write(doc)
+        print(doc)
+        return
     t0 = time.time()
     inter, cmd_inter = bench(a.build, "BM_Interleaved/", os.path.join(jd, "speed_interleaved.json"))
     huge, cmd_huge = bench(a.build, "BM_Interleaved/", os.path.join(jd, "speed_hugetlb.json"),
@@ -107,9 +279,8 @@ def main():
     nofault, cmd_nofault = bench(a.build, "BM_Interleaved/",
                                  os.path.join(jd, "speed_nofault.json"), NOFAULT)
     icp, cmd_icp = bench(a.build, "BM_IcpPaired", os.path.join(jd, "speed_icp.json"))
-    plane, cmd_plane = bench(a.build, "BM_PointToPlaneInterleaved/",
-                             os.path.join(jd, "speed_point_to_plane.json"), NOFAULT)
-    times, iters, ratios = tool_icp(a.build, a.tool_reps)
+    times, iters, ratios, _, _ = tool_icp(a.build, a.tool_reps)
+    sections = {title: run(a, jd) for title, run, _ in SECTIONS}
     wexe = os.path.join(ROOT, a.build, "bench", "weights_vs_exact")
     weights = subprocess.run([wexe], check=True, capture_output=True, text=True).stdout.strip()
     sexe = os.path.join(ROOT, a.build, "bench", "sampled_rounds")
@@ -168,10 +339,6 @@ def main():
                  if m.group(1) in fixed) / 100.0
     n4 = nofault["BM_Interleaved/10000"]
     fixed_ms = share4 * n4["icp_ms"]
-    plane_rows = "\n".join(
-        f"| {n:,} | {plane[f'BM_PointToPlaneInterleaved/{n}']['lls_ms']:.3g} ms | "
-        f"{plane[f'BM_PointToPlaneInterleaved/{n}']['kde_ms']:.3g} ms | "
-        f"{plane[f'BM_PointToPlaneInterleaved/{n}']['kde_x_lls']:.2f}× |" for n in (10000, 1000000))
     doc = f"""# Benchmarks
 
 What the estimator costs against PCL's `TransformationEstimationSVD`, measured with the commands
@@ -259,17 +426,7 @@ is the drop-in's (robust) or least squares' (refinement), see docs/ICP.md.
 
 Median of the paired ratios: {statistics.median(ratios):.2f}× (range {min(ratios):.2f}–{max(ratios):.2f}).
 
-## One point-to-plane estimate
-
-`{cmd_plane}`: PCL's `TransformationEstimationPointToPlaneLLS` against
-`TransformationEstimationPointToPlaneKDE` (`Params::icp()`) on the same n correspondences with
-target normals, called in turn (median time per call; no page faults, as the last table above):
-
-| n | PCL LLS | KDE | ratio KDE / LLS |
-|---|---|---|---|
-{plane_rows}
-
-## Sampled density rounds
+{''.join(sections[title] for title, _, _ in SECTIONS)}## Sampled density rounds
 
 `{os.path.relpath(sexe, ROOT)}`: with the acceptance refit (`Params::icp()`, `Params{{}}`) and at
 least 8192 usable pairs the density rounds run on the driver's stratified sample of 4096–8191 pairs
@@ -336,7 +493,7 @@ spatial median are more than half of the time. Each of the three rounds needs at
 bandwidth from order statistics of its residuals and one density of every residual, so these costs
 are per round, not per pair; only fewer or cheaper rounds (a different estimator) would remove them.
 """
-    with open(os.path.join(ROOT, "docs", "BENCHMARKS.md"), "w") as f:
+    with open(path, "w") as f:
         f.write(doc)
     print(doc)
 
