@@ -11,17 +11,18 @@
 // k-d tree is built once, outside the timing), the distance rejection (max correspondence distance
 // 0.1 m), the estimate and the transform of the source with its normals.
 //
-// Arg: 10000 = cturtle voxel-downsampled with a 2.5 cm leaf (9,826 points); 1000000 = the
-// 1,003,188-point cloud made from cturtle (turtleMillion, as BM_IcpPairedMillion). Target normals
-// from pcl::NormalEstimation on the k nearest neighbours (estimateNormalsForIcp; k = 20, and 10 at
-// 10⁶), computed once outside the timing; source = target moved by icpMove() (3°, 3 cm), normals
-// rotated with it.
+// Arg: 10000 = cturtle voxel-downsampled with a 2.5 cm leaf (9,826 points), normals from
+// pcl::NormalEstimation on its 20 nearest neighbours (estimateNormalsForIcp); 1000000 = the
+// 1,003,188-point cloud made from cturtle (turtleMillion, as BM_IcpPairedMillion), each point with
+// the normal of its cturtle point (NormalEstimation on cturtle, 20 neighbours: the jittered copies
+// are too close together to fit a plane of their own). Computed once, outside the timing; source =
+// target moved by icpMove() (3°, 3 cm), normals rotated with it.
 //
 // Counters, medians over the runs: `lls_iter_ms` / `kde_iter_ms` = run time / iterations;
 // `kde_x_lls` = median of the paired ratios of the run times; `lls_est_ms` / `kde_est_ms` = the
 // estimator's time per call (a forwarding wrapper times every call); `lls_est_share` /
 // `kde_est_share` = the estimator's part of the run time; `iterations`; `pairs` = correspondences
-// in the last iteration of the first KDE run; `lls_err_deg` / `kde_err_deg` = rotation error of
+// in the first iteration (the same for both); `lls_err_deg` / `kde_err_deg` = rotation error of
 // the final transform.
 #include <benchmark/benchmark.h>
 #include <pcl/common/transforms.h>
@@ -58,7 +59,6 @@ double median(std::vector<double> v) {
 
 // The target cloud of one size, with its normals.
 Cloud::Ptr targetWithNormals(long size) {
-  pcl::registration::NormalSearch search;
   if (size == 10000) {
     pcl::PointCloud<pcl::PointXYZ>::Ptr full(
         new pcl::PointCloud<pcl::PointXYZ>(kdereg_bench::turtle()));
@@ -67,10 +67,18 @@ Cloud::Ptr targetWithNormals(long size) {
     grid.setLeafSize(0.025f, 0.025f, 0.025f);
     pcl::PointCloud<pcl::PointXYZ> down;
     grid.filter(down);
-    return pcl::registration::estimateNormalsForIcp(down, search);
+    return pcl::registration::estimateNormalsForIcp(down);
   }
-  search.k = 10;
-  return pcl::registration::estimateNormalsForIcp(kdereg_bench::turtleMillion(), search);
+  const Cloud::Ptr base = pcl::registration::estimateNormalsForIcp(kdereg_bench::turtle());
+  const pcl::PointCloud<pcl::PointXYZ>& million = kdereg_bench::turtleMillion();
+  Cloud::Ptr out(new Cloud);
+  out->resize(million.size());
+  for (std::size_t i = 0; i < million.size(); ++i) {  // turtleMillion: 6 points per cturtle point
+    Point& p = (*out)[i];
+    p = (*base)[i / 6];
+    p.getVector3fMap() = million[i].getVector3fMap();
+  }
+  return out;
 }
 
 void BM_PointToPlaneIcpIteration(benchmark::State& state) {
@@ -118,7 +126,7 @@ void BM_PointToPlaneIcpIteration(benchmark::State& state) {
       est_ms[k].push_back(1e3 * seconds(k) / calls(k));
       share[k].push_back(seconds(k) / run_s[k]);
       err[k] = kdereg_bench::rotationErrorDeg(icp[k].getFinalTransformation(), truth);
-      if (k == 1 && pairs == 0) pairs = kde->pairs;
+      if (k == 1) pairs = kde->pairs;
     }
     ratio.push_back(run_s[1] / run_s[0]);
   }

@@ -76,8 +76,8 @@ inline double rotationErrorDeg(const Eigen::Matrix4f& a, const Eigen::Matrix4f& 
   return Eigen::AngleAxisd(r).angle() * 180.0 / M_PI;
 }
 
-// An estimator that forwards ICP's calls to Base and counts them, with their time and the last
-// call's number of correspondences.
+// An estimator that forwards ICP's calls to Base and counts them, with their time and the number
+// of correspondences of the first call since reset() (the same for every estimator from one start).
 template <typename Base, typename PointT = pcl::PointXYZ>
 class Counting : public Base {
  public:
@@ -85,7 +85,7 @@ class Counting : public Base {
   mutable int calls = 0;
   mutable double seconds = 0.0;
   mutable std::size_t pairs = 0;
-  void reset() const { calls = 0, seconds = 0.0; }
+  void reset() const { calls = 0, seconds = 0.0, pairs = 0; }
   void estimateRigidTransformation(const pcl::PointCloud<PointT>& s,
                                    const pcl::PointCloud<PointT>& t,
                                    const pcl::Correspondences& c,
@@ -93,8 +93,7 @@ class Counting : public Base {
     const auto t0 = std::chrono::steady_clock::now();
     Base::estimateRigidTransformation(s, t, c, m);
     seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    ++calls;
-    pairs = c.size();
+    if (calls++ == 0) pairs = c.size();
   }
   using Base::estimateRigidTransformation;
 };

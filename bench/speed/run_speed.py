@@ -41,6 +41,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 HUGETLB = "glibc.malloc.hugetlb=1"
 NOFAULT = "glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=4294967296"
+REUSE_JSON = False  # --reuse-json: read speed_bench's JSON of an earlier run instead of running it
 TOOLS_GUESS = ("0.999446771477 -0.0281098115557 0.0177760929186 0.03 0.0282962930805 "
                "0.99954622829 -0.0103275025863 -0.02 -0.017477722479 0.0108247866523 "
                "0.999788654272 0.01 0 0 0 1")
@@ -69,8 +70,9 @@ def bench(build, flt, out, tunables="", threads=None):
     shown = (f"OMP_NUM_THREADS={threads} " if threads else "") + (
         f"GLIBC_TUNABLES={tunables} " if tunables else "") + " ".join(
         [os.path.relpath(exe, ROOT)] + cmd[1:3])
-    print("running:", shown, file=sys.stderr)
-    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+    if not (REUSE_JSON and os.path.exists(out)):
+        print("running:", shown, file=sys.stderr)
+        subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
     with open(out) as f:
         data = json.load(f)
     def key(name):  # "BM_X/arg/min_time:5.000/real_time" -> "BM_X/arg"
@@ -104,10 +106,16 @@ def tool_icp(build, reps, extra=(), threads=None):
     return times, iters, ratios, runs, text
 
 
-def host_line():
-    load = os.getloadavg()[0]
-    return (f"{cpu_model()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d %H:%M')}, load "
-            f"average {load:.1f} at the start (other jobs on the machine count)")
+def host_line(json_path=None):
+    """Host, time and load average at the start: of the speed_bench run that wrote json_path (its
+    JSON context), else now."""
+    when, load = time.strftime('%Y-%m-%d %H:%M'), os.getloadavg()[0]
+    if json_path:
+        with open(json_path) as f:
+            context = json.load(f)["context"]
+        when, load = context["date"][:16].replace("T", " "), context["load_avg"][0]
+    return (f"{cpu_model()}, {os.cpu_count()} cores, {when}, load average {load:.1f} at the start "
+            f"(other jobs on the machine count)")
 
 
 # ------------------------------------------------------------------ sections that run on their own
@@ -133,29 +141,43 @@ target normals, called in turn (median time per call; no page faults, as the las
 """
 
 
+def ms(v):
+    return f"{v:,.0f} ms" if v >= 100 else f"{v:.3g} ms"
+
+
 def section_plane_icp(a, jd):
-    host = host_line()
     runs = []
     for threads in (None, 1):
         name = "speed_point_to_plane_icp" + (f"_{threads}thread" if threads else "") + ".json"
         res, shown = bench(a.build, "BM_PointToPlaneIcpIteration/", os.path.join(jd, name),
                            NOFAULT, threads)
         runs.append((threads, res, shown))
+    host = host_line(os.path.join(jd, "speed_point_to_plane_icp.json"))
     rows = []
     for n in (10000, 1000000):
         for threads, res, _ in runs:
             c = res[f"BM_PointToPlaneIcpIteration/{n}"]
             rows.append(
-                f"| {c['pairs']:,.0f} | {threads or 'default'} | {c['lls_iter_ms']:.3g} ms | "
-                f"{c['kde_iter_ms']:.3g} ms | {c['kde_x_lls']:.2f}× | {c['lls_est_ms']:.3g} ms "
-                f"({100 * c['lls_est_share']:.1f} %) | {c['kde_est_ms']:.3g} ms "
+                f"| {c['pairs']:,.0f} | {threads or 'default'} | {ms(c['lls_iter_ms'])} | "
+                f"{ms(c['kde_iter_ms'])} | {c['kde_x_lls']:.2f}× | {ms(c['lls_est_ms'])} "
+                f"({100 * c['lls_est_share']:.1f} %) | {ms(c['kde_est_ms'])} "
                 f"({100 * c['kde_est_share']:.1f} %) |")
     iters = {f"{c['iterations']:.0f}" for _, res, _ in runs for c in res.values()}
     errors = "; ".join(
         f"{c['points']:,.0f} points: LLS {c['lls_err_deg']:.2f}°, KDE {c['kde_err_deg']:.2f}°"
         for c in (runs[0][1][f"BM_PointToPlaneIcpIteration/{n}"] for n in (10000, 1000000)))
-    worst = max(res[f"BM_PointToPlaneIcpIteration/{n}"]["kde_x_lls"]
-                for _, res, _ in runs for n in (10000, 1000000))
+    worst = [max(res[f"BM_PointToPlaneIcpIteration/{n}"]["kde_x_lls"] for n in (10000, 1000000))
+             for _, res, _ in runs]
+    verdict = [f"{w:.2f}× ({'met' if w <= 1.2 else 'not met'})" for w in worst]
+    threads_cost = ", ".join(
+        f"{runs[0][1][k]['kde_est_ms'] / runs[1][1][k]['kde_est_ms']:.2f}× at "
+        f"{runs[0][1][k]['pairs']:,.0f}" for k in
+        (f"BM_PointToPlaneIcpIteration/{n}" for n in (10000, 1000000)))
+    # The iteration without the estimate (search, rejection, moving the source), LLS's runs.
+    rest = ", ".join(
+        ms(c["lls_iter_ms"] * (1.0 - c["lls_est_share"]))
+        + f" at {c['pairs']:,.0f}"
+        for c in (runs[0][1][f"BM_PointToPlaneIcpIteration/{n}"] for n in (10000, 1000000)))
     return f"""## One point-to-plane ICP iteration
 
 `{runs[0][2]}` and `{runs[1][2]}` (this section alone:
@@ -165,8 +187,9 @@ with `TransformationEstimationPointToPlaneKDE` (`Params::icp()`), runs alternate
 clouds, each exactly {', '.join(sorted(iters))} iterations (every run checked: estimator calls and PCL's
 convergence state; no epsilon can stop it), max correspondence distance 0.1 m. Source = target
 moved by 3° and 3 cm; target: cturtle voxel-downsampled with a 2.5 cm leaf, and the 1,003,188-point
-cloud of `BM_IcpPairedMillion`; normals by `pcl::NormalEstimation` (20 nearest neighbours, 10 for
-the large cloud) and the target's k-d tree, both once outside the timing. An iteration is the
+cloud of `BM_IcpPairedMillion`; normals by `pcl::NormalEstimation` (20 nearest neighbours; on the
+large cloud each point has its cturtle point's) and the target's k-d tree, both once outside the
+timing. An iteration is the
 correspondence search, the distance rejection, the estimate and the move of the source with its
 normals: run time / iterations, median over the runs (21 at 10⁴, 3 at 10⁶), ratio = median of the
 paired runs' ratios. Estimate = the estimator's time per call inside ICP (a forwarding wrapper times
@@ -174,13 +197,18 @@ each call) and its share of the run. No page faults, as the last table of the fi
 
 Host: {host}.
 
-| correspondences | OpenMP threads | LLS iteration | KDE iteration | ratio KDE / LLS | LLS estimate (share) | KDE estimate (share) |
+| correspondences (first iteration) | OpenMP threads | LLS iteration | KDE iteration | ratio KDE / LLS | LLS estimate (share) | KDE estimate (share) |
 |---|---|---|---|---|---|---|
 {chr(10).join(rows)}
 
-Target: one KDE iteration ≤ 1.2× one LLS iteration at 10⁴ and 10⁶ correspondences; largest ratio
-above {worst:.2f}× ({'met' if worst <= 1.2 else 'not met'}). Rotation error after the iterations (3° at the
-start; default threads): {errors}.
+Target: one KDE iteration ≤ 1.2× one LLS iteration at 10⁴ and 10⁶ correspondences; the largest
+ratio above is {verdict[0]} with the default threads, {verdict[1]} on one thread. With the default
+threads KDE's estimate took {threads_cost} correspondences of its one-thread time in this run;
+on 2 cores that other jobs use, OpenMP's threads wait for a core, so the default threads' rows
+depend on the load. Without the estimate an iteration (the
+correspondence search, the rejection, moving the source) takes {rest} correspondences
+(about; default threads). Rotation error after the iterations (3° at the start; default threads):
+{errors}.
 
 """
 
@@ -259,7 +287,12 @@ def main():
     ap.add_argument("--tool-reps", type=int, default=5)
     ap.add_argument("--only", action="append", choices=[t for t, _, _ in SECTIONS],
                     help="rerun this section alone and replace it in docs/BENCHMARKS.md")
+    ap.add_argument("--reuse-json", action="store_true",
+                    help="with --only: read speed_bench's JSON from an earlier run in --json-dir "
+                         "instead of running it (to rewrite a section's text)")
     a = ap.parse_args()
+    global REUSE_JSON
+    REUSE_JSON = a.reuse_json and bool(a.only)
     jd = a.json_dir or os.path.join(ROOT, a.build)
     path = os.path.join(ROOT, "docs", "BENCHMARKS.md")
     if a.only:
