@@ -173,10 +173,8 @@ def section_plane_icp(a, jd):
         f"{runs[0][1][k]['kde_est_ms'] / runs[1][1][k]['kde_est_ms']:.2f}× at "
         f"{runs[0][1][k]['pairs']:,.0f}" for k in
         (f"BM_PointToPlaneIcpIteration/{n}" for n in (10000, 1000000)))
-    # The iteration without the estimate (search, rejection, moving the source), LLS's runs.
     rest = ", ".join(
-        ms(c["lls_iter_ms"] * (1.0 - c["lls_est_share"]))
-        + f" at {c['pairs']:,.0f}"
+        ms(c["lls_iter_ms"] * (1.0 - c["lls_est_share"])) + f" at {c['pairs']:,.0f}"
         for c in (runs[0][1][f"BM_PointToPlaneIcpIteration/{n}"] for n in (10000, 1000000)))
     return f"""## One point-to-plane ICP iteration
 
@@ -202,13 +200,14 @@ Host: {host}.
 {chr(10).join(rows)}
 
 Target: one KDE iteration ≤ 1.2× one LLS iteration at 10⁴ and 10⁶ correspondences; the largest
-ratio above is {verdict[0]} with the default threads, {verdict[1]} on one thread. With the default
-threads KDE's estimate took {threads_cost} correspondences of its one-thread time in this run;
-on 2 cores that other jobs use, OpenMP's threads wait for a core, so the default threads' rows
-depend on the load. Without the estimate an iteration (the
-correspondence search, the rejection, moving the source) takes {rest} correspondences
-(about; default threads). Rotation error after the iterations (3° at the start; default threads):
-{errors}.
+ratio above is {verdict[0]} with the default threads, {verdict[1]} on one thread.
+
+- KDE's estimate with the default threads against one thread, in this run: {threads_cost}
+  correspondences. With other jobs on the 2 cores OpenMP's threads wait for a core, so the
+  default threads' rows depend on the load.
+- An iteration without the estimate (the correspondence search, the rejection, moving the
+  source), LLS's runs with the default threads: about {rest} correspondences.
+- Rotation error after the iterations (3° at the start; default threads): {errors}.
 
 """
 
