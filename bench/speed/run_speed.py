@@ -2,9 +2,9 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Runs the speed suite and writes docs/BENCHMARKS.md.
 
-Usage: bench/speed/run_speed.py [--build build] [--json-dir DIR] [--only SECTION ...]
+Usage: bench/speed/run_speed.py [--build build] [--json-dir DIR] [--only SECTION [--reuse-json]]
 
-Needs a build with -DKDEREG_BUILD_BENCH=ON (speed_bench) and the tools (kdereg_icp). Three parts,
+Needs a build with -DKDEREG_BUILD_BENCH=ON (speed_bench) and the tools (kdereg_icp). Four parts,
 each a single run in which the compared estimators alternate, so that every ratio compares calls
 made under the same machine conditions:
   1. speed_bench BM_Interleaved/{150,1e4,1e5,1e6}: PCL's SVD, the floor, the plugin with
@@ -18,7 +18,8 @@ made under the same machine conditions:
      cloud made from cturtle): SVD and KDE ICP runs alternated, median ratio.
   3. kdereg_icp on cturtle with the docs/TOOLS.md command, --estimator svd and kde alternated five
      times each: ICP time (the tool's -v line) and ICP iterations; the same with --voxel-leaf 0.025
-     (about 10^4 points), with the time per iteration.
+     (about 10^4 points), with the time per iteration, with the default threads and with
+     OMP_NUM_THREADS=1.
   4. speed_bench BM_PointToPlaneInterleaved (one point-to-plane estimate, PCL's LLS against KDE)
      and BM_PointToPlaneIcpIteration (one point-to-plane ICP iteration with each, 10^4 and 10^6
      correspondences; once with the default threads, once with OMP_NUM_THREADS=1).
