@@ -13,8 +13,8 @@ namespace kdereg::detail {
 // the adaptive loss' statistics; both residual models): all usable pairs below 2 · kSampleHalf,
 // else kSampleHalf to 2 · kSampleHalf − 1 of them (one per window). The consensus start's and the
 // rounds' fixed costs grow with this size; the loss' scale from 1024 pairs is within about 3%.
-// Chosen by measurement (docs/BENCHMARKS.md, "The sample's size"): with 1024 the final estimates
-// fail as often as with 4096 (554 against 553 of 1920 hard cases), with 512 more often (566: the
+// Chosen by measurement (docs/sample_size_tables.md): with 1024 the final estimates
+// fail as often as with 4096 (539 against 544 of 1920 hard cases), with 512 more often (563: the
 // density rounds from least squares lose the mode at 50 % outliers).
 // KDEREG_SAMPLE_HALF overrides it at build time for that study only (bench/speed/sample_size.sh).
 #ifndef KDEREG_SAMPLE_HALF
