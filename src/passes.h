@@ -32,8 +32,7 @@
 namespace kdereg::detail {
 
 // Pairs per block of the passes (a multiple of the chunk): the unit of the fixed-order sums and
-// of the threads' shares, small enough that the smallest sets the passes take are split over
-// two threads (10⁴ pairs: 5 blocks).
+// of the threads' shares (on all threads from kParallelMinItems pairs, 32 blocks).
 inline constexpr Index kStreamBlock = 2048;
 static_assert(kStreamBlock % kChunk == 0, "blocks are whole chunks");
 // Residuals the bandwidth rule and the grid's box are taken from: 4096 to 8191 (the scale's
@@ -267,7 +266,7 @@ class Passes {
     // order); residuals outside the grid are not binned.
     int threads = 1;
 #ifdef _OPENMP
-    threads = blocks_ > 1 ? omp_get_max_threads() : 1;
+    threads = blocks_ > 1 && n_ >= kParallelMinItems ? omp_get_max_threads() : 1;
 #endif
     const double unit =
         std::ldexp(1.0, fixedPointShift(static_cast<std::uint64_t>(n_), kFixedPointShift));
@@ -309,7 +308,7 @@ class Passes {
     {
       const auto& cs = counts_;
       const int nt = threads;
-KDEREG_OMP(omp parallel for schedule(static) if (nodes > 65536))
+KDEREG_OMP(omp parallel for schedule(static) if (nodes >= kParallelMinItems))
       for (Index j = 0; j < nodes; ++j) {
         std::int64_t sum = total[j];
         for (int cc = 1; cc < nt; ++cc) sum += cs[static_cast<std::size_t>(cc)][static_cast<std::size_t>(j)];

@@ -64,14 +64,13 @@ void capWeights(Eigen::VectorXd& f, double c) {
 }
 
 // e_i = T s_i − d_i into a buffer the rounds reuse (one pass, no product temporary; on all threads
-// from one block of kPassBlock pairs up: every output on its own, so the thread count changes no
-// value).
+// from kParallelMinItems pairs: every output on its own, so the thread count changes no value).
 void residualVectors(const Eigen::Isometry3d& t, const Points& s, const Points& d, Points& e) {
   const Eigen::Index n = s.cols();
   e.resize(3, n);
   const Eigen::Matrix3d r = t.linear();
   const Eigen::Vector3d v = t.translation();
-  if (n < detail::kPassBlock) {
+  if (n < detail::kParallelMinItems) {
     for (Eigen::Index i = 0; i < n; ++i) e.col(i) = r * s.col(i) + v - d.col(i);
     return;
   }
