@@ -16,6 +16,12 @@ inline constexpr double kDensity1dCut = 6.0;
 // exact ones).
 inline constexpr double kDensity1dNodesPerBandwidth = 16.0;
 
+// Residuals from which DensityEvaluator::Auto bins: the exact sum costs O(n · the residuals within
+// kDensity1dCut · h), which is most of them at Scott's bandwidth (1500 residuals: 1.7 · 10⁶ kernel
+// terms per round, 10 ms an estimate), the binned one O(n + nodes). Below it (the ICP study's
+// 500-point clouds, hand-sized sets) the exact sum is cheap.
+inline constexpr Eigen::Index kDensity1dBinnedMin = 512;
+
 // f_i = Σ_j K((r_i − r_j) / h) over j (j ≠ i with leave_one_out), K(u) = exp(−u²/2), unnormalised
 // (the estimator normalises the weights by their largest), for the n residuals r (out: n values).
 // Exact: the sum over the residuals within kDensity1dCut · h of r_i, found by sorting. Binned:

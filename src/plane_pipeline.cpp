@@ -267,10 +267,12 @@ class PlaneModel {
   Step solveRound(const Round& round, const Eigen::Isometry3d& t) const {
     return solve(round.fit, t);
   }
-  // The kept round: its weights without the acceptance refit; with it, the acceptance start:
-  // the robust variance (1.4826 · median |r|)² of the selected pairs' residuals under the step.
-  // Robust, not their mean square: in one dimension a gross error with another one close by
-  // reaches the cut, and a few of them at 100 σ would make σ² accept every pair.
+  // The kept round: its weights without the acceptance refit; with it, the acceptance start from
+  // the selected pairs' residuals under the step: σ_m = 1.4826 · median |r| bounds them at c σ_m,
+  // and σ² is the mean square of those within it over κ₁, the refits' own estimator (so the rule's
+  // second round settles as with a plain mean square). Not the plain mean square of all selected
+  // pairs: in one dimension a gross error with another one close by reaches the cut, and a few of
+  // them at 100 σ would make σ² accept every pair.
   void keep(Round& round, const Step& step) {
     if (!st_.accept) {
       last_weights_ = std::move(round.weights);
@@ -284,8 +286,18 @@ class PlaneModel {
     for (std::size_t i = 0; i < r.size(); ++i) {
       r[i] = std::abs(residual(set_[static_cast<std::size_t>(round.selected[i])], x, j));
     }
-    const double sigma = detail::kMadToSigma * detail::median(r, kWhere);
-    selected_var_ = sigma * sigma;
+    std::vector<double> sorted = r;
+    const double bound = st_.params.acceptance.threshold * detail::kMadToSigma *
+                         detail::median(sorted, kWhere);
+    double sum = 0.0, within = 0.0;
+    for (const double x : r) {
+      if (x > bound) continue;
+      sum += x * x;
+      within += 1.0;
+    }
+    const double c = st_.params.acceptance.threshold;
+    selected_ = within;
+    selected_var_ = within > 0.0 ? sum / (within * detail::truncatedVariance1(c * c)) : 0.0;
   }
   void lastWeights(Eigen::VectorXd& weights) const {
     weights.setZero();
@@ -436,7 +448,7 @@ class PlaneModel {
     return detail::bandwidthOfScalars(counted, m, st_.params.density, st_.floor);
   }
 
-  // The densities of the residuals r: exact below kBinnedDensityMinResiduals (and for
+  // The densities of the residuals r: exact below kDensity1dBinnedMin (and for
   // DensityEvaluator::Exact), else binned over the bulk, median ± (8 σ + the kernel's reach).
   void density(const std::vector<double>& r, const detail::ScalarBandwidth& bw,
                std::vector<double>& f) const {
@@ -444,7 +456,7 @@ class PlaneModel {
     const bool loo = st_.params.density.leave_one_out;
     const DensityEvaluator ev = st_.params.density.evaluator;
     if (ev == DensityEvaluator::Exact ||
-        (ev == DensityEvaluator::Auto && k < kBinnedDensityMinResiduals)) {
+        (ev == DensityEvaluator::Auto && k < detail::kDensity1dBinnedMin)) {
       detail::density1dExact(r.data(), k, bw.h, loo, f.data());
       return;
     }

@@ -3,9 +3,11 @@
 #include "point_to_plane.h"
 
 #include <pcl/registration/correspondence_rejection_kde.h>
+#include <pcl/registration/icp_kde.h>
 #include <pcl/registration/icp.h>
 #include <pcl/registration/icp_normals.h>
 #include <pcl/registration/transformation_estimation_point_to_plane_kde.h>
+#include <pcl/registration/transformation_estimation_point_to_plane_lls.h>
 
 #include <stdexcept>
 
@@ -30,6 +32,22 @@ std::string metricOf(const std::string& spec, bool& reject_kde) {
   return reject_kde ? spec.substr(0, spec.size() - n) : spec;
 }
 
+// The study's ICP configuration (and the KDE rejector last with reject_kde), the trial's clouds
+// with their normals, align() from the trial's guess; `iterations()` reads the ICP's count.
+template <typename Icp, typename Iterations>
+Outcome align(Icp& icp, const Trial& t, int budget, bool rejectors, bool reject_kde,
+              const Options& o, const Iterations& iterations) {
+  configureIcp<NormalPoint>(icp, budget, t.diagonal, rejectors, o);
+  if (reject_kde) {
+    icp.addCorrespondenceRejector(pcl::make_shared<pcl::registration::CorrespondenceRejectorKDE>());
+  }
+  icp.setInputSource(withNormals(*t.source, o.normals_k));
+  icp.setInputTarget(withNormals(*t.target, o.normals_k));
+  NormalCloud aligned;
+  icp.align(aligned, t.guess.matrix().cast<float>());
+  return judge(t, icp.getFinalTransformation(), iterations());
+}
+
 }  // namespace
 
 NormalCloud::Ptr withNormals(const Cloud& c, int k) {
@@ -40,7 +58,8 @@ bool isPointToPlaneRow(const std::string& row) {
   int budget = 0;
   bool reject_kde = false;
   const std::string metric = metricOf(withoutBudget(row, budget), reject_kde);
-  return metric == "lls" || metric == "symmetric" || metric == "plane_kde";
+  return metric == "lls" || metric == "symmetric" || metric == "plane_kde" ||
+         metric == "icp_plane_kde";
 }
 
 Outcome runPointToPlane(const Trial& t, const std::string& row, bool rejectors, const Options& o) {
@@ -48,23 +67,23 @@ Outcome runPointToPlane(const Trial& t, const std::string& row, bool rejectors, 
   bool reject_kde = false;
   const std::string metric = metricOf(withoutBudget(row, budget), reject_kde);
   if (!isPointToPlaneRow(metric)) throw std::invalid_argument("unknown point-to-plane row " + row);
+  using PlaneKde =
+      pcl::registration::TransformationEstimationPointToPlaneKDE<NormalPoint, NormalPoint>;
+  if (metric == "icp_plane_kde") {
+    pcl::IterativeClosestPointKDE<NormalPoint, NormalPoint> icp;
+    icp.setTransformationEstimation(pcl::make_shared<PlaneKde>());
+    icp.setRefinementEstimation(
+        pcl::make_shared<pcl::registration::TransformationEstimationPointToPlaneLLS<NormalPoint,
+                                                                                    NormalPoint>>());
+    return align(icp, t, budget, rejectors, reject_kde, o, [&] { return icp.getFinalNumIterations(); });
+  }
   CountingIcpWithNormals icp;  // TransformationEstimationPointToPlaneLLS unless set below
   if (metric == "symmetric") icp.setUseSymmetricObjective(true);
   if (metric == "plane_kde") {
     // kdereg::Params::icp(), the estimator's default.
-    icp.setTransformationEstimation(
-        pcl::make_shared<pcl::registration::TransformationEstimationPointToPlaneKDE<NormalPoint,
-                                                                                   NormalPoint>>());
+    icp.setTransformationEstimation(pcl::make_shared<PlaneKde>());
   }
-  configureIcp<NormalPoint>(icp, budget, t.diagonal, rejectors, o);
-  if (reject_kde) {
-    icp.addCorrespondenceRejector(pcl::make_shared<pcl::registration::CorrespondenceRejectorKDE>());
-  }
-  icp.setInputSource(withNormals(*t.source, o.normals_k));
-  icp.setInputTarget(withNormals(*t.target, o.normals_k));
-  NormalCloud aligned;
-  icp.align(aligned, t.guess.matrix().cast<float>());
-  return judge(t, icp.getFinalTransformation(), icp.iterations());
+  return align(icp, t, budget, rejectors, reject_kde, o, [&] { return icp.iterations(); });
 }
 
 }  // namespace study

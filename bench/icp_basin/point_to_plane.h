@@ -8,7 +8,9 @@
 /// configuration, on clouds whose normals pcl::NormalEstimation computes from each cloud itself;
 /// with the suffix `:reject=kde` (`lls:reject=kde`, `symmetric:reject=kde`)
 /// pcl::registration::CorrespondenceRejectorKDE (kdereg::Params::icp()) runs after the other
-/// rejectors.
+/// rejectors. `icp_plane_kde`: the two-phase pcl::IterativeClosestPointKDE with
+/// TransformationEstimationPointToPlaneKDE in the robust phase and PCL's
+/// TransformationEstimationPointToPlaneLLS in the refinement, the better-scoring pose kept.
 
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -30,7 +32,7 @@ using NormalCloud = pcl::PointCloud<NormalPoint>;
 NormalCloud::Ptr withNormals(const Cloud& c, int k);
 
 /// Whether `row` (with its optional ":reject=kde" and ":it=N") names a point-to-plane row: lls,
-/// symmetric or plane_kde.
+/// symmetric, plane_kde or icp_plane_kde.
 bool isPointToPlaneRow(const std::string& row);
 
 /// Runs ICP once for the point-to-plane row `row` on the trial: the source's normals from the

@@ -30,7 +30,7 @@ follows the tables above: success per bin of `lls`, `symmetric` and `o3d:best`, 
 `lls` succeeds in < 90 % of the starts, every Open3D setting's success per cell, each setting
 used for every cell against `o3d:best`, and per cell every row's b/c and verdict against `lls`
 and against `o3d:best` (b = starts where the reference succeeds and the row fails). For the KDE
-point-to-plane rows (`plane_kde...`, and any row `...:reject=kde` with PCL's
+point-to-plane rows (`plane_kde...`, the two-phase `icp_plane_kde...`, and any row `...:reject=kde` with PCL's
 CorrespondenceRejectorKDE) a table "Point-to-plane targets" follows: per cell the targets against
 `lls` (clean and two-scans: never significantly worse, median errors <= lls's where both succeed,
 iterations over all starts <= 1.2 x lls's; errors within ERROR_RESOLUTION count as equal;
@@ -325,9 +325,9 @@ ERROR_RESOLUTION = 1e-3
 
 
 def is_plane_kde_row(est):
-    """A KDE point-to-plane row with targets: the estimator `plane_kde...` or a row with PCL's
-    CorrespondenceRejectorKDE (`...:reject=kde...`)."""
-    return est.startswith("plane_kde") or ":reject=kde" in est
+    """A KDE point-to-plane row with targets: the estimator `plane_kde...`, the two-phase
+    `icp_plane_kde...` or a row with PCL's CorrespondenceRejectorKDE (`...:reject=kde...`)."""
+    return est.startswith(("plane_kde", "icp_plane_kde")) or ":reject=kde" in est
 
 
 def plane_check(key, rows, est, nbins, budget):

@@ -3,7 +3,8 @@
 # The point-to-plane study (docs/ICP.md, "Point-to-plane") in one command:
 #   STARTS=60 bench/icp_basin/run_point_to_plane.sh
 # Builds bench/icp_basin into ${KDEREG_BENCH_BUILD_DIR:-build-bench}; runs the PCL rows (ROWS,
-# default svd, kde, lls, symmetric, plane_kde, lls:reject=kde, symmetric:reject=kde) on every
+# default svd, kde, icp_kde, lls, symmetric, plane_kde, icp_plane_kde, lls:reject=kde,
+# symmetric:reject=kde) on every
 # data set, condition and rejector setting; exports the same problems and runs Open3D's
 # point-to-plane ICP (open3d_peer.py, 17 settings, Debian's python3-open3d under
 # /usr/bin/python3) on them; writes the per-start results of both to
@@ -20,7 +21,7 @@ tmp="$(mktemp -d "${TMPDIR:-/tmp}/icp_point_to_plane.XXXXXX")"
 trap 'rm -rf "$tmp"' EXIT
 SECONDS=0
 nice -n 10 "$build_dir/bench/icp_basin" --threads 2 "${problems[@]}" \
-  --estimators "${ROWS:-svd,kde,lls,symmetric,plane_kde,lls:reject=kde,symmetric:reject=kde}" > "$tmp/pcl.csv"
+  --estimators "${ROWS:-svd,kde,icp_kde,lls,symmetric,plane_kde,icp_plane_kde,lls:reject=kde,symmetric:reject=kde}" > "$tmp/pcl.csv"
 echo "run_point_to_plane: PCL rows in $SECONDS s" >&2
 nice -n 10 "$build_dir/bench/icp_basin" "${problems[@]}" --export "$tmp/problems"
 OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 bench/icp_basin/open3d_peer.py "$tmp/problems" \

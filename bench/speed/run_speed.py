@@ -500,12 +500,15 @@ acceptance round (rule, refit moments and residual scatter together); for `Param
 reweighting of the adaptive loss. With the acceptance refit and from 2048 usable pairs the rounds'
 passes run over the stratified sample, not over all pairs, so at 10⁶ pairs with 10 % outliers the
 default makes 1 pass for least squares, 3 over all pairs for the acceptance, the residual norms,
-and the rounds' fixed cost on about 8000 pairs; the floor makes 7 over all pairs on a fixed 64³
+and the rounds' fixed cost on the sample's 1024–2047 pairs; the floor makes 7 over all pairs on a fixed 64³
 nearest-node grid. The acceptance rounds stop once at most 10⁻⁴ of the decisions change
 (AcceptanceParams::settled_fraction).
 
-What stays above PCL's SVD at small n is the rounds' cost, which the sample does not shrink below
-10⁴ pairs. `max_iterations = 0` is two passes (validity with the least-squares moments; the
+What stays above PCL's SVD at small n is the rounds' fixed cost, which the sample bounds (its
+1024–2047 pairs cost the same at any n from 2048 on) but does not remove. The sample's size is a
+measured trade (docs/sample_size_tables.md): with 512–1023 pairs the default takes 2.46× PCL's SVD
+at 10⁴ pairs (one thread) but fails in 563 of 1920 hard cases against 539 with 1024–2047
+(the difference is at 50 % uniform outliers). `max_iterations = 0` is two passes (validity with the least-squares moments; the
 residual norms): {c4['ls_x_svd']:.2f}× PCL's SVD at 10⁴ pairs. Beyond the passes each round has a
 fixed cost that the SVD does not have: the bandwidth rule (the spatial median and the median
 distance of the sampled residuals), the grid's box (medians and quantiles of about 1024), and the

@@ -20,8 +20,9 @@ namespace kdereg {
 ///   h = bandwidth_scale · 1.4826 MAD(r) · m^(−1/5) (the rule's robust Scott form for one
 ///   dimension), w_i = f_h(r_i) · prior_i (leave-one-out as DensityParams says), one weighted
 ///   step about Tᵏ⁻¹; then, with Params::acceptance, the rule r_i² / σ² ≤ c² with its least-squares
-///   refits on the accepted pairs until the decisions settle (as estimate()), from σ = 1.4826 ·
-///   median |r| of the last round's pairs whose weight reached e^(−c²/2) of the largest.
+///   refits on the accepted pairs until the decisions settle (as estimate()), from σ² = the mean
+///   square over κ₁ = P(χ²₃ ≤ c²) / P(χ²₁ ≤ c²) of the last round's pairs whose weight reached
+///   e^(−c²/2) of the largest and whose |r| ≤ c · 1.4826 · their median |r|.
 ///
 /// The same Params as estimate() (Params::icp() is the preset for ICP) and the same stages:
 /// parameter check, least-squares start, density rounds on the deterministic stratified sample
