@@ -290,9 +290,9 @@ class PlaneModel {
     const double bound = st_.params.acceptance.threshold * detail::kMadToSigma *
                          detail::median(sorted, kWhere);
     double sum = 0.0, within = 0.0;
-    for (const double x : r) {
-      if (x > bound) continue;
-      sum += x * x;
+    for (const double a : r) {
+      if (a > bound) continue;
+      sum += a * a;
       within += 1.0;
     }
     const double c = st_.params.acceptance.threshold;
