@@ -278,7 +278,7 @@ class PlaneModel {
       last_weights_ = std::move(round.weights);
       return;
     }
-    selected_ = static_cast<double>(round.selected.size());
+    selected_ = 0.0;
     if (round.selected.empty()) return;
     const PassPose x(step.pose);
     std::vector<double> r(round.selected.size());
@@ -286,17 +286,16 @@ class PlaneModel {
     for (std::size_t i = 0; i < r.size(); ++i) {
       r[i] = std::abs(residual(set_[static_cast<std::size_t>(round.selected[i])], x, j));
     }
-    std::vector<double> sorted = r;
-    const double bound = st_.params.acceptance.threshold * detail::kMadToSigma *
-                         detail::median(sorted, kWhere);
-    double sum = 0.0, within = 0.0;
+    const double c = st_.params.acceptance.threshold;
+    std::vector<double> ordered = r;  // median() reorders; the sum runs in the pairs' order
+    const double bound = c * detail::kMadToSigma * detail::median(ordered, kWhere);
+    double sum = 0.0;
     for (const double a : r) {
       if (a > bound) continue;
       sum += a * a;
-      within += 1.0;
+      selected_ += 1.0;
     }
-    const double c = st_.params.acceptance.threshold;
-    selected_ = within;
+    const double within = selected_;
     selected_var_ = within > 0.0 ? sum / (within * detail::truncatedVariance1(c * c)) : 0.0;
   }
   void lastWeights(Eigen::VectorXd& weights) const {
