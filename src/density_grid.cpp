@@ -1,10 +1,11 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// The density grid of the passes over a PairView (density_grid.h).
+// The one binned density grid (density_grid.h).
 #include "density_grid.h"
 
 #include <algorithm>
 #include <cmath>
 
+#include "fixed_point.h"
 #include "parallel.h"
 #include "robust_stats.h"
 #include "target_clones.h"
@@ -12,13 +13,8 @@
 namespace kdereg::detail {
 namespace {
 
-// Nodes per bandwidth, kernel cut-off in bandwidths, bulk box in robust σ, box growth quantile
-// (as BinnedDensityOptions' defaults), the margin in bandwidths (see gridFor()).
-constexpr double kCellsPerBandwidth = 1.5;
-constexpr double kTruncation = 4.0;
-constexpr double kBulkExtent = 4.0;
-constexpr double kGrowTail = 0.005;
-constexpr double kGridMargin = 1.0;
+// Deposits in fixed point: 2³² parts per unit of mass (fewer for more than 9.3·10⁸ residuals).
+constexpr int kFixedPointShift = 32;
 // Residuals the grid's box is taken from: 1024 to 2047 of the round's sample (one per window): the
 // box is a size, its quantiles need no more, and the selections cost the same as one median of the
 // full sample.
@@ -95,9 +91,12 @@ bool convolveLine(const double* __restrict in, double* __restrict out, Index len
 
 }  // namespace
 
-DensityGrid gridFor(const Points& sample, const Eigen::Vector3d& h, Index m) {
+DensityGrid gridFor(const Points& sample, const Eigen::Vector3d& h, Index m,
+                    const BinnedDensityOptions& o) {
   DensityGrid g;
-  const Index budget = std::min<Index>(m, kMaxGridNodes);
+  const Index max_nodes = o.max_grid_nodes;
+  const double grow_budget = o.grow_nodes_per_residual * static_cast<double>(m);
+  const double budget = std::min(grow_budget, static_cast<double>(max_nodes));
   double box[2][3], grown[2][3];
   const Index step = std::max<Index>(1, sample.cols() / kGridSample);
   std::vector<double> v(static_cast<std::size_t>((sample.cols() + step - 1) / step));
@@ -108,35 +107,35 @@ DensityGrid gridFor(const Points& sample, const Eigen::Vector3d& h, Index m) {
     // The tails' quantiles on their side of the median only (the same values).
     const std::size_t mid = v.size() / 2;
     const double lo_q =
-        detail::valueOfRankBeside(v, detail::lowerQuantileRank(v.size(), kGrowTail), mid);
+        detail::valueOfRankBeside(v, detail::lowerQuantileRank(v.size(), o.grow_tail), mid);
     const double hi_q =
-        detail::valueOfRankBeside(v, detail::lowerQuantileRank(v.size(), 1.0 - kGrowTail), mid);
+        detail::valueOfRankBeside(v, detail::lowerQuantileRank(v.size(), 1.0 - o.grow_tail), mid);
     for (double& x : v) x = std::abs(x - med);
     const double sigma = std::max(detail::kMadToSigma * detail::upperMedian(v, kWhere), h(k));
-    box[0][k] = med - kBulkExtent * sigma;
-    box[1][k] = med + kBulkExtent * sigma;
+    box[0][k] = med - o.bulk_extent * sigma;
+    box[1][k] = med + o.bulk_extent * sigma;
     grown[0][k] = std::min(box[0][k], lo_q);
     grown[1][k] = std::max(box[1][k], hi_q);
   }
-  const double margin = kGridMargin;  // bandwidths
+  const double margin = o.margin;  // bandwidths
   const auto nodesOf = [&](const double (*b)[3], Index* out) {
     double total = 1.0;
     for (int k = 0; k < 3; ++k) {
       const double span = (b[1][k] - b[0][k]) / h(k) + 2.0 * margin;
-      out[k] = static_cast<Index>(std::ceil(span * kCellsPerBandwidth)) + 2;
+      out[k] = static_cast<Index>(std::ceil(span * o.cells_per_bandwidth)) + 2;
       total *= static_cast<double>(out[k]);
     }
     return total;
   };
   Index count[3];
   const double (*chosen)[3] = grown;
-  if (nodesOf(grown, count) > static_cast<double>(budget)) chosen = box;
+  if (nodesOf(grown, count) > budget) chosen = box;
   double lo[3], hi[3];
   for (int k = 0; k < 3; ++k) lo[k] = chosen[0][k], hi[k] = chosen[1][k];
   double total = nodesOf(chosen, count);
-  if (total > static_cast<double>(kMaxGridNodes)) {
-    // Shrink about the centre: the grid keeps the densest part, the rest takes the exact path.
-    const double f = std::cbrt(static_cast<double>(kMaxGridNodes) / total);
+  if (total > static_cast<double>(max_nodes)) {
+    // Shrink about the centre: the grid keeps the densest part, the rest lies outside it.
+    const double f = std::cbrt(static_cast<double>(max_nodes) / total);
     for (int k = 0; k < 3; ++k) {
       const double c = 0.5 * (lo[k] + hi[k]);
       const double half = 0.5 * (hi[k] - lo[k]) * f;
@@ -145,7 +144,7 @@ DensityGrid gridFor(const Points& sample, const Eigen::Vector3d& h, Index m) {
     }
   }
   for (int k = 0; k < 3; ++k) {
-    const double spacing = h(k) / kCellsPerBandwidth;
+    const double spacing = h(k) / o.cells_per_bandwidth;
     g.inv[k] = 1.0 / spacing;
     g.lo[k] = lo[k] - margin * h(k) - spacing;
     g.n[k] = std::max<Index>(
@@ -154,13 +153,16 @@ DensityGrid gridFor(const Points& sample, const Eigen::Vector3d& h, Index m) {
   return g;
 }
 
-GridTaps tapsFor(const DensityGrid& grid, const Eigen::Vector3d& h) {
+GridTaps tapsFor(const DensityGrid& grid, const Eigen::Vector3d& h, const BinnedDensityOptions& o) {
   GridTaps t;
   for (int k = 0; k < 3; ++k) {
     const double spacing = 1.0 / grid.inv[k];
-    const double hg2 = std::max(h(k) * h(k) - spacing * spacing / 3.0, 0.25 * h(k) * h(k));
+    const double added = o.cubic_interpolation ? 6.0 : 3.0;  // Δ² / added
+    const double hg2 = o.variance_matched
+                           ? std::max(h(k) * h(k) - spacing * spacing / added, 0.25 * h(k) * h(k))
+                           : h(k) * h(k);
     const double scale = h(k) / std::sqrt(hg2);
-    const int reach = static_cast<int>(std::ceil(kTruncation * h(k) / spacing));
+    const int reach = static_cast<int>(std::ceil(o.truncation * h(k) / spacing));
     t.g[k].resize(static_cast<std::size_t>(reach + 1));
     for (int j = 0; j <= reach; ++j) {
       const double x = j * spacing;
@@ -168,6 +170,23 @@ GridTaps tapsFor(const DensityGrid& grid, const Eigen::Vector3d& h) {
     }
   }
   return t;
+}
+
+double depositUnit(std::uint64_t n) {
+  return std::ldexp(1.0, fixedPointShift(n, kFixedPointShift));
+}
+
+void countsToValues(const std::vector<std::vector<std::int64_t>>& counts, int threads,
+                    Index nodes, double unit, std::vector<double>& values) {
+  const std::int64_t* total = counts[0].data();
+  values.resize(static_cast<std::size_t>(nodes));
+  double* out = values.data();
+KDEREG_OMP(omp parallel for schedule(static) if (nodes >= kParallelMinItems))
+  for (Index j = 0; j < nodes; ++j) {
+    std::int64_t sum = total[j];
+    for (int c = 1; c < threads; ++c) sum += counts[static_cast<std::size_t>(c)][static_cast<std::size_t>(j)];
+    out[j] = static_cast<double>(sum) / unit;
+  }
 }
 
 void convolveGrid(std::vector<double>& values, std::vector<double>& other,

@@ -1,7 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// The exact evaluator (densityWeightsExact(), O(n²)) and the exact paths of the binned one: the
-// classification of the residuals and the exact truncated sums by cell list for those outside
-// the bulk box.
+// The exact evaluator (densityWeightsExact(), O(n²)) and the exact path of the binned one: the
+// exact truncated sums by cell list for the residuals outside the density grid.
 #include "kdereg/fast_density.h"
 
 #include <algorithm>
@@ -58,19 +57,39 @@ double normaliser(Eigen::Index n, const Eigen::Vector3d& h, bool leave_one_out) 
   return 1.0 / (static_cast<double>(leave_one_out ? n - 1 : n) * kTwoPiPow1_5 * h.prod());
 }
 
-Classified classify(const Grid& g, const Scaled& u, Eigen::Index n, double cut, bool has_grid) {
-  double in_lo[3], in_hi[3];
+namespace {
+
+// A residual of the exact path's cell list: its cell of side 2 · cut-off, its index, and whether
+// it is a query (off the grid).
+struct Candidate {
+  std::int32_t c[3];
+  std::uint32_t i;  // densityWeightsBinned() takes at most 2³² − 1 residuals
+  std::uint8_t query;
+};
+
+// The candidates, collected with their cells in index order (each thread takes one contiguous
+// range and the ranges are joined in order), and the count of queries.
+struct Classified {
+  std::vector<std::vector<Candidate>> candidates;  // per thread range, in range order
+  std::size_t outer = 0;
+};
+
+bool inBox(const Scaled& u, Eigen::Index i, const double* lo, const double* hi) {
   for (int k = 0; k < 3; ++k) {
-    in_lo[k] = g.lo[k] + cut;
-    in_hi[k] = g.hi[k] - cut;
+    const double v = u(i, k);
+    if (!(v >= lo[k] && v <= hi[k])) return false;
   }
+  return true;
+}
+
+Classified classify(const Scaled& u, Eigen::Index n, const std::uint8_t* outside,
+                    const double* in_lo, const double* in_hi, double cut) {
   const bool has_inner = in_lo[0] < in_hi[0] && in_lo[1] < in_hi[1] && in_lo[2] < in_hi[2];
   const double inv_side = 1.0 / (2.0 * cut);
   Classified out;
-  out.flags.resize(static_cast<std::size_t>(n));
   std::vector<std::vector<Candidate>>& parts = out.candidates;
   std::size_t outer = 0;
-KDEREG_OMP(omp parallel reduction(+ : outer))
+KDEREG_OMP(omp parallel reduction(+ : outer) if (n >= kParallelMinItems))
   {
 #ifdef _OPENMP
     const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
@@ -86,22 +105,15 @@ KDEREG_OMP(omp single)
     std::vector<Candidate> mine;
     mine.reserve(static_cast<std::size_t>((e - b) / 16));  // grows beyond if needed
     for (Eigen::Index i = b; i < e; ++i) {
-      std::uint8_t f = 0;
-      if (has_grid && inBox(u, i, g.lo, g.hi)) f |= kInC;
-      if (!has_inner || !inBox(u, i, in_lo, in_hi)) {
-        f |= kCandidate;
+      const bool query = outside[i] != 0;
+      if (query || !has_inner || !inBox(u, i, in_lo, in_hi)) {
         Candidate c;
         for (int k = 0; k < 3; ++k) c.c[k] = floorToInt(u(i, k) * inv_side);
         c.i = static_cast<std::uint32_t>(i);
+        c.query = query ? 1 : 0;
         mine.push_back(c);
+        outer += query ? 1 : 0;
       }
-      if (has_grid) {
-        Eigen::Index c[3];
-        double frac[3];
-        if (cell(g, u, i, c, frac)) f |= kInGrid;
-      }
-      if (!(f & kInC)) ++outer;
-      out.flags[static_cast<std::size_t>(i)] = f;
     }
     parts[static_cast<std::size_t>(tid)] = std::move(mine);
   }
@@ -109,8 +121,11 @@ KDEREG_OMP(omp single)
   return out;
 }
 
-// Exact truncated sums for the residuals outside the bulk box, against every residual within the
-// truncation box: candidates are the residuals outside C shrunk by the cut-off, kept in a hashed
+}  // namespace
+
+// Exact truncated sums for the residuals outside the grid, against every residual within the
+// truncation box: candidates are the residuals outside the grid's interior shrunk by the cut-off
+// (and every query), kept in a hashed
 // cell list with cells of side 2 · cut-off, so a query box meets at most 2 cells per axis (8 in
 // all). Buckets are filled in index order (counting sort) and entries carry their exact cell, so
 // the sums have a fixed order and no entry is counted twice. Once sorted (and cls.candidates
@@ -118,8 +133,10 @@ KDEREG_OMP(omp single)
 // each), and the queries (candidates outside C) are visited in that order: a query's own cell
 // and its coordinates are read from memory next to it, instead of one gather into the residuals
 // (a cache miss at 10⁵ candidates) per entry. Which thread sums which query changes no sum.
-Eigen::Index exactOutside(const Scaled& u, const Grid& g, bool has_grid, double cut,
-                          Classified& cls, bool leave_one_out, Eigen::VectorXd& sums) {
+Eigen::Index exactOutside(const Scaled& u, Eigen::Index n, const std::uint8_t* outside,
+                          const double* inner_lo, const double* inner_hi, double cut,
+                          bool leave_one_out, Eigen::VectorXd& sums) {
+  Classified cls = classify(u, n, outside, inner_lo, inner_hi, cut);
   if (cls.outer == 0) return 0;
   std::size_t count = 0;
   for (const auto& part : cls.candidates) count += part.size();
@@ -181,8 +198,7 @@ KDEREG_OMP(omp parallel for schedule(dynamic, 1024))
   for (std::ptrdiff_t q = 0; q < count_i; ++q) {
     const Candidate& query = sorted[static_cast<std::size_t>(q)];
     const double* ui = coords.data() + 3 * q;
-    // classify()'s kInC test on the same values (reading the flag would be a random access).
-    if (has_grid && inBox(ui, g.lo, g.hi)) continue;
+    if (!query.query) continue;
     // The box [u − cut, u + cut] spans the cell of u and the neighbour on the nearer side.
     std::int64_t c0[3], c1[3];
     for (int k = 0; k < 3; ++k) {

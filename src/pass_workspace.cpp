@@ -12,6 +12,10 @@ void freeAbove(std::vector<T>& v, std::size_t limit) {
 
 void PassWorkspace::trim() {
   freeAbove(state, kKeptStateBytes);
+  trimGrids();
+}
+
+void PassWorkspace::trimGrids() {
   for (auto& c : counts) freeAbove(c, kKeptGridNodes);
   freeAbove(values, kKeptGridNodes);
   freeAbove(other, kKeptGridNodes);

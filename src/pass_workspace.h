@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-// The large-n passes' buffers kept across the estimates of one calling thread, and the bound on
-// what a call leaves behind. Private to src/.
+// The large-n passes' buffers kept across the estimates of one calling thread (the grid's also
+// across densityWeightsBinned()'s calls), and the bound on what a call leaves behind. Private to
+// src/.
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -29,6 +30,9 @@ struct PassWorkspace {
 
   // Frees the buffers above their keep limits.
   void trim();
+  // The same for the grid's buffers only (densityWeightsBinned(), which an estimate's copied
+  // rounds may call while its passes hold the state bytes).
+  void trimGrids();
   // Bytes the buffers hold now (their capacities).
   std::size_t bytes() const;
 };
@@ -40,6 +44,10 @@ PassWorkspace& passWorkspace();
 struct TrimOnExit {
   PassWorkspace& w;
   ~TrimOnExit() { w.trim(); }
+};
+struct TrimGridsOnExit {
+  PassWorkspace& w;
+  ~TrimGridsOnExit() { w.trimGrids(); }
 };
 
 }  // namespace kdereg::detail

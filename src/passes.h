@@ -21,7 +21,6 @@
 #endif
 
 #include "density_grid.h"
-#include "fixed_point.h"
 #include "kdereg/estimator.h"
 #include "kdereg/pair_view.h"
 #include "parallel.h"
@@ -39,9 +38,6 @@ static_assert(kStreamBlock % kChunk == 0, "blocks are whole chunks");
 // relative error is about 1/sqrt(4096) = 1.6%, well inside the rule's own uncertainty), so that
 // the medians cost the same at any n.
 inline constexpr Index kStreamSample = 4096;
-// Grid deposits in fixed point: 2³² parts per unit of mass up to 9.3·10⁸ pairs, fewer above
-// (fixed_point.h), so that no node count can overflow at any size the view check accepts.
-inline constexpr int kFixedPointShift = 32;
 
 // The pairs of a view as typed pointers.
 template <typename S>
@@ -258,25 +254,26 @@ class Passes {
   // `scatter`: whether to sum the acceptance start's moments (only the last round's are used).
   Round densityRound(const Eigen::Isometry3d& t, const Points& sample, const Eigen::Vector3d& h,
                      Index m, double max_prior, double cut, double* weights_out, bool scatter) {
-    DensityGrid g = gridFor(sample, h, m);
+    const BinnedDensityOptions grid_options = passGridOptions();
+    DensityGrid g = gridFor(sample, h, m, grid_options);
     const Index nodes = g.nodes();
     double r[9], c0[3];
     relativePose(t, r, c0);
     // Pass A: linear binning into one fixed-point grid per thread (integer sums are exact in any
-    // order); residuals outside the grid are not binned.
+    // order, so that no node count can overflow at any size the view check accepts: fixed_point.h);
+    // residuals outside the grid are not binned.
     int threads = 1;
 #ifdef _OPENMP
     threads = blocks_ > 1 && n_ >= kParallelMinItems ? omp_get_max_threads() : 1;
 #endif
-    const double unit =
-        std::ldexp(1.0, fixedPointShift(static_cast<std::uint64_t>(n_), kFixedPointShift));
+    const double unit = depositUnit(static_cast<std::uint64_t>(n_));
     counts_.resize(static_cast<std::size_t>(threads));
     for (auto& cn : counts_) cn.assign(static_cast<std::size_t>(nodes), 0);
     ws_.largest_grid = std::max(ws_.largest_grid, static_cast<std::size_t>(nodes));
     const std::int32_t n0 = static_cast<std::int32_t>(g.n[0]);
     const std::int32_t n01 = static_cast<std::int32_t>(g.n[0] * g.n[1]);
-    const double top[3] = {static_cast<double>(g.n[0] - 1), static_cast<double>(g.n[1] - 1),
-                           static_cast<double>(g.n[2] - 1)};
+    double top[3];
+    gridTop(g, top);
     forBlocks([&](Index, Index b, Index e, int tid) {
       std::int64_t* cnt = counts_[static_cast<std::size_t>(tid)].data();
       Chunk c;
@@ -287,37 +284,13 @@ class Passes {
         chunkResiduals(c, r, c0);
         chunkCells(c, g.lo, g.inv, top, n0, n01, cells);
         chunkMasses(cells, c.len, unit, masses);
-        for (int i = 0; i < c.len; ++i) {
-          if (cells.cell[i] < 0) continue;
-          std::int64_t* at = cnt + cells.cell[i];
-          at[0] += masses.q[0][i];
-          at[1] += masses.q[1][i];
-          at[n0] += masses.q[2][i];
-          at[n0 + 1] += masses.q[3][i];
-          at[n01] += masses.q[4][i];
-          at[n01 + 1] += masses.q[5][i];
-          at[n01 + n0] += masses.q[6][i];
-          at[n01 + n0 + 1] += masses.q[7][i];
-        }
+        depositChunk(cells, masses, c.len, cnt, n0, n01);
       }
     });
-    // The threads' counts summed exactly (in integers) and converted to the grid's values.
-    const std::int64_t* total = counts_[0].data();
-    ws_.values.resize(static_cast<std::size_t>(nodes));
-    double* values = ws_.values.data();
-    {
-      const auto& cs = counts_;
-      const int nt = threads;
-KDEREG_OMP(omp parallel for schedule(static) if (nodes >= kParallelMinItems))
-      for (Index j = 0; j < nodes; ++j) {
-        std::int64_t sum = total[j];
-        for (int cc = 1; cc < nt; ++cc) sum += cs[static_cast<std::size_t>(cc)][static_cast<std::size_t>(j)];
-        values[j] = static_cast<double>(sum) / unit;
-      }
-    }
-    const GridTaps taps = tapsFor(g, h);
+    countsToValues(counts_, threads, nodes, unit, ws_.values);
+    const GridTaps taps = tapsFor(g, h, grid_options);
     convolveGrid(ws_.values, ws_.other, ws_.rows, g, taps);
-    values = ws_.values.data();
+    const double* values = ws_.values.data();
     double grid_max = 0.0;
     for (Index j = 0; j < nodes; ++j) grid_max = std::max(grid_max, values[j]);
     const bool loo = params_.density.leave_one_out;

@@ -23,6 +23,7 @@ made under the same machine conditions:
   4. speed_bench BM_PointToPlaneInterleaved (one point-to-plane estimate, PCL's LLS against KDE)
      and BM_PointToPlaneIcpIteration (one point-to-plane ICP iteration with each, 10^4 and 10^6
      correspondences; once with the default threads, once with OMP_NUM_THREADS=1).
+  5. speed_bench BM_DensityExact / BM_DensityBinned (the public density evaluators, one thread).
 --only SECTION reruns one section of SECTIONS below (the heading's text, e.g. "One point-to-plane
 ICP iteration") and replaces it in docs/BENCHMARKS.md (a missing one goes after the section it
 follows), leaving the rest of the file as it is; such a section names its own host, date and load.
@@ -78,7 +79,8 @@ def bench(build, flt, out, tunables="", threads=None):
         data = json.load(f)
     def key(name):  # "BM_X/arg/min_time:5.000/real_time" -> "BM_X/arg"
         return "/".join(p for p in name.split("/")
-                        if not p.startswith(("min_time:", "iterations:", "real_time")))
+                        if not p.startswith(("min_time:", "iterations:", "real_time",
+                                             "process_time")))
     return {key(b["name"]): b for b in data["benchmarks"]}, shown
 
 
@@ -252,11 +254,40 @@ Median of the paired ratios KDE / SVD:
 """
 
 
+def section_density(a, jd):
+    out = os.path.join(jd, "speed_density.json")
+    res, shown = bench(a.build, "BM_Density(Exact|Binned)/", out, NOFAULT, 1)
+    sizes = sorted({int(k.split("/")[1]) for k in res})
+    rows = []
+    for n in sizes:
+        ex, bi = res.get(f"BM_DensityExact/{n}"), res[f"BM_DensityBinned/{n}"]
+        rows.append(f"| {n:,} | {ms(ex['real_time']) if ex else '–'} | {ms(bi['real_time'])} | "
+                    f"{bi['grid_nodes']:,.0f} | {bi['exact_path']:,.0f} |")
+    return f"""## Density evaluators
+
+`{shown}`: the public evaluators of eq. 20 (fast_density.h) on the residuals of the speed
+benchmark's pairs under the truth (10 % gross outliers), one thread, median time per call:
+`densityWeightsExact()` (O(n²)) and `densityWeightsBinned()` with its defaults (the estimator's
+density grid, tricubic interpolation, exact sums off the grid), with the binned evaluator's grid
+nodes and the residuals it sums exactly. `DensityEvaluator::Auto` switches to the binned evaluator
+at kBinnedDensityMinResiduals = 2000 residuals; below that the exact sum costs at most a few
+milliseconds and has no approximation error.
+
+Host: {host_line(out)}.
+
+| n | exact | binned | grid nodes | off the grid (exact sums) |
+|---|---|---|---|---|
+{chr(10).join(rows)}
+
+"""
+
+
 # (heading, section, the heading it follows), in the order of docs/BENCHMARKS.md.
 SECTIONS = [
     ("Point-to-point ICP on 10⁴ points", section_voxel_icp, "ICP end to end"),
     ("One point-to-plane estimate", section_plane_estimate, "Point-to-point ICP on 10⁴ points"),
     ("One point-to-plane ICP iteration", section_plane_icp, "One point-to-plane estimate"),
+    ("Density evaluators", section_density, "One point-to-plane ICP iteration"),
 ]
 
 

@@ -74,6 +74,11 @@ TEST_P(BinnedVsExact, WeightsWithinOnePercentOfTheMaximum) {
     EXPECT_LE(err, 0.01) << "grid " << stats.grid_nodes[0] << "x" << stats.grid_nodes[1] << "x"
                          << stats.grid_nodes[2] << ", exact path " << stats.exact;
     EXPECT_EQ(stats.interpolated + stats.exact, e.cols());
+    // Trilinear (the estimator's rounds): the error the header states, about 1.1% of the peak.
+    BinnedDensityOptions linear;
+    linear.cubic_interpolation = false;
+    const Eigen::VectorXd lin = densityWeightsBinned(e, h, c.leave_one_out, linear);
+    EXPECT_LE((lin - exact).cwiseAbs().maxCoeff() / exact.maxCoeff(), 0.015);
   }
 }
 
@@ -184,6 +189,53 @@ TEST(FastDensity, DenseDisplacedClusterIsBinnedNotSummedExactly) {
   }
 }
 
+// The residuals off the grid (and, tricubic, those whose stencil leaves it) are summed exactly
+// against every residual within the cut-off (4 bandwidths per axis), including the binned ones
+// near the grid's edge: at least stats.exact residuals carry the truncated sum to 1e-9 of its
+// value, with either interpolation. A bulk of 5000 Gaussian residuals with 5% gross errors over
+// ±30 σ; with the default grid (the gross errors off it) and with a grid of 4096 nodes, which
+// cuts through the bulk (thousands of residuals off it, each with neighbours on it).
+TEST(FastDensity, ResidualsOffTheGridGetTheirExactSums) {
+  std::mt19937 rng(12);
+  const Eigen::Index n = 5000;
+  Points e = test::addNoise(rng, Points::Zero(3, n), 1.0);
+  std::uniform_real_distribution<double> far(-30.0, 30.0);
+  for (Eigen::Index i = 0; i < n / 20; ++i) e.col(i) = Eigen::Vector3d(far(rng), far(rng), far(rng));
+  const Eigen::Vector3d h = selectBandwidth(e, DensityParams{});
+  const double scale = 1.0 / (static_cast<double>(n - 1) * std::pow(2.0 * M_PI, 1.5) * h.prod());
+  Eigen::VectorXd truncated(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    double sum = 0.0;
+    for (Eigen::Index j = 0; j < n; ++j) {
+      const Eigen::Array3d d = ((e.col(j) - e.col(i)).array() / h.array()).abs();
+      if (j != i && (d <= 4.0).all()) sum += std::exp(-0.5 * d.square().sum());
+    }
+    truncated(i) = sum * scale;
+  }
+  const double peak = truncated.maxCoeff();
+  for (Eigen::Index max_nodes : {Eigen::Index(1) << 22, Eigen::Index(4096)}) {
+    for (bool cubic : {true, false}) {
+      BinnedDensityOptions o;
+      o.cubic_interpolation = cubic;
+      o.max_grid_nodes = max_nodes;
+      o.grow_nodes_per_residual = 0.0;
+      BinnedDensityStats stats;
+      const Eigen::VectorXd f = densityWeightsBinned(e, h, true, o, &stats);
+      Eigen::Index exact_match = 0, near_bulk = 0;
+      for (Eigen::Index i = 0; i < n; ++i) {
+        const bool same = std::abs(f(i) - truncated(i)) <= 1e-9 * truncated(i);
+        exact_match += same ? 1 : 0;
+        near_bulk += same && truncated(i) > 1e-2 * peak ? 1 : 0;  // neighbours in the bulk
+      }
+      const std::string where = std::string(cubic ? "tricubic" : "trilinear") + ", " +
+                                std::to_string(max_nodes) + " nodes";
+      ASSERT_GE(stats.exact, n / 25) << where;
+      EXPECT_GE(exact_match, stats.exact) << where;
+      if (max_nodes == 4096) EXPECT_GT(near_bulk, 300) << where;
+    }
+  }
+}
+
 // With linear binning and linear interpolation at the same point the self contribution is
 // Π_k [(1 − f_k)² + f_k² + 2 f_k (1 − f_k) κ_k]; removing it exactly makes a lone residual in the
 // bulk box get exactly its self term (inclusive) or nothing (leave-one-out).
@@ -291,10 +343,9 @@ TEST(FastDensity, RejectsBadArguments) {
   }
 }
 
-// The grids' fixed-point node counts: n deposits of at most 2^shift each stay below 2⁶³ for every
-// size the estimator accepts, with the most precision that allows; the large-n passes keep 2³²
-// parts per unit up to 9.3·10⁸ pairs and the general evaluator 2⁴¹ at 10⁶, as their values were
-// computed.
+// The grid's fixed-point node counts: n deposits of at most 2^shift each stay below 2⁶³ for every
+// size the estimator accepts, with the most precision that allows (the function for any largest
+// shift); the grid keeps 2³² parts per unit up to 9.3·10⁸ residuals.
 TEST(FastDensity, FixedPointCountsCannotOverflow) {
   const std::uint64_t sizes[] = {1,           2000,        1000000,     930000000,
                                  931322574,   std::uint64_t(1) << 31,  PairView::kMaxPairs,
@@ -319,9 +370,10 @@ TEST(FastDensity, FixedPointCountsCannotOverflow) {
 
 #ifdef _OPENMP
 // Threads only split independent outputs and every sum has a fixed order: bitwise the same
-// weights and transforms with 1 and 2 threads.
+// weights and transforms with 1 and 2 threads. 70,000 pairs: the loops run on threads from
+// kParallelMinItems = 2¹⁶ items on (src/parallel.h).
 TEST(FastDensity, DeterministicAcrossThreadCounts) {
-  const Pairs p = makePairs(8, 30000, 0.1);
+  const Pairs p = makePairs(8, 70000, 0.1);
   const Points e = residualsOf(fitRigid(p.source, p.target), p);
   const Eigen::Vector3d h = selectBandwidth(e, DensityParams{});
   const int saved = omp_get_max_threads();
@@ -347,11 +399,12 @@ TEST(FastDensity, DeterministicAcrossThreadCounts) {
   EXPECT_EQ(w_icp[0], w_icp[1]);
 }
 
-// With at least 2 residuals per grid node the grid is binned by several threads in fixed point:
-// bitwise the same with 1 and 2 threads, and when called concurrently from the threads of a
-// caller's parallel region (where the nested region gets one thread).
+// With at least 2 residuals per grid node the grid is binned by several threads in fixed point
+// (from kParallelMinItems = 2¹⁶ residuals): bitwise the same with 1 and 2 threads, and when
+// called concurrently from the threads of a caller's parallel region (where the nested region
+// gets one thread).
 TEST(FastDensity, ParallelFixedPointBinningIsDeterministic) {
-  const Pairs p = makePairs(9, 60000, 0.1);
+  const Pairs p = makePairs(9, 80000, 0.1);
   const Points e = residualsOf(fitRigid(p.source, p.target), p);
   const Eigen::Vector3d h = 6.0 * selectBandwidth(e, DensityParams{});
   BinnedDensityOptions o;  // no growth of the bulk box: keeps the grid below n / 2 nodes
