@@ -90,7 +90,8 @@ kdereg_set_warnings(kdereg_core)
 # ---------------------------------------------------------------- PCL plugin
 if(KDEREG_BUILD_PCL)
   include(KderegFindPCL)
-  add_library(kdereg_pcl pcl_plugin/src/transformation_estimation_kde.cpp
+  add_library(kdereg_pcl pcl_plugin/src/transformation_estimation_kde_base.cpp
+                         pcl_plugin/src/transformation_estimation_kde.cpp
                          pcl_plugin/src/transformation_estimation_point_to_plane_kde.cpp
                          pcl_plugin/src/icp_kde.cpp
                          pcl_plugin/src/correspondence_rejection_kde.cpp

@@ -2,8 +2,8 @@
 #pragma once
 /// \file kde_icp_registration.h
 /// \brief The state the plugin's estimators keep for one ICP registration per calling thread: the
-/// core's least-squares probe and what the next call's clouds must be to continue it. Shared by
-/// TransformationEstimationKDE and TransformationEstimationPointToPlaneKDE.
+/// core's least-squares probe and what the next call's clouds must be to continue it. Kept by
+/// TransformationEstimationKDEBase for both estimators.
 
 #include <pcl/point_cloud.h>
 

@@ -2,7 +2,7 @@
 #pragma once
 /// \file kde_point_types.h
 /// \brief The point types kdereg::pcl precompiles, how the plugin reads their x, y, z in place, and
-/// the index checks both estimators make before reading pairs through indices.
+/// the index checks the estimators' shared base makes before reading pairs through indices.
 
 #include <pcl/correspondence.h>
 #include <pcl/point_cloud.h>
@@ -18,6 +18,17 @@
 #define KDEREG_PCL_POINT_TYPES(M)                                                            \
   M(pcl::PointXYZ) M(pcl::PointXYZI) M(pcl::PointXYZRGB) M(pcl::PointXYZRGBA) M(pcl::PointNormal) \
   M(pcl::PointXYZINormal) M(pcl::PointXYZRGBNormal)
+
+/// The (source, target) point-type pairs kdereg::pcl precompiles the point-to-plane estimator for:
+/// M(source, target) per pair. The target needs normal_x, normal_y, normal_z.
+#define KDEREG_PCL_NORMAL_POINT_PAIRS(M)                                                    \
+  M(pcl::PointNormal, pcl::PointNormal) M(pcl::PointXYZRGBNormal, pcl::PointXYZRGBNormal)     \
+  M(pcl::PointXYZINormal, pcl::PointXYZINormal) KDEREG_PCL_MIXED_NORMAL_POINT_PAIRS(M)
+
+/// The pairs of KDEREG_PCL_NORMAL_POINT_PAIRS whose source and target types differ; the others are
+/// (T, T) pairs of KDEREG_PCL_POINT_TYPES. The estimators' shared base is precompiled for both
+/// lists, each pair once.
+#define KDEREG_PCL_MIXED_NORMAL_POINT_PAIRS(M) M(pcl::PointXYZ, pcl::PointNormal)
 
 namespace pcl {
 namespace registration {

@@ -4,24 +4,10 @@
 /// \brief pcl::registration::TransformationEstimationKDE: an outlier-resistant drop-in for
 /// TransformationEstimationSVD, weighting each pair by the kernel density of its residual.
 
-#include <pcl/correspondence.h>
 #include <pcl/memory.h>
-#include <pcl/pcl_macros.h>
-#include <pcl/point_cloud.h>
-#include <pcl/point_types.h>
-#include <pcl/registration/kde_icp_registration.h>
-#include <pcl/registration/kde_point_types.h>
-#include <pcl/registration/transformation_estimation.h>
-
-#include <Eigen/Core>
-#include <array>
-#include <map>
-#include <mutex>
-#include <string>
-#include <thread>
+#include <pcl/registration/transformation_estimation_kde_base.h>
 
 #include "kdereg/estimator.h"
-#include "kdereg/icp_probe.h"
 
 namespace pcl {
 namespace registration {
@@ -31,147 +17,38 @@ namespace registration {
 /// where each pair's weight is the density of the residual vectors at its own residual. Gross
 /// outliers lie far from the bulk of the residuals and get small weights.
 ///
-/// All four overloads gather their pairs into double precision and call kdereg::estimate().
-/// Default options: kdereg::Params::icp() (least-squares start, 3 leave-one-out density rounds
-/// with twice the rule's bandwidth, acceptance refit with radius 3.5, no consensus start; chosen by
-/// the ICP convergence study, docs/ICP.md); setParams(kdereg::Params{}) selects the point-pair
-/// (hand-eye) defaults, which add the sample-consensus start.
-/// The resulting matrix maps source points onto target points (T_target_source), as in PCL.
+/// All four overloads gather their pairs and call kdereg::estimate() (inside ICP through the
+/// kdereg::IcpProbe); options, results, errors, the ICP registration state and thread safety are
+/// TransformationEstimationKDEBase's. Default options: kdereg::Params::icp() (least-squares start,
+/// 3 leave-one-out density rounds with twice the rule's bandwidth, acceptance refit with radius
+/// 3.5, no consensus start; chosen by the ICP convergence study, docs/ICP.md);
+/// setParams(kdereg::Params{}) selects the point-pair (hand-eye) defaults, which add the
+/// sample-consensus start. The resulting matrix maps source points onto target points
+/// (T_target_source), as in PCL.
 ///
-/// - Non-finite pairs are skipped (count in getLastResult().skipped_nonfinite).
-/// - On an input error (size mismatch, out-of-range index, fewer than 3 usable pairs) the error is
-///   reported with PCL_ERROR; on degenerate geometry (coincident or collinear points, which
-///   sample-consensus loops draw routinely) with PCL_WARN. Either way the output matrix is set to
-///   **identity**, lastEstimateSucceeded() returns false and getLastError() holds the message.
-///   The matrix is never left stale.
-/// - pcl::Correspondence keeps `distance` and `weight` in one union and ICP stores squared distances
-///   there, so correspondence weights are ignored unless setUseCorrespondenceWeights(true).
-/// - **Inside ICP** (the correspondence overload, which pcl::IterativeClosestPoint calls once per
-///   iteration) the estimator follows the registration with a kdereg::IcpProbe (icp_probe.h): once
-///   its robust step has settled while least squares on the same pairs would still move, it keeps
-///   the pose and follows least squares' steps, returning to the kept pose if they lead to a pose
-///   on which fewer source points land (docs/ICP.md has the measurements). A call continues a
-///   registration when its source cloud is the previous call's moved by the returned transform,
-///   with the same target cloud; anything else starts a new one, and reset() forgets it. The
-///   state is kept per calling thread (a few hundred bytes plus one least-squares result's
-///   per-pair vectors, about 17 bytes per pair, until reset()). Disabling the probe
-///   (setProbe() with ProbeParams::enabled = false) makes every call independent. The other three
-///   overloads never keep state.
-/// - **Detecting a failure inside ICP:** a failed estimate returns identity, which PCL's ICP takes
-///   for convergence (hasConverged() is true). After align(), check lastEstimateSucceeded() and
-///   getLastError() on the estimator; pcl::IterativeClosestPointKDE does this itself.
-/// - Thread safety: estimateRigidTransformation() is const, as PCL requires. The options must not
-///   be changed while an estimate runs; concurrent estimates on one shared object are safe (the
-///   last-result record is guarded by a mutex and holds whichever estimate finished last; each
-///   thread's registration state is its own).
+/// Failures inside ICP: pcl::IterativeClosestPointKDE checks lastEstimateSucceeded() after each
+/// phase itself.
 template <typename PointSource, typename PointTarget, typename Scalar = float>
 class TransformationEstimationKDE
-    : public TransformationEstimation<PointSource, PointTarget, Scalar> {
+    : public TransformationEstimationKDEBase<PointSource, PointTarget, Scalar> {
+  using Base = TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>;
+
  public:
   using Ptr = shared_ptr<TransformationEstimationKDE<PointSource, PointTarget, Scalar>>;
   using ConstPtr =
       shared_ptr<const TransformationEstimationKDE<PointSource, PointTarget, Scalar>>;
-  using Matrix4 = typename TransformationEstimation<PointSource, PointTarget, Scalar>::Matrix4;
 
-  TransformationEstimationKDE() = default;
-  explicit TransformationEstimationKDE(const kdereg::Params& params) : params_(params) {}
-  /// Copies the options, not the last-result record or the registration state.
-  TransformationEstimationKDE(const TransformationEstimationKDE& other)
-      : params_(other.params_), use_correspondence_weights_(other.use_correspondence_weights_),
-        probe_(other.probe_) {}
-  TransformationEstimationKDE& operator=(const TransformationEstimationKDE& other) {
-    params_ = other.params_;
-    use_correspondence_weights_ = other.use_correspondence_weights_;
-    probe_ = other.probe_;
-    return *this;
-  }
-  ~TransformationEstimationKDE() override = default;
+  TransformationEstimationKDE() : Base("pcl::TransformationEstimationKDE") {}
+  explicit TransformationEstimationKDE(const kdereg::Params& params)
+      : Base("pcl::TransformationEstimationKDE", params) {}
 
-  void estimateRigidTransformation(const pcl::PointCloud<PointSource>& cloud_src,
-                                   const pcl::PointCloud<PointTarget>& cloud_tgt,
-                                   Matrix4& transformation_matrix) const override;
-
-  void estimateRigidTransformation(const pcl::PointCloud<PointSource>& cloud_src,
-                                   const pcl::Indices& indices_src,
-                                   const pcl::PointCloud<PointTarget>& cloud_tgt,
-                                   Matrix4& transformation_matrix) const override;
-
-  void estimateRigidTransformation(const pcl::PointCloud<PointSource>& cloud_src,
-                                   const pcl::Indices& indices_src,
-                                   const pcl::PointCloud<PointTarget>& cloud_tgt,
-                                   const pcl::Indices& indices_tgt,
-                                   Matrix4& transformation_matrix) const override;
-
-  void estimateRigidTransformation(const pcl::PointCloud<PointSource>& cloud_src,
-                                   const pcl::PointCloud<PointTarget>& cloud_tgt,
-                                   const pcl::Correspondences& correspondences,
-                                   Matrix4& transformation_matrix) const override;
-
-  /// Reweighting rounds (default 3; 0 = plain least squares, identical to TransformationEstimationSVD).
-  void setMaximumIterations(int n) { params_.max_iterations = n; }
-  int getMaximumIterations() const { return params_.max_iterations; }
-  /// Fixed isotropic kernel bandwidth in the cloud's units; 0 (default) = automatic (robust Scott rule).
-  void setBandwidth(double h) { params_.density.bandwidth = h; }
-  double getBandwidth() const { return params_.density.bandwidth; }
   /// Rule used when the bandwidth is automatic (default RobustScottIsotropic).
-  void setBandwidthRule(kdereg::BandwidthRule rule) { params_.density.rule = rule; }
-  kdereg::BandwidthRule getBandwidthRule() const { return params_.density.rule; }
-  /// Exclude each pair's own kernel from its density (default true).
-  void setLeaveOneOut(bool on) { params_.density.leave_one_out = on; }
-  bool getLeaveOneOut() const { return params_.density.leave_one_out; }
-  /// Early-stop tolerance (rad; and relative to the target spread for translation), default 1e-9.
-  void setConvergenceTolerance(double tol) { params_.tolerance = tol; }
-  double getConvergenceTolerance() const { return params_.tolerance; }
-  /// Multiply pcl::Correspondence::weight into the density weights (default false, see above).
-  void setUseCorrespondenceWeights(bool on) { use_correspondence_weights_ = on; }
-  bool getUseCorrespondenceWeights() const { return use_correspondence_weights_; }
-  /// All options at once.
-  void setParams(const kdereg::Params& params) { params_ = params; }
-  const kdereg::Params& getParams() const { return params_; }
-  /// Options of the least-squares probe inside ICP (default kdereg::ProbeParams{}: on); forgets
-  /// every registration. \throws kdereg::InvalidInput for options outside their ranges.
-  void setProbe(const kdereg::ProbeParams& probe);
-  const kdereg::ProbeParams& getProbe() const { return probe_; }
-  /// Forget the registration state of every thread: the next call starts a new registration.
-  /// Not to be called while an estimate runs.
-  void reset();
-  /// Which step the last correspondence call returned (Robust when it kept no state) and the
-  /// calling thread's probe phase.
-  kdereg::ProbeStep getLastStep() const;
-  kdereg::ProbePhase getProbePhase() const;
-
-  /// One weight per pair of the last estimate, in input order (max 1; 0 for skipped pairs).
-  Eigen::VectorXd getWeights() const;
-  /// ‖T p_src − p_tgt‖ per pair of the last estimate, in input order (NaN for skipped pairs).
-  Eigen::VectorXd getResiduals() const;
-  /// The full record of the last estimate (default-constructed before the first, or after an error).
-  kdereg::Result getLastResult() const;
-  /// False if the last estimate hit an input error (the output was set to identity).
-  bool lastEstimateSucceeded() const;
-  /// Message of the last error, empty after a successful estimate.
-  std::string getLastError() const;
+  void setBandwidthRule(kdereg::BandwidthRule rule) { this->params().density.rule = rule; }
+  kdereg::BandwidthRule getBandwidthRule() const { return this->getParams().density.rule; }
 
  private:
-  // Estimates from the pairs read in place through `view` (its clouds still to be set) and keeps
-  // the result; errors become PCL_ERROR / PCL_WARN and an identity output.
-  void run(kdereg::PairView view, const pcl::PointCloud<PointSource>& cloud_src,
-           const pcl::PointCloud<PointTarget>& cloud_tgt, Matrix4& transformation_matrix,
-           const char* overload, bool registration = false) const;
-  void fail(const std::string& message, Matrix4& transformation_matrix,
-            bool degenerate = false) const;
-
-  using Registration = detail_kde::IcpRegistration<PointSource, PointTarget>;
-
-  kdereg::Params params_ = kdereg::Params::icp();
-  bool use_correspondence_weights_ = false;
-  kdereg::ProbeParams probe_;
-
-  mutable std::mutex mutex_;
-  mutable kdereg::Result last_;
-  mutable bool last_ok_ = false;
-  mutable std::string last_error_;
-  mutable kdereg::ProbeStep last_step_ = kdereg::ProbeStep::Robust;
-  mutable std::map<std::thread::id, Registration> registrations_;
+  void estimatePairs(const kdereg::PairView& view, const kdereg::Params& params,
+                     kdereg::Result& result) const override;
 };
 
 }  // namespace registration
