@@ -64,6 +64,15 @@ inline std::ptrdiff_t firstOutside(const pcl::Indices& indices, std::size_t poin
   return -1;
 }
 
+/// What is wrong with two clouds paired point by point, or "".
+inline std::string cloudSizesError(std::size_t source_points, std::size_t target_points) {
+  if (source_points == target_points) return "";
+  std::ostringstream msg;
+  msg << "source has " << source_points << " points, target " << target_points
+      << "; clouds paired by index must have equal sizes";
+  return msg.str();
+}
+
 /// What is wrong with source indices paired with the target cloud in order, or "".
 inline std::string indicesError(const pcl::Indices& indices_src, std::size_t source_points,
                                 std::size_t target_points) {

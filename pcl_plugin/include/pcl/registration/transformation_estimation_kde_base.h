@@ -123,20 +123,20 @@ class TransformationEstimationKDEBase
   void reset();
   /// Which step the last correspondence call returned (Robust when it kept no state) and the
   /// calling thread's probe phase.
-  kdereg::ProbeStep getLastStep() const;
+  kdereg::ProbeStep getLastStep() const { return locked(last_step_); }
   kdereg::ProbePhase getProbePhase() const;
 
   /// One weight per pair of the last estimate, in input order (max 1; 0 for skipped pairs).
-  Eigen::VectorXd getWeights() const;
+  Eigen::VectorXd getWeights() const { return locked(last_.weights); }
   /// The model's residual magnitude per pair of the last estimate, in input order (NaN for skipped
   /// pairs): ‖T p_src − p_tgt‖ point-to-point, |n_tgtᵀ (T p_src − p_tgt)| point-to-plane.
-  Eigen::VectorXd getResiduals() const;
+  Eigen::VectorXd getResiduals() const { return locked(last_.residuals); }
   /// The full record of the last estimate (default-constructed before the first, or after an error).
-  kdereg::Result getLastResult() const;
+  kdereg::Result getLastResult() const { return locked(last_); }
   /// False if the last estimate hit an error (the output was set to identity).
-  bool lastEstimateSucceeded() const;
+  bool lastEstimateSucceeded() const { return locked(last_ok_); }
   /// Message of the last error, empty after a successful estimate.
-  std::string getLastError() const;
+  std::string getLastError() const { return locked(last_error_); }
 
  protected:
   /// \param[in] name the derived class's name as the error messages give it, e.g.
@@ -172,13 +172,22 @@ class TransformationEstimationKDEBase
                              kdereg::Result& result) const = 0;
 
   // Estimates from the pairs read in place through `view` (its clouds still to be set) and keeps
-  // the result; errors become PCL_ERROR / PCL_WARN and an identity output. `registration`: the
-  // call is ICP's (the correspondence overload) and may go through the thread's probe.
-  void run(kdereg::PairView view, const pcl::PointCloud<PointSource>& cloud_src,
+  // the result, unless the overload's check found `input_error`; errors become PCL_ERROR /
+  // PCL_WARN and an identity output. `registration`: the call is ICP's (the correspondence
+  // overload) and may go through the thread's probe.
+  void run(const std::string& input_error, kdereg::PairView view,
+           const pcl::PointCloud<PointSource>& cloud_src,
            const pcl::PointCloud<PointTarget>& cloud_tgt, Matrix4& transformation_matrix,
            const char* overload, bool registration = false) const;
   void fail(const std::string& message, Matrix4& transformation_matrix,
             bool degenerate = false) const;
+
+  // A copy of `field` of the last-result record, taken under its lock.
+  template <typename T>
+  T locked(const T& field) const {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    return field;
+  }
 
   using Registration = detail_kde::IcpRegistration<PointSource, PointTarget>;
 

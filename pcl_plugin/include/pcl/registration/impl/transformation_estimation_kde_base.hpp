@@ -9,7 +9,6 @@
 
 #include <cstdint>
 #include <exception>
-#include <sstream>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -38,13 +37,6 @@ void TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::reset() 
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
-kdereg::ProbeStep TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::getLastStep()
-    const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  return last_step_;
-}
-
-template <typename PointSource, typename PointTarget, typename Scalar>
 kdereg::ProbePhase
 TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::getProbePhase() const {
   const std::lock_guard<std::mutex> lock(mutex_);
@@ -55,9 +47,14 @@ TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::getProbePhase
 
 template <typename PointSource, typename PointTarget, typename Scalar>
 void TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::run(
-    kdereg::PairView view, const pcl::PointCloud<PointSource>& cloud_src,
-    const pcl::PointCloud<PointTarget>& cloud_tgt, Matrix4& transformation_matrix,
-    const char* overload, bool registration) const {
+    const std::string& input_error, kdereg::PairView view,
+    const pcl::PointCloud<PointSource>& cloud_src, const pcl::PointCloud<PointTarget>& cloud_tgt,
+    Matrix4& transformation_matrix, const char* overload, bool registration) const {
+  if (!input_error.empty()) {
+    fail(std::string("[") + name_ + "::estimateRigidTransformation] " + input_error,
+         transformation_matrix);
+    return;
+  }
   Registration* reg = nullptr;
   try {
     // The pairs are read in place (no copy) when both clouds keep x, y, z as consecutive floats;
@@ -126,34 +123,21 @@ template <typename PointSource, typename PointTarget, typename Scalar>
 void TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::estimateRigidTransformation(
     const pcl::PointCloud<PointSource>& cloud_src, const pcl::PointCloud<PointTarget>& cloud_tgt,
     Matrix4& transformation_matrix) const {
-  if (cloud_src.size() != cloud_tgt.size()) {
-    std::ostringstream msg;
-    msg << "[" << name_ << "::estimateRigidTransformation] source has " << cloud_src.size()
-        << " points, target " << cloud_tgt.size()
-        << "; clouds paired by index must have equal sizes";
-    fail(msg.str(), transformation_matrix);
-    return;
-  }
   kdereg::PairView view;
   view.size = cloud_src.size();
-  run(view, cloud_src, cloud_tgt, transformation_matrix, "(clouds)");
+  run(detail_kde::cloudSizesError(cloud_src.size(), cloud_tgt.size()), view, cloud_src, cloud_tgt,
+      transformation_matrix, "(clouds)");
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
 void TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::estimateRigidTransformation(
     const pcl::PointCloud<PointSource>& cloud_src, const pcl::Indices& indices_src,
     const pcl::PointCloud<PointTarget>& cloud_tgt, Matrix4& transformation_matrix) const {
-  const std::string error =
-      detail_kde::indicesError(indices_src, cloud_src.size(), cloud_tgt.size());
-  if (!error.empty()) {
-    fail(std::string("[") + name_ + "::estimateRigidTransformation] " + error,
-         transformation_matrix);
-    return;
-  }
   kdereg::PairView view;
   view.size = indices_src.size();
   view.source_index = indices_src.data();
-  run(view, cloud_src, cloud_tgt, transformation_matrix, "(indices)");
+  run(detail_kde::indicesError(indices_src, cloud_src.size(), cloud_tgt.size()), view, cloud_src,
+      cloud_tgt, transformation_matrix, "(indices)");
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
@@ -161,31 +145,18 @@ void TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::estimate
     const pcl::PointCloud<PointSource>& cloud_src, const pcl::Indices& indices_src,
     const pcl::PointCloud<PointTarget>& cloud_tgt, const pcl::Indices& indices_tgt,
     Matrix4& transformation_matrix) const {
-  const std::string error =
-      detail_kde::indexPairsError(indices_src, indices_tgt, cloud_src.size(), cloud_tgt.size());
-  if (!error.empty()) {
-    fail(std::string("[") + name_ + "::estimateRigidTransformation] " + error,
-         transformation_matrix);
-    return;
-  }
   kdereg::PairView view;
   view.size = indices_src.size();
   view.source_index = indices_src.data();
   view.target_index = indices_tgt.data();
-  run(view, cloud_src, cloud_tgt, transformation_matrix, "(two indices)");
+  run(detail_kde::indexPairsError(indices_src, indices_tgt, cloud_src.size(), cloud_tgt.size()),
+      view, cloud_src, cloud_tgt, transformation_matrix, "(two indices)");
 }
 
 template <typename PointSource, typename PointTarget, typename Scalar>
 void TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::estimateRigidTransformation(
     const pcl::PointCloud<PointSource>& cloud_src, const pcl::PointCloud<PointTarget>& cloud_tgt,
     const pcl::Correspondences& correspondences, Matrix4& transformation_matrix) const {
-  const std::string error =
-      detail_kde::correspondencesError(correspondences, cloud_src.size(), cloud_tgt.size());
-  if (!error.empty()) {
-    fail(std::string("[") + name_ + "::estimateRigidTransformation] " + error,
-         transformation_matrix);
-    return;
-  }
   // Indices and weights read in place: the fields sit at a fixed stride in the vector.
   static_assert(sizeof(pcl::Correspondence) % sizeof(std::int32_t) == 0 &&
                     sizeof(pcl::Correspondence) % sizeof(float) == 0,
@@ -204,42 +175,8 @@ void TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::estimate
       view.prior_stride = words;
     }
   }
-  run(view, cloud_src, cloud_tgt, transformation_matrix, "(correspondences)", true);
-}
-
-template <typename PointSource, typename PointTarget, typename Scalar>
-Eigen::VectorXd TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::getWeights()
-    const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  return last_.weights;
-}
-
-template <typename PointSource, typename PointTarget, typename Scalar>
-Eigen::VectorXd TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::getResiduals()
-    const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  return last_.residuals;
-}
-
-template <typename PointSource, typename PointTarget, typename Scalar>
-kdereg::Result TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::getLastResult()
-    const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  return last_;
-}
-
-template <typename PointSource, typename PointTarget, typename Scalar>
-bool TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::lastEstimateSucceeded()
-    const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  return last_ok_;
-}
-
-template <typename PointSource, typename PointTarget, typename Scalar>
-std::string TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>::getLastError()
-    const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  return last_error_;
+  run(detail_kde::correspondencesError(correspondences, cloud_src.size(), cloud_tgt.size()), view,
+      cloud_src, cloud_tgt, transformation_matrix, "(correspondences)", true);
 }
 
 }  // namespace registration
