@@ -31,7 +31,11 @@ endif()
 # ---------------------------------------------------------------- hand-eye calibration
 if(KDEREG_BUILD_PCL)
   find_package(yaml-cpp REQUIRED)
-  add_executable(kdereg_handeye kdereg_handeye.cpp common/ros_calibration.cpp)
+  # kdereg_handeye.cpp runs the tool; its command line, inputs, calibration, summary and output
+  # files are the handeye_*.cpp beside it.
+  add_executable(kdereg_handeye kdereg_handeye.cpp handeye_options.cpp handeye_input.cpp
+                                handeye_evaluation.cpp handeye_summary.cpp handeye_outputs.cpp
+                                common/ros_calibration.cpp)
   target_link_libraries(kdereg_handeye PRIVATE kdereg_apps_cloud yaml-cpp)
   kdereg_set_warnings(kdereg_handeye)
   add_executable(kdereg_simulate kdereg_simulate.cpp)
