@@ -196,6 +196,33 @@ TEST(PointToPlaneKde, InIterativeClosestPointKde) {
             0.2);
 }
 
+// The two-phase ICP resets the point-to-plane estimator at each align() and reports its failure
+// as it does the point-to-point one's: a failed estimate returns identity, which PCL's criteria
+// would take for convergence.
+TEST(PointToPlaneKde, AFailedEstimateInIterativeClosestPointKdeIsReported) {
+  const Scene s = makeScene(4, 0.3);
+  kdereg::Params bad = kdereg::Params::icp();
+  bad.min_pairs_for_density = 2;  // invalid: every estimate throws InvalidInput
+  pcl::IterativeClosestPointKDE<Point, Point> icp;
+  icp.setTransformationEstimation(pcl::make_shared<PlaneKde>(bad));
+  icp.setInputSource(s.source);
+  icp.setInputTarget(s.target);
+  icp.setMaximumIterations(50);
+  icp.setMaxCorrespondenceDistance(0.1 * s.diagonal);
+  Cloud aligned;
+  icp.align(aligned);
+  EXPECT_TRUE(icp.hasFailed());
+  EXPECT_FALSE(icp.hasConverged());
+  EXPECT_EQ(icp.getFailedIteration(), 1);
+  EXPECT_NE(icp.getFailureMessage().find("min_pairs_for_density"), std::string::npos)
+      << icp.getFailureMessage();
+  // A good registration on the same object afterwards is not marked failed.
+  icp.setTransformationEstimation(pcl::make_shared<PlaneKde>());
+  icp.align(aligned);
+  EXPECT_FALSE(icp.hasFailed());
+  EXPECT_TRUE(icp.hasConverged());
+}
+
 // One step with max_iterations = 0 is PCL's PointToPlaneLLS (its sums in float products, ours in
 // double), for every overload and for the mixed PointXYZ → PointNormal pair.
 TEST(PointToPlaneKde, NoRoundsIsPclsLls) {

@@ -39,7 +39,8 @@ namespace pcl {
 /// both phases together: the robust phase gets at most N − max(1, ⌊N / 5⌋) of N, the refinement
 /// the rest, so a robust phase that runs out of its share is still refined and scored. getFinalNumIterations()
 /// returns their sum, hasConverged() and getConvergeCriteria()->getConvergenceState() the chosen
-/// phase's convergence. If the robust estimator (a TransformationEstimationKDE) fails in an
+/// phase's convergence. If the robust estimator (a TransformationEstimationKDE or
+/// TransformationEstimationPointToPlaneKDE: any TransformationEstimationKDEBase) fails in an
 /// iteration, align() stops there with hasConverged() false, hasFailed() true, and the iteration
 /// and message in getFailedIteration() / getFailureMessage() (PCL's own ICP would report the
 /// failed estimate's identity step as convergence); a failed refinement leaves the robust pose
@@ -58,6 +59,8 @@ class IterativeClosestPointKDE : public IterativeClosestPoint<PointSource, Point
   using typename Base::PointCloudSource;
   using TransformationEstimationPtr = typename Base::TransformationEstimationPtr;
   using KDE = registration::TransformationEstimationKDE<PointSource, PointTarget, Scalar>;
+  // What align() resets and checks for failure: either KDE estimator.
+  using KDEBase = registration::TransformationEstimationKDEBase<PointSource, PointTarget, Scalar>;
 
   /// Which phase's pose align() returned.
   enum class Phase { None, Robust, Refined };

@@ -106,11 +106,11 @@ void IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::computeTransfor
   refinement_error_.clear();
   // Each align() is a new registration for the estimators that keep state across ICP's calls.
   for (const auto& e : {transformation_estimation_, refinement_estimation_}) {
-    if (const auto kde = std::dynamic_pointer_cast<KDE>(e)) kde->reset();
+    if (const auto kde = std::dynamic_pointer_cast<KDEBase>(e)) kde->reset();
   }
   // An estimator that failed returned identity, which PCL's criteria take for convergence.
   const auto failedIn = [&](const TransformationEstimationPtr& e) {
-    const auto kde = std::dynamic_pointer_cast<KDE>(e);
+    const auto kde = std::dynamic_pointer_cast<KDEBase>(e);
     if (!kde || kde->lastEstimateSucceeded() || nr_iterations_ == 0) return false;
     failed_ = true;
     failure_iteration_ = nr_iterations_;
@@ -174,7 +174,7 @@ void IterativeClosestPointKDE<PointSource, PointTarget, Scalar>::computeTransfor
   }
   restore();
   refinement_iterations_ = nr_iterations_;
-  if (const auto kde = std::dynamic_pointer_cast<KDE>(refinement_estimation_);
+  if (const auto kde = std::dynamic_pointer_cast<KDEBase>(refinement_estimation_);
       kde && !kde->lastEstimateSucceeded() && refinement_iterations_ > 0) {
     // The refinement failed: the robust result stands, unscored.
     refinement_error_ = kde->getLastError();
