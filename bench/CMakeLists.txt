@@ -54,6 +54,12 @@ if(KDEREG_BUILD_PCL)
     target_compile_definitions(icp_replay PRIVATE
       KDEREG_SPEED_DATA_DIR="${PROJECT_SOURCE_DIR}/data/pcl")
     kdereg_set_warnings(icp_replay)
+    # The first point-to-plane ICP iteration of the speed benchmark's start, taken apart.
+    add_executable(plane_first_step speed/plane_first_step.cpp)
+    target_link_libraries(plane_first_step PRIVATE kdereg::pcl)
+    target_compile_definitions(plane_first_step PRIVATE
+      KDEREG_SPEED_DATA_DIR="${PROJECT_SOURCE_DIR}/data/pcl")
+    kdereg_set_warnings(plane_first_step)
     # The stratified sample's size against the final estimate (bench/speed/sample_size.sh).
     add_executable(sample_size_study speed/sample_size_study.cpp)
     target_link_libraries(sample_size_study PRIVATE kdereg::core)

@@ -18,7 +18,10 @@ namespace kdereg_bench {
 
 constexpr int kIcpIterations = 10;
 
-// 3° about a fixed axis and 3 cm.
+// 3° about a fixed axis and 3 cm. The axis passes through the origin, and cturtle lies on a sphere
+// of radius 2 m about the origin (to 9 µm RMS), so the turn leaves the surface where it was: only the
+// cloud's rim shows it (point-to-plane ICP from this start: docs/ICP.md, "The speed benchmark's
+// start (point-to-plane)").
 inline Eigen::Affine3f icpMove() {
   return Eigen::Translation3f(0.03f, -0.02f, 0.01f) *
          Eigen::AngleAxisf(3.0f * float(M_PI) / 180.0f,

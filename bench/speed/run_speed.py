@@ -209,6 +209,8 @@ ratio above is {verdict[0]} with the default threads, {verdict[1]} on one thread
 - An iteration without the estimate (the correspondence search, the rejection, moving the
   source), LLS's runs with the default threads: about {rest} correspondences.
 - Rotation error after the iterations (3° at the start; default threads): {errors}.
+  The start turns cturtle, a sphere about the origin, about its centre: docs/ICP.md, "The speed
+  benchmark's start (point-to-plane)".
 
 """
 
