@@ -410,6 +410,7 @@ int main(int argc, char** argv) {
   // along the target normal to the nearest neighbour within 0.1 m, δ the median d at the kept pose)
   // along the ICP paths.
   {
+    bool point = false;  // the distance to the nearest neighbour instead of along its normal
     auto dists = [&](const Eigen::Matrix4f& m) {
       Cloud moved;
       pcl::transformPointCloudWithNormals(*src, moved, m);
@@ -419,8 +420,9 @@ int main(int argc, char** argv) {
       for (const Point& q : moved) {
         if (tree->nearestKSearch(q, 1, idx, sq) < 1 || sq[0] > 0.01f) continue;
         const Point& t = (*tgt)[idx[0]];
-        d.push_back(std::abs(t.getNormalVector3fMap().cast<double>().dot(
-            (q.getVector3fMap() - t.getVector3fMap()).cast<double>())));
+        d.push_back(point ? std::sqrt(static_cast<double>(sq[0]))
+                          : std::abs(t.getNormalVector3fMap().cast<double>().dot(
+                                (q.getVector3fMap() - t.getVector3fMap()).cast<double>())));
       }
       return d;
     };
@@ -437,18 +439,22 @@ int main(int argc, char** argv) {
       return Eigen::Matrix4f(icp.getFinalTransformation());
     };
     const Eigen::Matrix4f kept = after(true, 1);
-    std::vector<double> dk = dists(kept);
-    std::vector<double> sorted = dk;
-    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    for (const bool pt : {false, true}) {
+    point = pt;
+    std::vector<double> sorted = dists(kept);
+    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
+                     sorted.end());
     const double delta = sorted[sorted.size() / 2];
-    std::printf("probe score, δ = median normal distance at the KDE pose after 1 iteration = %.2g m\n", delta);
+    std::printf("probe score by the distance %s, δ = its median at the KDE pose after 1 iteration = "
+                "%.2g m\n", pt ? "to the nearest neighbour (not the probe's)" : "along the normal (the probe's)",
+                delta);
     auto score = [&](const char* name, const Eigen::Matrix4f& m) {
       const std::vector<double> d = dists(m);
       double sum = 0.0;
       for (double x : d) sum += std::exp(-x * x / (2 * delta * delta));
       std::vector<double> t = d;
       std::nth_element(t.begin(), t.begin() + t.size() / 2, t.end());
-      std::printf("  %-30s rotation error %.3f°, score %.4f, median normal distance %.2g m, %zu matched\n",
+      std::printf("  %-30s rotation error %.3f°, score %.4f, median distance %.2g m, %zu matched\n",
                   name, kdereg_bench::rotationErrorDeg(m, truth_f), sum / static_cast<double>(src->size()),
                   t[t.size() / 2], d.size());
     };
@@ -461,6 +467,7 @@ int main(int argc, char** argv) {
       score(name, after(false, it));
     }
     score("truth", truth_f);
+    }
   }
   // Two-phase row (icp_plane_kde): IterativeClosestPointKDE with the plane KDE estimator in the
   // robust phase and PCL's LLS in the refinement.
