@@ -38,6 +38,9 @@ if(KDEREG_BUILD_PCL)
                                 common/ros_calibration.cpp)
   target_link_libraries(kdereg_handeye PRIVATE kdereg_apps_cloud yaml-cpp)
   kdereg_set_warnings(kdereg_handeye)
+  # One unit: the files share their headers (Eigen, nlohmann/json, yaml-cpp, the core's), which a
+  # build of seven units parsed seven times (25 s of CPU against 12 s in one, Release).
+  set_target_properties(kdereg_handeye PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
   add_executable(kdereg_simulate kdereg_simulate.cpp)
   target_link_libraries(kdereg_simulate PRIVATE kdereg_apps_common)
   kdereg_set_warnings(kdereg_simulate)

@@ -96,5 +96,6 @@ if(KDEREG_BUILD_APPS AND KDEREG_BUILD_PCL)
   target_link_libraries(kdereg_test_registration_tools PRIVATE kdereg_apps_cloud
                         nlohmann_json::nlohmann_json GTest::gtest_main)
   add_dependencies(kdereg_test_registration_tools kdereg_icp kdereg_estimate)
+  kdereg_unity_tests(kdereg_test_registration_tools 3)
   gtest_discover_tests(kdereg_test_registration_tools DISCOVERY_TIMEOUT 60)
 endif()
