@@ -27,11 +27,6 @@ stage_begin "install + consumer, .deb + consumer"
 prefix="$(mktemp -d)"
 trap 'rm -rf "$prefix"' EXIT
 cmake --install "$build_dir" --prefix "$prefix/install" >/dev/null
-cmake -S examples/consumer -B "$prefix/consumer" -DCMAKE_PREFIX_PATH="$prefix/install" >/dev/null
-cmake --build "$prefix/consumer" -j"$(nproc)" >/dev/null
-"$prefix/consumer/icp_with_kdereg" data/pcl/bun0.pcd data/pcl/bun4.pcd
-echo "consumer: built against the installed kdereg package and ran ICP (point-to-point, point-to-plane): OK"
-
 # The .deb (CPack, CMakeLists.txt): the same consumer against its contents, found under the scratch
 # root through CMAKE_PREFIX_PATH (the package config is relocatable).
 version="$(sed -n 's/^#define KDEREG_VERSION "\(.*\)"$/\1/p' "$build_dir/include/kdereg/version.h")"
@@ -39,10 +34,17 @@ version="$(sed -n 's/^#define KDEREG_VERSION "\(.*\)"$/\1/p' "$build_dir/include
 deb="$build_dir/kdereg_${version}_amd64.deb"
 [ -f "$deb" ] || { echo "test.sh: cpack did not write $deb" >&2; exit 1; }
 dpkg-deb -x "$deb" "$prefix/deb-root"
+cmake -S examples/consumer -B "$prefix/consumer" -DCMAKE_PREFIX_PATH="$prefix/install" >/dev/null
 cmake -S examples/consumer -B "$prefix/consumer-deb" -DCMAKE_PREFIX_PATH="$prefix/deb-root/usr" >/dev/null
 grep -q "^kdereg_DIR:PATH=$prefix/deb-root/usr/" "$prefix/consumer-deb/CMakeCache.txt" ||
   { echo "test.sh: the consumer did not find kdereg under $prefix/deb-root" >&2; exit 1; }
-cmake --build "$prefix/consumer-deb" -j"$(nproc)" >/dev/null
+# The two consumer builds (one unit each) side by side, one per core.
+cmake --build "$prefix/consumer" >/dev/null & install_build=$!
+cmake --build "$prefix/consumer-deb" >/dev/null & deb_build=$!
+wait "$install_build" || { echo "test.sh: the consumer did not build against the install" >&2; exit 1; }
+wait "$deb_build" || { echo "test.sh: the consumer did not build against the .deb" >&2; exit 1; }
+"$prefix/consumer/icp_with_kdereg" data/pcl/bun0.pcd data/pcl/bun4.pcd
+echo "consumer: built against the installed kdereg package and ran ICP (point-to-point, point-to-plane): OK"
 "$prefix/consumer-deb/icp_with_kdereg" data/pcl/bun0.pcd data/pcl/bun4.pcd
 "$prefix/deb-root/usr/bin/kdereg_handeye" --version
 echo "consumer: built against $(basename "$deb") unpacked with dpkg-deb -x and ran ICP (point-to-point, point-to-plane): OK"
