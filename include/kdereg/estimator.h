@@ -161,8 +161,8 @@ Result estimate(const Points& source, const Points& target, const Params& params
 /// (kBinnedDensityMinResiduals) and the acceptance refit with its final loss are passes over the
 /// pairs that recompute the residuals instead of storing them, about 17 bytes of memory per pair
 /// (the per-pair outputs of Result and one state byte) plus the density grid. The density there is
-/// evaluated with trilinear interpolation, and residuals outside the grid only meet each other
-/// ("Large-n passes"). The consensus start and the adaptive loss' choice work on a copy of the
+/// evaluated on the one density grid (src/density_grid.h) with trilinear interpolation, and
+/// residuals outside the grid keep only their own kernel (0 with leave-one-out; "Large-n passes"). The consensus start and the adaptive loss' choice work on a copy of the
 /// usable pairs: all of them below 2048, else a deterministic stratified sample of 1024–2047; with
 /// the acceptance refit the density rounds run on that sample too (Params::sampled_rounds), the
 /// acceptance over all pairs; the density rounds take a copy of all usable pairs below 2000 of
