@@ -197,7 +197,7 @@ void convolveGrid(std::vector<double>& values, std::vector<double>& other,
   rows.resize(static_cast<std::size_t>(2 * n1 * n2));
   std::uint8_t* rows_a = rows.data();            // rows of the input of axes 0 and 2
   std::uint8_t* rows_b = rows.data() + n1 * n2;  // rows of the input of axis 1
-  const bool parallel = g.nodes() >= kParallelMinItems;
+  [[maybe_unused]] const bool parallel = g.nodes() >= kParallelMinItems;
   {  // axis 0: values → other
     const double* in = values.data();
     double* out = other.data();

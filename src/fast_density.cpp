@@ -132,7 +132,7 @@ Eigen::VectorXd densityWeightsBinned(const Points& residuals, const Eigen::Vecto
   const detail::DensityGrid g = detail::gridFor(residuals, h, n, options);
   const Index nodes = g.nodes();
   const Index chunks = (n + kChunk - 1) / kChunk;
-  const bool parallel = n >= detail::kParallelMinItems;
+  [[maybe_unused]] const bool parallel = n >= detail::kParallelMinItems;
   int threads = 1;
 #ifdef _OPENMP
   if (parallel) threads = omp_get_max_threads();

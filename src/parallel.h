@@ -50,7 +50,7 @@ auto blockReduce(Eigen::Index begin, Eigen::Index end, Eigen::Index block, const
   // pairs are 11 blocks of kPassBlock, 5 full ones plus the short last against 5 full, where the
   // contiguous split gave one thread 6 full blocks (98k pairs against 68k). Which thread sums a
   // block changes no value.
-  const bool parallel = end - begin >= kParallelMinItems;
+  [[maybe_unused]] const bool parallel = end - begin >= kParallelMinItems;
 KDEREG_OMP(omp parallel for schedule(static, 1) if (parallel))
   for (Eigen::Index b = 0; b < blocks; ++b) {
     const Eigen::Index lo = begin + b * block;
@@ -71,7 +71,7 @@ void forEachBlock(Eigen::Index begin, Eigen::Index end, Eigen::Index block, cons
     fn(Eigen::Index(0), begin, end, 0);
     return;
   }
-  const bool parallel = end - begin >= kParallelMinItems;
+  [[maybe_unused]] const bool parallel = end - begin >= kParallelMinItems;
 KDEREG_OMP(omp parallel for schedule(static, 1) if (parallel))
   for (Eigen::Index b = 0; b < blocks; ++b) {
     int thread = 0;

@@ -231,7 +231,9 @@ TEST(FastDensity, ResidualsOffTheGridGetTheirExactSums) {
                                 std::to_string(max_nodes) + " nodes";
       ASSERT_GE(stats.exact, n / 25) << where;
       EXPECT_GE(exact_match, stats.exact) << where;
-      if (max_nodes == 4096) EXPECT_GT(near_bulk, 300) << where;
+      if (max_nodes == 4096) {
+        EXPECT_GT(near_bulk, 300) << where;
+      }
     }
   }
 }
