@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-// The fixed-point scale of the binned densities' grids (fast_density.cpp, the large-n passes'
-// grid): each residual's linear-binning deposit on a node is its trilinear weight w ≤ 1 as
+// The fixed-point scale of the density grid's deposits (density_grid.h: the passes and
+// densityWeightsBinned()): each residual's linear-binning deposit on a node is its trilinear weight w ≤ 1 as
 // round(w · 2^shift), an integer ≤ 2^shift, so a node that n residuals reach sums to at most
 // n · 2^shift. The shift is the largest one that keeps that below 4·10¹⁸ < 2⁶³: no int64 node
 // count can overflow for any n, and integer sums are exact in any order (the thread count changes
