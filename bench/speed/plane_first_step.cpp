@@ -370,41 +370,38 @@ int main(int argc, char** argv) {
   tree->setInputCloud(tgt);
   using Lls = Capture<pcl::registration::TransformationEstimationPointToPlaneLLS<Point, Point>>;
   using Kde = Capture<pcl::registration::TransformationEstimationPointToPlaneKDE<Point, Point>>;
+  // Point-to-plane ICP from the start with `estimator` (null: PCL's LLS) for `iters` iterations.
+  using Icp = pcl::IterativeClosestPointWithNormals<Point, Point>;
+  const auto alignWith = [&](const Icp::TransformationEstimationPtr& estimator, int iters) {
+    Icp icp;
+    if (estimator) icp.setTransformationEstimation(estimator);
+    kdereg_bench::configureIcp(icp, tgt);
+    icp.setMaximumIterations(iters);
+    icp.setTransformationRotationEpsilon(2.0);
+    icp.setSearchMethodTarget(tree, true);
+    icp.setInputSource(src);
+    Cloud out;
+    icp.align(out);
+    return Eigen::Matrix4f(icp.getFinalTransformation());
+  };
   pcl::Correspondences corr;
   for (int iters : {1, 10}) {
     auto lls = std::make_shared<Lls>();
     auto kde = std::make_shared<Kde>();
     for (int k = 0; k < 2; ++k) {
-      pcl::IterativeClosestPointWithNormals<Point, Point> icp;
-      if (k == 0) icp.setTransformationEstimation(lls);
-      else icp.setTransformationEstimation(kde);
-      kdereg_bench::configureIcp(icp, tgt);
-      icp.setMaximumIterations(iters);
-      icp.setTransformationRotationEpsilon(2.0);
-      icp.setSearchMethodTarget(tree, true);
-      icp.setInputSource(src);
-      Cloud out;
-      icp.align(out);
+      const Eigen::Matrix4f m = k == 0 ? alignWith(lls, iters) : alignWith(kde, iters);
       std::printf("ICP %s, %d iteration(s): rotation error %.3f°\n", k == 0 ? "LLS" : "KDE", iters,
-                  kdereg_bench::rotationErrorDeg(icp.getFinalTransformation(), truth_f));
+                  kdereg_bench::rotationErrorDeg(m, truth_f));
     }
     if (iters == 1) corr = kde->first;
   }
   for (int k = 0; k < 2; ++k) {
-    pcl::IterativeClosestPointWithNormals<Point, Point> icp;
     auto lt = std::make_shared<Trace<pcl::registration::TransformationEstimationPointToPlaneLLS<Point, Point>>>();
     auto kt = std::make_shared<Trace<pcl::registration::TransformationEstimationPointToPlaneKDE<Point, Point>>>();
     lt->truth = kt->truth = truth_f;
-    if (k == 0) icp.setTransformationEstimation(lt);
-    else icp.setTransformationEstimation(kt);
-    kdereg_bench::configureIcp(icp, tgt);
-    icp.setMaximumIterations(50);
-    icp.setTransformationRotationEpsilon(2.0);
-    icp.setSearchMethodTarget(tree, true);
-    icp.setInputSource(src);
     std::printf("ICP %s, 50 iterations, per call:\n", k == 0 ? "LLS" : "KDE");
-    Cloud out;
-    icp.align(out);
+    if (k == 0) alignWith(lt, 50);
+    else alignWith(kt, 50);
   }
   // The probe's score (IcpProbe: mean over the source points of exp(−d²/2δ²), d the distance
   // along the target normal to the nearest neighbour within 0.1 m, δ the median d at the kept pose)
@@ -427,16 +424,8 @@ int main(int argc, char** argv) {
       return d;
     };
     auto after = [&](bool kde, int iters) {
-      pcl::IterativeClosestPointWithNormals<Point, Point> icp;
-      if (kde) icp.setTransformationEstimation(std::make_shared<pcl::registration::TransformationEstimationPointToPlaneKDE<Point, Point>>());
-      kdereg_bench::configureIcp(icp, tgt);
-      icp.setMaximumIterations(iters);
-      icp.setTransformationRotationEpsilon(2.0);
-      icp.setSearchMethodTarget(tree, true);
-      icp.setInputSource(src);
-      Cloud out;
-      icp.align(out);
-      return Eigen::Matrix4f(icp.getFinalTransformation());
+      return alignWith(kde ? std::make_shared<pcl::registration::TransformationEstimationPointToPlaneKDE<Point, Point>>()
+                           : Icp::TransformationEstimationPtr(), iters);
     };
     const Eigen::Matrix4f kept = after(true, 1);
     for (const bool pt : {false, true}) {
